@@ -1,0 +1,82 @@
+//! Wheel-speed compensation (paper eq. 5) and its safe generalisation.
+//!
+//! Eq. 5, `v = sqrt((dh/dt)² + v_d²)`, is the speed along a slope whose
+//! horizontal component is `v_d`: a wheel climbing at `vz` while moving
+//! forward at `v_d` must roll its surface that fast. truetrack keeps that
+//! form for every wheel but:
+//! - signs it, `v = sign(b) sqrt(vz² + b²)`, for reverse;
+//! - takes `b` per side from the drive command's yaw rate (skid steer);
+//! - clamps `|vz| ≤ |b| tan(max_slope)`, which also makes `b = 0` give
+//!   exactly 0: vertical motion alone never moves a wheel.
+
+use crate::geometry::{Geometry, WHEELS};
+
+/// Per-wheel base (uncompensated) surface speed for a skid-steer command,
+/// m/s, FL, FR, RL, RR. `forward` in m/s, `yaw_rate` in rad/s (positive
+/// counter-clockwise, so the right side runs faster).
+#[inline]
+pub fn base_speeds(g: &Geometry, forward: f64, yaw_rate: f64) -> [f64; WHEELS] {
+    let half = 0.5 * yaw_rate * g.track_m;
+    let (l, r) = (forward - half, forward + half);
+    [l, r, l, r]
+}
+
+/// Eq. 5, signed and slope-clamped. `vz` and `base` in m/s; `tan_max` is
+/// `tan(max_slope)` (infinite for no clamp). Returns the speed and whether
+/// the clamp acted.
+#[inline]
+pub fn eq5(vz: f64, base: f64, tan_max: f64) -> (f64, bool) {
+    if base == 0.0 {
+        return (0.0, false);
+    }
+    let lim = base.abs() * tan_max;
+    let (vz, clamped) = if vz.abs() > lim {
+        (lim.copysign(vz), true)
+    } else {
+        (vz, false)
+    };
+    let v = (vz * vz + base * base).sqrt();
+    (v.copysign(base), clamped)
+}
+
+/// Remove noise bias from a vertical velocity.
+///
+/// If the measured `vz = vz_true + n` with zero-mean noise of variance
+/// `var`, then `E[vz²] = vz_true² + var`, so eq. 5 overestimates every speed
+/// even on flat ground. `sign(vz) sqrt(max(vz² - var, 0))` is the
+/// corresponding unbiased estimate of the magnitude, shrunk to zero inside
+/// the noise floor.
+#[inline]
+pub fn debias(vz: f64, var: f64) -> f64 {
+    if var == 0.0 {
+        return vz;
+    }
+    let m = vz * vz - var;
+    if m <= 0.0 {
+        0.0
+    } else {
+        m.sqrt().copysign(vz)
+    }
+}
+
+/// Noise variance of a pseudo-global height (m²) for an attitude noise of
+/// `angle_noise_rad` RMS on roll and pitch. A wheel's height moves by
+/// `ρ/2` per radian of roll and `ℓ cos φ` per radian of pitch (eqs. 1-4
+/// at zero angles); a pseudo-global height is the difference of two wheels,
+/// which doubles the variance.
+pub fn height_noise_var(g: &Geometry, angle_noise_rad: f64) -> f64 {
+    let s2 = angle_noise_rad * angle_noise_rad;
+    let roll = 0.5 * g.rho_m;
+    let pitch = g.arm_m * g.phi_rad().cos();
+    2.0 * s2 * (roll * roll + pitch * pitch)
+}
+
+/// Limit a command to `±max_speed` and to a change of at most `max_step`
+/// from `prev` (`max_step` of infinity disables the rate limit). Returns the
+/// limited value and whether either limit acted.
+#[inline]
+pub fn limit(v: f64, prev: f64, max_speed: f64, max_step: f64) -> (f64, bool) {
+    let a = v.clamp(prev - max_step, prev + max_step);
+    let b = a.clamp(-max_speed, max_speed);
+    (b, b != v)
+}

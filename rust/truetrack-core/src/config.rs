@@ -1,0 +1,396 @@
+//! Typed controller configuration, its validation, and the two shipped
+//! profiles (`paper` and `truetrack`).
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::estimator::{EstimatorConfig, EstimatorKind};
+use crate::geometry::Geometry;
+use crate::kinematics::KinematicModel;
+
+/// A configuration value that cannot be used. `key` is the dotted config
+/// path, for example `compensation.max_slope_deg`.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[error("invalid config `{key}`: {reason}")]
+pub struct ConfigError {
+    /// Dotted path of the offending key.
+    pub key: &'static str,
+    /// What is wrong with it.
+    pub reason: String,
+}
+
+impl ConfigError {
+    /// Build an error for `key`.
+    pub fn invalid(key: &'static str, reason: impl Into<String>) -> Self {
+        Self {
+            key,
+            reason: reason.into(),
+        }
+    }
+}
+
+/// How the vertical velocity turns into a wheel speed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum CompensationMode {
+    /// Eq. 5 as printed: `v = sqrt(vz² + v_d²)`, which assumes the wheel
+    /// moved forward at exactly `v_d` (the paper's assumption 3).
+    Paper,
+    /// Forward progress from the wheels: the slope is `vz / h`, where `h`
+    /// is the wheel's horizontal speed estimated from its own surface speed
+    /// (`h = sqrt(w² - vz²)`), and the command is `v_d sqrt(1 + slope²)`.
+    /// Eq. 5 converges to the same speed only over several steps, because an
+    /// under-compensated wheel climbs slower and so measures a smaller vz.
+    #[default]
+    Slope,
+}
+
+/// Derivative settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DerivativeConfig {
+    /// Samples in the least-squares window; 2 is the paper's difference.
+    pub window: usize,
+    /// Subtract the noise's expected contribution to `vz²` (see
+    /// [`crate::compensation`]).
+    pub noise_bias_correction: bool,
+    /// RMS noise of the roll and pitch samples, degrees. Used by the bias
+    /// correction only.
+    pub angle_noise_deg: f64,
+}
+
+impl Default for DerivativeConfig {
+    fn default() -> Self {
+        Self {
+            window: 3,
+            noise_bias_correction: true,
+            angle_noise_deg: 0.1,
+        }
+    }
+}
+
+/// Compensation and output limits.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CompensationConfig {
+    /// Eq. 5 or slope-based.
+    pub mode: CompensationMode,
+    /// Steepest slope compensated, degrees, in (0, 90]. 90 disables the clamp.
+    pub max_slope_deg: f64,
+    /// Largest wheel surface speed commanded, m/s.
+    pub max_speed_mps: f64,
+    /// Largest change of a wheel's command, m/s²; 0 disables the limit.
+    pub max_accel_mps2: f64,
+}
+
+impl Default for CompensationConfig {
+    fn default() -> Self {
+        Self {
+            mode: CompensationMode::Slope,
+            max_slope_deg: 60.0,
+            max_speed_mps: 0.5,
+            max_accel_mps2: 2.0,
+        }
+    }
+}
+
+/// One-step prediction of the slope, against the paper's one-step delay.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PredictionConfig {
+    /// On or off.
+    pub enabled: bool,
+    /// How far ahead, in steps of the measured rate of change (1 = one step).
+    pub steps: f64,
+}
+
+impl Default for PredictionConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            steps: 1.0,
+        }
+    }
+}
+
+/// Rear-wheel preview from the front wheel's measured terrain.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PreviewConfig {
+    /// On or off.
+    pub enabled: bool,
+    /// Memory cell length, m.
+    pub cell_m: f64,
+    /// How far ahead in time the trailing wheel looks, s (covers the drive's
+    /// lag and the transport delay).
+    pub lead_s: f64,
+}
+
+impl Default for PreviewConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            cell_m: 0.01,
+            lead_s: 0.05,
+        }
+    }
+}
+
+/// What the controller assumes about the drives, to estimate each wheel's
+/// real surface speed from its past commands (when no measured speed is
+/// given).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ActuatorConfig {
+    /// First-order time constant of the drive's velocity loop, s (0 = ideal).
+    pub tau_s: f64,
+    /// Whole steps between a command and its effect.
+    pub delay_steps: usize,
+}
+
+impl Default for ActuatorConfig {
+    fn default() -> Self {
+        Self {
+            tau_s: 0.1,
+            delay_steps: 1,
+        }
+    }
+}
+
+/// Largest delay the actuator model holds, steps.
+pub const MAX_DELAY_STEPS: usize = 8;
+
+/// Physical ranges for inputs. Anything outside is rejected.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct InputLimits {
+    /// |roll| limit, degrees.
+    pub max_roll_deg: f64,
+    /// |pitch| limit, degrees.
+    pub max_pitch_deg: f64,
+    /// |rocker| limit, degrees.
+    pub max_rocker_deg: f64,
+    /// |forward velocity| limit, m/s.
+    pub max_forward_mps: f64,
+    /// |yaw rate| limit, rad/s.
+    pub max_yaw_rate: f64,
+    /// Longest time step accepted, s. A longer one is a gap: the step is
+    /// rejected and the caller resets.
+    pub max_dt_s: f64,
+}
+
+impl Default for InputLimits {
+    fn default() -> Self {
+        Self {
+            max_roll_deg: 45.0,
+            max_pitch_deg: 45.0,
+            max_rocker_deg: 45.0,
+            max_forward_mps: 2.0,
+            max_yaw_rate: 3.0,
+            max_dt_s: 0.5,
+        }
+    }
+}
+
+/// The whole controller configuration.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerConfig {
+    /// Rover geometry.
+    pub geometry: Geometry,
+    /// Kinematic model form.
+    pub kinematics: KinematicModel,
+    /// Ground-plane estimator.
+    pub estimator: EstimatorConfig,
+    /// Vertical-velocity estimate.
+    pub derivative: DerivativeConfig,
+    /// Compensation and limits.
+    pub compensation: CompensationConfig,
+    /// One-step prediction.
+    pub prediction: PredictionConfig,
+    /// Rear-wheel preview.
+    pub preview: PreviewConfig,
+    /// Drive model.
+    pub actuator: ActuatorConfig,
+    /// Input ranges.
+    pub limits: InputLimits,
+}
+
+/// A named, shipped configuration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Profile {
+    /// Exactly the paper's controller.
+    Paper,
+    /// truetrack's best settings.
+    #[default]
+    Truetrack,
+}
+
+impl Profile {
+    /// Parse `paper` or `truetrack`.
+    pub fn from_name(s: &str) -> Option<Self> {
+        match s {
+            "paper" => Some(Profile::Paper),
+            "truetrack" => Some(Profile::Truetrack),
+            _ => None,
+        }
+    }
+
+    /// The name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Profile::Paper => "paper",
+            Profile::Truetrack => "truetrack",
+        }
+    }
+
+    /// The configuration.
+    pub fn config(self) -> ControllerConfig {
+        match self {
+            Profile::Paper => ControllerConfig::paper(),
+            Profile::Truetrack => ControllerConfig::truetrack(),
+        }
+    }
+}
+
+impl ControllerConfig {
+    /// The paper's controller: eqs. 1-4 (eq. 4 fixed), Algorithm 1 read on
+    /// mean-centred heights, a two-point difference, eq. 5, and none of the
+    /// improvements. No slope clamp, no acceleration limit and a 10 m/s
+    /// speed limit, so the output is eq. 5 number for number.
+    pub fn paper() -> Self {
+        Self {
+            geometry: Geometry::ORYX2,
+            kinematics: KinematicModel::Paper,
+            estimator: EstimatorConfig {
+                kind: EstimatorKind::Paper,
+                ..EstimatorConfig::default()
+            },
+            derivative: DerivativeConfig {
+                window: 2,
+                noise_bias_correction: false,
+                angle_noise_deg: 0.0,
+            },
+            compensation: CompensationConfig {
+                mode: CompensationMode::Paper,
+                max_slope_deg: 90.0,
+                max_speed_mps: 10.0,
+                max_accel_mps2: 0.0,
+            },
+            prediction: PredictionConfig {
+                enabled: false,
+                steps: 1.0,
+            },
+            preview: PreviewConfig {
+                enabled: false,
+                ..PreviewConfig::default()
+            },
+            actuator: ActuatorConfig {
+                tau_s: 0.0,
+                delay_steps: 0,
+            },
+            limits: InputLimits::default(),
+        }
+    }
+
+    /// truetrack's defaults (the same as `ControllerConfig::default()`).
+    pub fn truetrack() -> Self {
+        Self {
+            kinematics: KinematicModel::Exact,
+            ..Self::default()
+        }
+    }
+
+    /// Check every value. The error names the key.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.geometry.validate()?;
+        let e = &self.estimator;
+        non_negative("estimator.hysteresis_m", e.hysteresis_m, 1.0)?;
+        non_negative("estimator.agreement_mps", e.agreement_mps, 10.0)?;
+        let d = &self.derivative;
+        if !(2..=crate::derivative::MAX_WINDOW).contains(&d.window) {
+            return Err(ConfigError::invalid(
+                "derivative.window",
+                format!(
+                    "{} samples; it must be 2 to {}",
+                    d.window,
+                    crate::derivative::MAX_WINDOW
+                ),
+            ));
+        }
+        non_negative("derivative.angle_noise_deg", d.angle_noise_deg, 10.0)?;
+        let c = &self.compensation;
+        if !(c.max_slope_deg.is_finite() && c.max_slope_deg > 0.0 && c.max_slope_deg <= 90.0) {
+            return Err(ConfigError::invalid(
+                "compensation.max_slope_deg",
+                format!("{} must be in (0, 90] degrees", c.max_slope_deg),
+            ));
+        }
+        positive("compensation.max_speed_mps", c.max_speed_mps, 100.0)?;
+        non_negative("compensation.max_accel_mps2", c.max_accel_mps2, 1000.0)?;
+        non_negative("prediction.steps", self.prediction.steps, 10.0)?;
+        let p = &self.preview;
+        positive("preview.cell_m", p.cell_m, 1.0)?;
+        non_negative("preview.lead_s", p.lead_s, 2.0)?;
+        if p.enabled && p.cell_m * crate::preview::CELLS as f64 <= 1.5 * self.geometry.wheelbase_m()
+        {
+            return Err(ConfigError::invalid(
+                "preview.cell_m",
+                format!(
+                    "{} m cells hold {:.2} m of track, less than 1.5 wheelbases",
+                    p.cell_m,
+                    p.cell_m * crate::preview::CELLS as f64
+                ),
+            ));
+        }
+        non_negative("actuator.tau_s", self.actuator.tau_s, 10.0)?;
+        if self.actuator.delay_steps > MAX_DELAY_STEPS {
+            return Err(ConfigError::invalid(
+                "actuator.delay_steps",
+                format!(
+                    "{} is more than {MAX_DELAY_STEPS}",
+                    self.actuator.delay_steps
+                ),
+            ));
+        }
+        let l = &self.limits;
+        angle("limits.max_roll_deg", l.max_roll_deg)?;
+        angle("limits.max_pitch_deg", l.max_pitch_deg)?;
+        angle("limits.max_rocker_deg", l.max_rocker_deg)?;
+        positive("limits.max_forward_mps", l.max_forward_mps, 100.0)?;
+        positive("limits.max_yaw_rate", l.max_yaw_rate, 100.0)?;
+        positive("limits.max_dt_s", l.max_dt_s, 60.0)?;
+        Ok(())
+    }
+}
+
+fn positive(key: &'static str, v: f64, max: f64) -> Result<(), ConfigError> {
+    if !(v.is_finite() && v > 0.0 && v <= max) {
+        return Err(ConfigError::invalid(
+            key,
+            format!("{v} must be positive and at most {max}"),
+        ));
+    }
+    Ok(())
+}
+
+fn non_negative(key: &'static str, v: f64, max: f64) -> Result<(), ConfigError> {
+    if !(v.is_finite() && (0.0..=max).contains(&v)) {
+        return Err(ConfigError::invalid(
+            key,
+            format!("{v} must be in [0, {max}]"),
+        ));
+    }
+    Ok(())
+}
+
+fn angle(key: &'static str, v: f64) -> Result<(), ConfigError> {
+    if !(v.is_finite() && v > 0.0 && v < 90.0) {
+        return Err(ConfigError::invalid(
+            key,
+            format!("{v} must be in (0, 90) degrees"),
+        ));
+    }
+    Ok(())
+}

@@ -1,0 +1,501 @@
+//! The feedforward controller: one call per sensor step, fixed-size state,
+//! no allocation, no clock. Time comes from the samples' `utime`.
+
+use thiserror::Error;
+
+use crate::compensation::{base_speeds, debias, eq5, height_noise_var, limit};
+use crate::config::{CompensationMode, ConfigError, ControllerConfig, MAX_DELAY_STEPS};
+use crate::derivative::Derivative;
+use crate::estimator::{Estimator, EstimatorKind};
+use crate::flags;
+use crate::geometry::WHEELS;
+use crate::preview::TerrainMemory;
+
+/// One step's inputs.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Sample {
+    /// Sample time, µs (the IMU sample's `utime`).
+    pub utime: i64,
+    /// Chassis roll, rad, positive left side up.
+    pub roll: f64,
+    /// Chassis pitch, rad, positive nose down.
+    pub pitch: f64,
+    /// Rocker angle θ, rad, positive raises FR.
+    pub rocker: f64,
+    /// Desired forward speed v_d, m/s (negative in reverse).
+    pub forward: f64,
+    /// Desired yaw rate, rad/s, positive counter-clockwise.
+    pub yaw_rate: f64,
+}
+
+/// What one step computed: the command and everything behind it.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Output {
+    /// Commanded wheel surface speed, m/s, FL, FR, RL, RR.
+    pub wheel_velocity: [f64; WHEELS],
+    /// Uncompensated per-wheel speed from the drive command, m/s.
+    pub base_velocity: [f64; WHEELS],
+    /// Kinematic wheel heights relative to frame zero, m.
+    pub kinematic_height: [f64; WHEELS],
+    /// Pseudo-global wheel heights above the estimated ground, m.
+    pub pseudo_height: [f64; WHEELS],
+    /// Estimated vertical velocity of each wheel, m/s.
+    pub vertical_velocity: [f64; WHEELS],
+    /// Terrain slope used for each wheel (dz per metre of travel).
+    pub slope: [f64; WHEELS],
+    /// The reference (ground) wheel's index.
+    pub reference: u8,
+    /// Bitmask of wheels judged on the ground plane.
+    pub ground_set: u8,
+    /// The estimator in use.
+    pub estimator: EstimatorKind,
+    /// [`crate::flags`] bits.
+    pub flags: u32,
+    /// The time step, s (0 on a first step).
+    pub dt_s: f64,
+}
+
+/// Why a sample was rejected. The controller's state is unchanged.
+#[derive(Debug, Clone, Copy, PartialEq, Error)]
+pub enum StepError {
+    /// A field is NaN or infinite.
+    #[error("`{field}` is not finite")]
+    NonFinite {
+        /// Field name.
+        field: &'static str,
+    },
+    /// A field is outside its configured physical range.
+    #[error("`{field}` = {value} is outside ±{limit}")]
+    OutOfRange {
+        /// Field name.
+        field: &'static str,
+        /// Its value (degrees for angles).
+        value: f64,
+        /// The limit.
+        limit: f64,
+    },
+    /// The sample is not newer than the previous one.
+    #[error("time step {dt_s} s is not positive")]
+    TimeNotIncreasing {
+        /// The step, s.
+        dt_s: f64,
+    },
+    /// The step is longer than `limits.max_dt_s`: a gap. Call
+    /// [`Controller::reset`]; the next step then commands the base speed.
+    #[error("time step {dt_s} s exceeds the {max_s} s limit (a gap)")]
+    Gap {
+        /// The step, s.
+        dt_s: f64,
+        /// The limit, s.
+        max_s: f64,
+    },
+}
+
+/// Front and rear wheel index of each side: left, right.
+const SIDES: [(usize, usize); 2] = [(0, 2), (1, 3)];
+
+/// The controller.
+#[derive(Debug, Clone)]
+pub struct Controller {
+    cfg: ControllerConfig,
+    tan_max: f64,
+    max_step_rate: f64,
+    height_var: f64,
+    estimator: Estimator,
+    derivative: Derivative,
+    memory: [TerrainMemory; 2],
+    odometry_m: [f64; 2],
+    /// Last horizontal progress of each side, m/s (warm start).
+    progress: [f64; 2],
+    epoch: Option<i64>,
+    prev_utime: i64,
+    last_cmd_utime: Option<i64>,
+    prev_cmd: [f64; WHEELS],
+    prev_slope: Option<[f64; WHEELS]>,
+    history: [[f64; WHEELS]; MAX_DELAY_STEPS + 1],
+    history_head: usize,
+    wheel_speed: [f64; WHEELS],
+    measured: Option<[f64; WHEELS]>,
+    /// Last (dt, 1 - exp(-dt/τ)) of the drive model, to skip `exp` when the
+    /// rate is steady.
+    lag_cache: (f64, f64),
+}
+
+impl Controller {
+    /// Build a controller; the config is validated first.
+    pub fn new(cfg: ControllerConfig) -> Result<Self, ConfigError> {
+        cfg.validate()?;
+        let c = &cfg.compensation;
+        let tan_max = if c.max_slope_deg >= 90.0 {
+            f64::INFINITY
+        } else {
+            c.max_slope_deg.to_radians().tan()
+        };
+        let d = &cfg.derivative;
+        let height_var = if d.noise_bias_correction {
+            height_noise_var(&cfg.geometry, d.angle_noise_deg.to_radians())
+        } else {
+            0.0
+        };
+        Ok(Self {
+            tan_max,
+            max_step_rate: if c.max_accel_mps2 > 0.0 {
+                c.max_accel_mps2
+            } else {
+                f64::INFINITY
+            },
+            height_var,
+            estimator: Estimator::new(cfg.estimator),
+            derivative: Derivative::new(d.window),
+            memory: [
+                TerrainMemory::new(cfg.preview.cell_m),
+                TerrainMemory::new(cfg.preview.cell_m),
+            ],
+            odometry_m: [0.0; 2],
+            progress: [0.0; 2],
+            epoch: None,
+            prev_utime: 0,
+            last_cmd_utime: None,
+            prev_cmd: [0.0; WHEELS],
+            prev_slope: None,
+            history: [[0.0; WHEELS]; MAX_DELAY_STEPS + 1],
+            history_head: 0,
+            wheel_speed: [0.0; WHEELS],
+            measured: None,
+            lag_cache: (f64::NAN, 0.0),
+            cfg,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &ControllerConfig {
+        &self.cfg
+    }
+
+    /// The last command, m/s.
+    pub fn last_command(&self) -> [f64; WHEELS] {
+        self.prev_cmd
+    }
+
+    /// Forget the sensor history (after a gap, a restart or stale data).
+    /// The last command is kept, so rate limits still hold; the next step
+    /// commands the base speed.
+    pub fn reset(&mut self) {
+        self.estimator.reset();
+        self.derivative.reset();
+        for m in self.memory.iter_mut() {
+            m.clear();
+        }
+        self.epoch = None;
+        self.prev_slope = None;
+        self.progress = [0.0; 2];
+    }
+
+    /// Give the measured wheel surface speeds (m/s) for the next step; they
+    /// replace the drive model's estimate for that step.
+    pub fn set_measured_wheel_speeds(&mut self, v: [f64; WHEELS]) {
+        if v.iter().all(|x| x.is_finite()) {
+            self.measured = Some(v);
+        }
+    }
+
+    fn validate(&self, s: &Sample) -> Result<f64, StepError> {
+        let fields = [
+            ("roll", s.roll),
+            ("pitch", s.pitch),
+            ("rocker", s.rocker),
+            ("forward_velocity", s.forward),
+            ("yaw_rate", s.yaw_rate),
+        ];
+        for (field, v) in fields {
+            if !v.is_finite() {
+                return Err(StepError::NonFinite { field });
+            }
+        }
+        let l = &self.cfg.limits;
+        let ranges = [
+            ("roll", s.roll.to_degrees(), l.max_roll_deg),
+            ("pitch", s.pitch.to_degrees(), l.max_pitch_deg),
+            ("rocker", s.rocker.to_degrees(), l.max_rocker_deg),
+            ("forward_velocity", s.forward, l.max_forward_mps),
+            ("yaw_rate", s.yaw_rate, l.max_yaw_rate),
+        ];
+        for (field, value, limit) in ranges {
+            if value.abs() > limit {
+                return Err(StepError::OutOfRange {
+                    field,
+                    value,
+                    limit,
+                });
+            }
+        }
+        if self.epoch.is_none() {
+            return Ok(0.0);
+        }
+        let dt_s = (s.utime - self.prev_utime) as f64 * 1e-6;
+        if dt_s <= 0.0 {
+            return Err(StepError::TimeNotIncreasing { dt_s });
+        }
+        if dt_s > l.max_dt_s {
+            return Err(StepError::Gap {
+                dt_s,
+                max_s: l.max_dt_s,
+            });
+        }
+        Ok(dt_s)
+    }
+
+    /// Run one step. On error nothing inside the controller changes.
+    pub fn step(&mut self, s: &Sample) -> Result<Output, StepError> {
+        let dt = self.validate(s)?;
+        let g = self.cfg.geometry;
+        let h = self.cfg.kinematics.heights(&g, s.roll, s.pitch, s.rocker);
+        let est = self.estimator.update(&h, dt);
+        let epoch = *self.epoch.get_or_insert(s.utime);
+        let t = (s.utime - epoch) as f64 * 1e-6;
+        self.derivative.push(t, &est.track);
+        let base = base_speeds(&g, s.forward, s.yaw_rate);
+        let mut out = Output {
+            base_velocity: base,
+            kinematic_height: h,
+            pseudo_height: est.display,
+            reference: est.reference,
+            ground_set: est.ground_set,
+            estimator: self.estimator.kind(),
+            dt_s: dt,
+            ..Output::default()
+        };
+        self.update_wheel_speed(dt);
+        let mut cmd = base;
+        match self.derivative.slope() {
+            None => out.flags |= flags::FIRST_STEP,
+            Some(slope) => self.compensate(&slope, dt, &mut out, &mut cmd),
+        }
+        if self.apply_limits(&mut cmd, s.utime) {
+            out.flags |= flags::LIMITED;
+        }
+        out.wheel_velocity = cmd;
+        self.prev_utime = s.utime;
+        Ok(out)
+    }
+
+    fn compensate(
+        &mut self,
+        slope: &crate::derivative::Slope,
+        dt: f64,
+        out: &mut Output,
+        cmd: &mut [f64; WHEELS],
+    ) {
+        let cfg = self.cfg;
+        let var = if self.height_var > 0.0 {
+            self.height_var / slope.sxx
+        } else {
+            0.0
+        };
+        let paper_mode = cfg.compensation.mode == CompensationMode::Paper;
+        let base = out.base_velocity;
+        let mut vz = [0.0; WHEELS];
+        for (i, v) in vz.iter_mut().enumerate() {
+            *v = debias(slope.rate[i], var);
+        }
+        let mut s = [0.0; WHEELS];
+        let mut horiz = [0.0; 2];
+        for side in 0..2 {
+            let (f, r) = SIDES[side];
+            let h = if paper_mode {
+                // Assumption 3: the rover moves forward at v_d.
+                base[f].abs()
+            } else {
+                self.side_progress(side, &vz)
+            };
+            horiz[side] = h;
+            for i in [f, r] {
+                s[i] = if h > 1e-6 { vz[i] / h } else { 0.0 };
+            }
+        }
+        out.vertical_velocity = vz;
+        // Odometry for the preview: each side's horizontal progress.
+        for (side, &h) in horiz.iter().enumerate() {
+            let (f, _) = SIDES[side];
+            self.odometry_m[side] += h * self.wheel_speed[f].signum() * dt;
+        }
+        let mut used = s;
+        if cfg.prediction.enabled {
+            if let Some(prev) = self.prev_slope {
+                for i in 0..WHEELS {
+                    used[i] = s[i] + cfg.prediction.steps * (s[i] - prev[i]);
+                }
+            }
+        }
+        let mut previewed = [false; WHEELS];
+        if cfg.preview.enabled {
+            let half_wb = 0.5 * cfg.geometry.wheelbase_m();
+            for side in 0..2 {
+                let (f, r) = SIDES[side];
+                let dir = base[f].signum();
+                if dir == 0.0 {
+                    continue;
+                }
+                let (lead, trail, x_lead, x_trail) = if dir > 0.0 {
+                    (
+                        f,
+                        r,
+                        self.odometry_m[side] + half_wb,
+                        self.odometry_m[side] - half_wb,
+                    )
+                } else {
+                    (
+                        r,
+                        f,
+                        self.odometry_m[side] - half_wb,
+                        self.odometry_m[side] + half_wb,
+                    )
+                };
+                // The leading wheel's slope is the window-centre value:
+                // record it where the wheel was then. Slopes are stored per
+                // metre of +x.
+                let back = horiz[side] * slope.lag_s;
+                self.memory[side].write(x_lead - dir * back, s[lead] * dir);
+                let ahead = horiz[side] * cfg.preview.lead_s;
+                if let Some(sx) = self.memory[side].read(x_trail + dir * ahead) {
+                    used[trail] = sx * dir;
+                    previewed[trail] = true;
+                    out.flags |= flags::PREVIEW;
+                }
+            }
+        }
+        for i in 0..WHEELS {
+            let vz_used = if paper_mode && !cfg.prediction.enabled && !previewed[i] {
+                vz[i]
+            } else {
+                used[i] * base[i].abs()
+            };
+            let (v, clamped) = eq5(vz_used, base[i], self.tan_max);
+            cmd[i] = v;
+            if clamped {
+                out.flags |= flags::SLOPE_CLAMPED;
+            }
+        }
+        out.slope = used;
+        self.prev_slope = Some(s);
+    }
+
+    /// A side's horizontal progress, m/s. Both wheels of a rocker move
+    /// forward together (skid steer drags the slower one), so the side
+    /// moves at the mean of the horizontal speeds its wheels' surface speeds
+    /// `w` allow on their slopes, `w / sqrt(1 + s²)`, where each slope is
+    /// `s = vz / h` in turn: a fixed point, found in a few iterations.
+    fn side_progress(&mut self, side: usize, vz: &[f64; WHEELS]) -> f64 {
+        let (f, r) = SIDES[side];
+        let (wf, wr) = (self.wheel_speed[f].abs(), self.wheel_speed[r].abs());
+        let mean = 0.5 * (wf + wr);
+        // Warm start from the last step's answer: the fixed point moves
+        // little between steps, so two iterations suffice.
+        let mut h = if self.progress[side] > 0.0 && self.progress[side] <= mean {
+            self.progress[side]
+        } else {
+            mean
+        };
+        let t2 = self.tan_max * self.tan_max;
+        for _ in 0..2 {
+            if h <= 1e-6 {
+                h = 0.0;
+                break;
+            }
+            let inv = 1.0 / (h * h);
+            let sf = (vz[f] * vz[f] * inv).min(t2);
+            let sr = (vz[r] * vz[r] * inv).min(t2);
+            h = 0.5 * (wf / (1.0 + sf).sqrt() + wr / (1.0 + sr).sqrt());
+        }
+        self.progress[side] = h;
+        h
+    }
+
+    /// Advance the drive model by one step: the speed each wheel really had
+    /// over the step that just ended.
+    fn update_wheel_speed(&mut self, dt: f64) {
+        if let Some(m) = self.measured.take() {
+            self.wheel_speed = m;
+            return;
+        }
+        let a = &self.cfg.actuator;
+        let n = MAX_DELAY_STEPS + 1;
+        let back = 1 + a.delay_steps.min(MAX_DELAY_STEPS);
+        let k = if self.history_head >= back {
+            self.history_head - back
+        } else {
+            self.history_head + n - back
+        };
+        let u = self.history[k];
+        let alpha = if a.tau_s <= 0.0 {
+            1.0
+        } else if dt == self.lag_cache.0 {
+            self.lag_cache.1
+        } else {
+            let alpha = 1.0 - (-dt / a.tau_s).exp();
+            self.lag_cache = (dt, alpha);
+            alpha
+        };
+        for (w, ui) in self.wheel_speed.iter_mut().zip(u) {
+            *w += alpha * (ui - *w);
+        }
+    }
+
+    /// Apply the speed limit, and the rate limit over the time since the
+    /// last command (at the very first command that time is unknown and
+    /// taken as zero, so a rate-limited controller starts from standstill).
+    /// Records the command. Returns whether a limit acted.
+    fn apply_limits(&mut self, cmd: &mut [f64; WHEELS], utime: i64) -> bool {
+        let step = if self.max_step_rate.is_infinite() {
+            f64::INFINITY
+        } else {
+            let dt = self
+                .last_cmd_utime
+                .map_or(0.0, |u| ((utime - u) as f64 * 1e-6).max(0.0));
+            self.max_step_rate * dt
+        };
+        let mut hit = false;
+        for (i, c) in cmd.iter_mut().enumerate() {
+            let (v, h) = limit(
+                *c,
+                self.prev_cmd[i],
+                self.cfg.compensation.max_speed_mps,
+                step,
+            );
+            *c = v;
+            hit |= h;
+        }
+        self.prev_cmd = *cmd;
+        self.last_cmd_utime = Some(utime);
+        self.history[self.history_head] = *cmd;
+        self.history_head += 1;
+        if self.history_head == MAX_DELAY_STEPS + 1 {
+            self.history_head = 0;
+        }
+        hit
+    }
+
+    /// Command the base speeds with no compensation (a stale sensor) at
+    /// time `utime` (µs, the clock of the samples), with the speed and rate
+    /// limits. The sensor history is dropped, so no old sample is ever used
+    /// for compensation.
+    pub fn command_base(&mut self, utime: i64, forward: f64, yaw_rate: f64) -> [f64; WHEELS] {
+        self.reset();
+        let mut cmd = if forward.is_finite() && yaw_rate.is_finite() {
+            base_speeds(&self.cfg.geometry, forward, yaw_rate)
+        } else {
+            [0.0; WHEELS]
+        };
+        self.apply_limits(&mut cmd, utime);
+        cmd
+    }
+
+    /// Ramp every wheel towards zero at the acceleration limit (at once if
+    /// there is none) at time `utime` (µs), dropping the sensor history.
+    pub fn ramp_to_zero(&mut self, utime: i64) -> [f64; WHEELS] {
+        self.reset();
+        let mut cmd = [0.0; WHEELS];
+        self.apply_limits(&mut cmd, utime);
+        cmd
+    }
+}

@@ -1,0 +1,116 @@
+//! Vertical velocity from a short history of pseudo-global heights.
+//!
+//! The paper differences two consecutive steps. That doubles the noise of
+//! every height sample and, because eq. 5 squares the result, the noise
+//! never averages out: it raises every wheel's speed. A least-squares slope
+//! over the last `N` samples has variance `σ_h² / Σ(t_i - t̄)²`, which falls
+//! as `N⁻³` at a fixed rate, for a lag of `(N-1)/2` steps. With `N = 2` it is
+//! exactly the paper's difference.
+
+use crate::geometry::WHEELS;
+
+/// Largest window, samples.
+pub const MAX_WINDOW: usize = 32;
+
+/// Least-squares derivative over the last `window` samples, kept oldest
+/// first in a fixed array (a shift per push is cheaper than ring arithmetic
+/// for the small windows used).
+#[derive(Debug, Clone)]
+pub struct Derivative {
+    window: usize,
+    len: usize,
+    t: [f64; MAX_WINDOW],
+    y: [[f64; WHEELS]; MAX_WINDOW],
+}
+
+/// One derivative estimate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Slope {
+    /// d/dt of each series, units per second.
+    pub rate: [f64; WHEELS],
+    /// `Σ (t_i - t̄)²`, s². A sample noise of `σ` gives a rate variance of
+    /// `σ² / sxx`.
+    pub sxx: f64,
+    /// How far the window's centre lies behind the newest sample, s.
+    pub lag_s: f64,
+}
+
+impl Derivative {
+    /// A window of `window` samples, clamped to `2..=MAX_WINDOW`.
+    pub fn new(window: usize) -> Self {
+        Self {
+            window: window.clamp(2, MAX_WINDOW),
+            len: 0,
+            t: [0.0; MAX_WINDOW],
+            y: [[0.0; WHEELS]; MAX_WINDOW],
+        }
+    }
+
+    /// Forget the history.
+    pub fn reset(&mut self) {
+        self.len = 0;
+    }
+
+    /// Add a sample at time `t` (s).
+    pub fn push(&mut self, t: f64, y: &[f64; WHEELS]) {
+        if self.len == self.window {
+            self.t.copy_within(1..self.window, 0);
+            self.y.copy_within(1..self.window, 0);
+            self.len -= 1;
+        }
+        self.t[self.len] = t;
+        self.y[self.len] = *y;
+        self.len += 1;
+    }
+
+    /// The slope, once two samples are in.
+    pub fn slope(&self) -> Option<Slope> {
+        let n = self.len;
+        if n < 2 {
+            return None;
+        }
+        let (t, y) = (&self.t[..n], &self.y[..n]);
+        if n == 2 {
+            // The paper's two-point difference, computed exactly as printed.
+            let dt = t[1] - t[0];
+            let mut rate = [0.0; WHEELS];
+            for (i, r) in rate.iter_mut().enumerate() {
+                *r = (y[1][i] - y[0][i]) / dt;
+            }
+            return Some(Slope {
+                rate,
+                sxx: 0.5 * dt * dt,
+                lag_s: 0.5 * dt,
+            });
+        }
+        let t0 = t[n - 1];
+        let inv = 1.0 / n as f64;
+        let mut tm = 0.0;
+        let mut ym = [0.0; WHEELS];
+        for k in 0..n {
+            tm += t[k] - t0;
+            for i in 0..WHEELS {
+                ym[i] += y[k][i];
+            }
+        }
+        tm *= inv;
+        for m in ym.iter_mut() {
+            *m *= inv;
+        }
+        let mut sxx = 0.0;
+        let mut sxy = [0.0; WHEELS];
+        for k in 0..n {
+            let d = t[k] - t0 - tm;
+            sxx += d * d;
+            for i in 0..WHEELS {
+                sxy[i] += d * (y[k][i] - ym[i]);
+            }
+        }
+        let inv_sxx = 1.0 / sxx;
+        Some(Slope {
+            rate: sxy.map(|s| s * inv_sxx),
+            sxx,
+            lag_s: -tm,
+        })
+    }
+}

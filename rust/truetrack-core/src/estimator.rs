@@ -1,0 +1,370 @@
+//! Ground-plane estimators (paper section IV-A, Algorithm 1, and better ones).
+//!
+//! All estimators answer one question: the kinematic heights say where each
+//! wheel is relative to the chassis, but the chassis itself moves up and
+//! down, so which vertical motion is the ground's? Each returns a
+//! *pseudo-global* height per wheel: its height above the estimated ground.
+//!
+//! They return two series:
+//! - `track`: the series the controller differentiates. For every estimator
+//!   but `paper` it is continuous in time: when the reference wheel changes,
+//!   the series is re-anchored instead of jumping, so that a reference switch
+//!   never shows up as a vertical velocity.
+//! - `display`: the height above the current reference, what a person wants
+//!   to see in a plot (the paper's Fig. 8).
+
+use serde::{Deserialize, Serialize};
+
+use crate::geometry::WHEELS;
+
+/// Which ground-plane estimator runs. Selectable by name in the config.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum EstimatorKind {
+    /// Algorithm 1 as printed, with the sign test read on heights relative
+    /// to their mean (see [`paper_reference`]).
+    Paper,
+    /// Lowest wheel is the ground, with hysteresis and jump-free switching.
+    /// Assumes positive obstacles, like Zoe's controller.
+    Lowest,
+    /// Algorithm 1's sign test (bumps and holes), with hysteresis and
+    /// jump-free switching.
+    Hysteresis,
+    /// Velocity consensus: the ground moves with the majority of wheels.
+    #[default]
+    Consensus,
+}
+
+impl EstimatorKind {
+    /// Every estimator, for comparisons.
+    pub const ALL: [EstimatorKind; 4] = [
+        EstimatorKind::Paper,
+        EstimatorKind::Lowest,
+        EstimatorKind::Hysteresis,
+        EstimatorKind::Consensus,
+    ];
+
+    /// The config name.
+    pub const fn name(self) -> &'static str {
+        match self {
+            EstimatorKind::Paper => "paper",
+            EstimatorKind::Lowest => "lowest",
+            EstimatorKind::Hysteresis => "hysteresis",
+            EstimatorKind::Consensus => "consensus",
+        }
+    }
+
+    /// Numeric code used on the wire (`ff_status_t.estimator`).
+    pub const fn code(self) -> u8 {
+        self as u8
+    }
+
+    /// Parse a config name.
+    pub fn from_name(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == s)
+    }
+}
+
+/// Tuning shared by the estimators.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EstimatorConfig {
+    /// Which estimator.
+    pub kind: EstimatorKind,
+    /// Margin a new reference wheel must win by before the reference
+    /// changes (`lowest`, `hysteresis`), m. Because a switch re-anchors the
+    /// tracked series, switching between two wheels on the same ground costs
+    /// nothing; the margin only has to exceed the height noise (about 1 mm
+    /// at 0.1° IMU noise). While a wheel that is the reference starts to
+    /// move, up to this much of its motion is attributed to the others.
+    pub hysteresis_m: f64,
+    /// Two wheels whose vertical velocities differ by less than this move
+    /// with the same ground (`consensus`), m/s.
+    pub agreement_mps: f64,
+}
+
+impl Default for EstimatorConfig {
+    fn default() -> Self {
+        Self {
+            kind: EstimatorKind::Consensus,
+            hysteresis_m: 0.002,
+            agreement_mps: 0.02,
+        }
+    }
+}
+
+/// One estimate.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Estimate {
+    /// Series to differentiate, m (continuous except for `paper`).
+    pub track: [f64; WHEELS],
+    /// Height above the current reference, m.
+    pub display: [f64; WHEELS],
+    /// Index of the reference wheel (one wheel of the ground set).
+    pub reference: u8,
+    /// Bitmask of wheels judged to be on the ground plane.
+    pub ground_set: u8,
+}
+
+/// Algorithm 1's choice of reference wheel.
+///
+/// "Determine the largest magnitude wheel height; if positive subtract the
+/// smallest, if negative subtract the largest." The sign only means
+/// something if zero is the ground plane. Frame zero is the chassis centre,
+/// which every wheel centre lies below by about `ℓ sin φ`, so read literally
+/// (`centred = false`) the largest magnitude is always negative, the highest
+/// wheel is always the reference, and a wheel climbing a bump is taken as the
+/// ground while the other three seem to sink. The reading that does what the
+/// paper says it does (handles both bumps and holes) measures the heights
+/// from their mean, the plane the averaging suspension holds the chassis in:
+/// then one raised wheel is the largest positive deviation (the ground is the
+/// lowest wheel) and one sunk wheel is the largest negative one (the ground
+/// is the highest wheel).
+pub fn paper_reference(h: &[f64; WHEELS], centred: bool) -> usize {
+    let mean = if centred { mean4(h) } else { 0.0 };
+    let mut dominant = 0;
+    for i in 1..WHEELS {
+        if (h[i] - mean).abs() > (h[dominant] - mean).abs() {
+            dominant = i;
+        }
+    }
+    if h[dominant] - mean > 0.0 {
+        argmin(h)
+    } else {
+        argmax(h)
+    }
+}
+
+/// Mean of four heights, summed as `(FL + FR) + (RL + RR)` so that a
+/// left/right mirror gives the same bits.
+fn mean4(h: &[f64; WHEELS]) -> f64 {
+    ((h[0] + h[1]) + (h[2] + h[3])) * 0.25
+}
+
+fn argmin(h: &[f64; WHEELS]) -> usize {
+    (1..WHEELS).fold(0, |m, i| if h[i] < h[m] { i } else { m })
+}
+
+fn argmax(h: &[f64; WHEELS]) -> usize {
+    (1..WHEELS).fold(0, |m, i| if h[i] > h[m] { i } else { m })
+}
+
+fn sub_ref(h: &[f64; WHEELS], r: usize) -> [f64; WHEELS] {
+    h.map(|x| x - h[r])
+}
+
+/// Estimator state: the current reference and ground set, and the last
+/// continuous series. Fixed size, no allocation.
+#[derive(Debug, Clone)]
+pub struct Estimator {
+    cfg: EstimatorConfig,
+    reference: usize,
+    ground: u8,
+    prev_h: [f64; WHEELS],
+    prev_track: [f64; WHEELS],
+    hole_mode: bool,
+    started: bool,
+}
+
+impl Estimator {
+    /// A new estimator with no history.
+    pub fn new(cfg: EstimatorConfig) -> Self {
+        Self {
+            cfg,
+            reference: 0,
+            ground: 0b1111,
+            prev_h: [0.0; WHEELS],
+            prev_track: [0.0; WHEELS],
+            hole_mode: false,
+            started: false,
+        }
+    }
+
+    /// Forget all history (after a gap or restart).
+    pub fn reset(&mut self) {
+        *self = Self::new(self.cfg);
+    }
+
+    /// Which estimator this is.
+    pub fn kind(&self) -> EstimatorKind {
+        self.cfg.kind
+    }
+
+    /// Feed the kinematic heights of one step (m) taken `dt` seconds after
+    /// the previous one.
+    pub fn update(&mut self, h: &[f64; WHEELS], dt: f64) -> Estimate {
+        let est = if !self.started {
+            self.first(h)
+        } else {
+            match self.cfg.kind {
+                EstimatorKind::Paper => self.paper(h),
+                EstimatorKind::Lowest => self.switching(h, false),
+                EstimatorKind::Hysteresis => self.switching(h, true),
+                EstimatorKind::Consensus => self.consensus(h, dt),
+            }
+        };
+        self.started = true;
+        self.prev_h = *h;
+        self.prev_track = est.track;
+        self.reference = est.reference as usize;
+        self.ground = est.ground_set;
+        est
+    }
+
+    fn first(&self, h: &[f64; WHEELS]) -> Estimate {
+        let r = match self.cfg.kind {
+            EstimatorKind::Lowest | EstimatorKind::Hysteresis => argmin(h),
+            _ => paper_reference(h, true),
+        };
+        let d = sub_ref(h, r);
+        Estimate {
+            track: d,
+            display: d,
+            reference: r as u8,
+            ground_set: 1 << r,
+        }
+    }
+
+    fn paper(&self, h: &[f64; WHEELS]) -> Estimate {
+        let r = paper_reference(h, true);
+        let d = sub_ref(h, r);
+        Estimate {
+            track: d,
+            display: d,
+            reference: r as u8,
+            ground_set: 1 << r,
+        }
+    }
+
+    /// `lowest` and `hysteresis`: pick a reference wheel in height, but only
+    /// leave the current one when the candidate is better by
+    /// `hysteresis_m`, and re-anchor the tracked series on a switch so that
+    /// it stays continuous: the ground's motion this step is taken as the
+    /// new reference wheel's motion.
+    ///
+    /// `hysteresis` also keeps Algorithm 1's bump/hole decision until the
+    /// other sign dominates by the margin: in the trapezoid's transition the
+    /// largest positive and negative deviations are nearly equal, and a
+    /// plain sign test flips the reference between a wheel on the ground and
+    /// one on a ramp at every step.
+    fn switching(&mut self, h: &[f64; WHEELS], signed: bool) -> Estimate {
+        let cur = self.reference;
+        let m = self.cfg.hysteresis_m;
+        let cand = if signed {
+            let mean = mean4(h);
+            let up = h.iter().fold(f64::MIN, |a, &x| a.max(x - mean));
+            let down = h.iter().fold(f64::MIN, |a, &x| a.max(mean - x));
+            if self.hole_mode && up > down + m {
+                self.hole_mode = false;
+            } else if !self.hole_mode && down > up + m {
+                self.hole_mode = true;
+            }
+            if self.hole_mode {
+                argmax(h)
+            } else {
+                argmin(h)
+            }
+        } else {
+            argmin(h)
+        };
+        let r = if (h[cand] - h[cur]).abs() > m {
+            cand
+        } else {
+            cur
+        };
+        let dr = h[r] - self.prev_h[r];
+        let mut track = [0.0; WHEELS];
+        for (i, t) in track.iter_mut().enumerate() {
+            *t = self.prev_track[i] + (h[i] - self.prev_h[i]) - dr;
+        }
+        Estimate {
+            track,
+            display: sub_ref(h, r),
+            reference: r as u8,
+            ground_set: 1 << r,
+        }
+    }
+
+    /// `consensus`: the ground plane is where most wheels are, so its
+    /// vertical motion is the one most wheels share. With the chassis'
+    /// unknown vertical velocity `c`, every wheel's ground-relative velocity
+    /// is `dH_i/dt - c`; choosing `c` to minimise `Σ|dH_i/dt - c|` gives the
+    /// median, which is exact whenever three wheels are on the ground, and
+    /// also in the trapezoid's transition (one wheel up, one down, two
+    /// flat). When the wheels split two against two the median is
+    /// ambiguous; the pair that holds more of the previous ground set is
+    /// kept (continuity), and failing that the lower pair (a positive
+    /// obstacle is the likelier one). Bumps and holes are handled alike,
+    /// and a switch of reference never causes a jump.
+    fn consensus(&self, h: &[f64; WHEELS], dt: f64) -> Estimate {
+        let mut d = [0.0; WHEELS];
+        for i in 0..WHEELS {
+            d[i] = h[i] - self.prev_h[i];
+        }
+        let mut idx = [0usize, 1, 2, 3];
+        // Sort four indices by d: a fixed network, no allocation.
+        for (a, b) in [(0, 1), (2, 3), (0, 2), (1, 3), (1, 2)] {
+            if d[idx[b]] < d[idx[a]] {
+                idx.swap(a, b);
+            }
+        }
+        let tol = self.cfg.agreement_mps * dt.max(0.0);
+        let (c, ground) = if d[idx[2]] - d[idx[1]] <= tol {
+            let c = 0.5 * (d[idx[1]] + d[idx[2]]);
+            let mut g = 0u8;
+            for (i, di) in d.iter().enumerate() {
+                if (di - c).abs() <= tol {
+                    g |= 1 << i;
+                }
+            }
+            let g = g | (1 << idx[1]) | (1 << idx[2]);
+            // Keep the ground set continuous: when all wheels move together
+            // again after an obstacle, the ground is still the wheels that
+            // were on it.
+            let keep = g & self.ground;
+            (c, if keep != 0 { keep } else { g })
+        } else {
+            let low = (1u8 << idx[0]) | (1 << idx[1]);
+            let high = (1u8 << idx[2]) | (1 << idx[3]);
+            let lo_keep = (low & self.ground).count_ones();
+            let hi_keep = (high & self.ground).count_ones();
+            let low_wins = if lo_keep != hi_keep {
+                lo_keep > hi_keep
+            } else {
+                let lo_h = self.prev_track[idx[0]] + self.prev_track[idx[1]];
+                let hi_h = self.prev_track[idx[2]] + self.prev_track[idx[3]];
+                lo_h <= hi_h
+            };
+            if low_wins {
+                (0.5 * (d[idx[0]] + d[idx[1]]), low)
+            } else {
+                (0.5 * (d[idx[2]] + d[idx[3]]), high)
+            }
+        };
+        let mut track = [0.0; WHEELS];
+        for i in 0..WHEELS {
+            track[i] = self.prev_track[i] + d[i] - c;
+        }
+        // Reference: the ground wheel whose motion is closest to c.
+        let mut r = ground.trailing_zeros() as usize;
+        for i in 0..WHEELS {
+            if ground & (1 << i) != 0 && (d[i] - c).abs() < (d[r] - c).abs() {
+                r = i;
+            }
+        }
+        let n = ground.count_ones() as f64;
+        let mut base = 0.0;
+        for (i, t) in track.iter().enumerate() {
+            if ground & (1 << i) != 0 {
+                base += t;
+            }
+        }
+        base /= n;
+        Estimate {
+            track,
+            display: track.map(|t| t - base),
+            reference: r as u8,
+            ground_set: ground,
+        }
+    }
+}

@@ -1,0 +1,38 @@
+//! Status flag bits, shared by the core and the daemon. They are the values
+//! of `ff_status_t.flags` on the wire.
+
+/// The IMU sample is older than the stale threshold.
+pub const STALE_IMU: u32 = 1 << 0;
+/// The rocker sample is older than the stale threshold.
+pub const STALE_ROCKER: u32 = 1 << 1;
+/// An input was rejected (NaN, out of range, time going backwards,
+/// malformed message).
+pub const INPUT_REJECTED: u32 = 1 << 2;
+/// A speed or acceleration limit changed a command.
+pub const LIMITED: u32 = 1 << 3;
+/// The drive command timed out; the wheels ramp to zero.
+pub const COMMAND_TIMEOUT: u32 = 1 << 4;
+/// The slope clamp acted on at least one wheel.
+pub const SLOPE_CLAMPED: u32 = 1 << 5;
+/// First step after start, a reset or a gap: base speeds, no compensation.
+pub const FIRST_STEP: u32 = 1 << 6;
+/// At least one trailing wheel used the terrain preview.
+pub const PREVIEW: u32 = 1 << 7;
+/// Compensation is off because a sensor is stale; base speeds only.
+pub const UNCOMPENSATED: u32 = 1 << 8;
+/// Stopped: stale for longer than the stop threshold, or shutting down.
+pub const STOPPED: u32 = 1 << 9;
+
+/// Every flag with its name, for printing.
+pub const NAMES: [(u32, &str); 10] = [
+    (STALE_IMU, "stale-imu"),
+    (STALE_ROCKER, "stale-rocker"),
+    (INPUT_REJECTED, "input-rejected"),
+    (LIMITED, "limited"),
+    (COMMAND_TIMEOUT, "command-timeout"),
+    (SLOPE_CLAMPED, "slope-clamped"),
+    (FIRST_STEP, "first-step"),
+    (PREVIEW, "preview"),
+    (UNCOMPENSATED, "uncompensated"),
+    (STOPPED, "stopped"),
+];

@@ -1,0 +1,178 @@
+//! The 3D kinematic model (paper section III, eqs. 1-4), derived again from
+//! the geometry, with the paper's sign error in eq. 4 fixed, and an exact
+//! 3D form for comparison.
+//!
+//! # Derivation
+//! Body frame (REP-103): x forward, y left, z up; frame zero at the chassis
+//! centre. The right rocker pivot is at `(0, -ρ/2, 0)`, the left one at
+//! `(0, +ρ/2, 0)`. At zero rocker angle each arm points `φ` below the
+//! horizontal, towards the front or rear wheel. The averaging linkage turns
+//! the rockers by equal and opposite angles: the right one by `θ` (positive
+//! raises FR), the left one by `-θ`. In the rocker's own plane the wheel
+//! centres are therefore at
+//!
+//! ```text
+//! FR: ℓ ( cos(θ-φ),  sin(θ-φ))       RR: ℓ (-cos(θ+φ), -sin(θ+φ))
+//! FL: ℓ ( cos(θ+φ), -sin(θ+φ))       RL: ℓ (-cos(θ-φ),  sin(θ-φ))
+//! ```
+//!
+//! Pitch β (positive nose down) adds `-β` to every arm's angle in the side
+//! plane, and roll γ (positive left side up) lifts the pivots by `±(ρ/2) sin γ`
+//! and foreshortens the side plane by `cos γ`. The heights (eqs. 1-4) are:
+//!
+//! ```text
+//! H_FR = -(ρ/2) sin γ + ℓ cos γ sin(θ - β - φ)     (1)
+//! H_RR = -(ρ/2) sin γ - ℓ cos γ sin(θ - β + φ)     (2)
+//! H_FL = +(ρ/2) sin γ - ℓ cos γ sin(θ + β + φ)     (3)
+//! H_RL = +(ρ/2) sin γ + ℓ cos γ sin(θ + β - φ)     (4, fixed)
+//! ```
+//!
+//! **The paper prints eq. 4 with a minus sign** (`- ℓ cos γ sin(θ + β - φ)`).
+//! That is wrong: at zero angles it puts RL at `+ℓ sin φ`, above the pivot,
+//! while the other three wheels are at `-ℓ sin φ`; it breaks the left/right
+//! mirror symmetry (eq. 2 mirrored must give eq. 4); and on a plane the four
+//! wheels stop being coplanar. [`heights_as_printed`] keeps the printed form
+//! so that tests can show each failure.
+//!
+//! The four equations are exact for the rotation `Rx(γ)·Ry(β)` (roll applied
+//! after pitch). An IMU reports ZYX Euler angles, `Rz(α)·Ry(β)·Rx(γ)`, whose
+//! height row is `-x sin β + cos β (y sin γ + z cos γ)`. The two agree to
+//! first order; [`heights_exact`] is the ZYX form, and the tests state the
+//! difference at 10° and 20°.
+
+use nalgebra::{Rotation3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::geometry::{Geometry, WHEELS};
+
+/// Which form of the kinematic model the controller uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum KinematicModel {
+    /// Paper eqs. 1-4 with eq. 4 fixed (exact for roll after pitch).
+    #[default]
+    Paper,
+    /// Exact ZYX Euler rotation of the full 3D wheel positions.
+    Exact,
+}
+
+impl KinematicModel {
+    /// Wheel-centre heights relative to frame zero, m, in FL, FR, RL, RR order.
+    /// `roll`, `pitch` and `rocker` in radians.
+    #[inline]
+    pub fn heights(self, g: &Geometry, roll: f64, pitch: f64, rocker: f64) -> [f64; WHEELS] {
+        match self {
+            KinematicModel::Paper => heights(g, roll, pitch, rocker),
+            KinematicModel::Exact => heights_exact(g, roll, pitch, rocker),
+        }
+    }
+}
+
+/// Wheel-centre positions in the body frame, m, FL, FR, RL, RR.
+pub fn body_positions(g: &Geometry, rocker: f64) -> [Vector3<f64>; WHEELS] {
+    let (l, a, phi, t) = (g.arm_m, g.rho_m / 2.0, g.phi_rad(), rocker);
+    [
+        Vector3::new(l * (t + phi).cos(), a, -l * (t + phi).sin()),
+        Vector3::new(l * (t - phi).cos(), -a, l * (t - phi).sin()),
+        Vector3::new(-l * (t - phi).cos(), a, l * (t - phi).sin()),
+        Vector3::new(-l * (t + phi).cos(), -a, -l * (t + phi).sin()),
+    ]
+}
+
+/// Paper eqs. 1-4 (eq. 4 fixed): wheel heights relative to frame zero, m.
+#[inline]
+pub fn heights(g: &Geometry, roll: f64, pitch: f64, rocker: f64) -> [f64; WHEELS] {
+    let (l, phi) = (g.arm_m, g.phi_rad());
+    let (sg, cg) = roll.sin_cos();
+    let side = 0.5 * g.rho_m * sg;
+    let lc = l * cg;
+    [
+        side - lc * (rocker + pitch + phi).sin(),
+        -side + lc * (rocker - pitch - phi).sin(),
+        side + lc * (rocker + pitch - phi).sin(),
+        -side - lc * (rocker - pitch + phi).sin(),
+    ]
+}
+
+/// Eqs. 1-4 exactly as printed, with the wrong sign in eq. 4. Kept only so
+/// that tests can show why it is wrong; never used by the controller.
+pub fn heights_as_printed(g: &Geometry, roll: f64, pitch: f64, rocker: f64) -> [f64; WHEELS] {
+    let mut h = heights(g, roll, pitch, rocker);
+    let (l, phi) = (g.arm_m, g.phi_rad());
+    h[2] = 0.5 * g.rho_m * roll.sin() - l * roll.cos() * (rocker + pitch - phi).sin();
+    h
+}
+
+/// Partial derivatives of [`heights`] with respect to (pitch, roll, rocker),
+/// per wheel, in m/rad. Used by the simulator's Newton pose solver.
+pub fn heights_jacobian(g: &Geometry, roll: f64, pitch: f64, rocker: f64) -> [[f64; 3]; WHEELS] {
+    let (l, a, phi) = (g.arm_m, 0.5 * g.rho_m, g.phi_rad());
+    let (sg, cg) = roll.sin_cos();
+    let (b, t) = (pitch, rocker);
+    let (s_fl, c_fl) = (t + b + phi).sin_cos();
+    let (s_fr, c_fr) = (t - b - phi).sin_cos();
+    let (s_rl, c_rl) = (t + b - phi).sin_cos();
+    let (s_rr, c_rr) = (t - b + phi).sin_cos();
+    [
+        [-l * cg * c_fl, a * cg + l * sg * s_fl, -l * cg * c_fl],
+        [-l * cg * c_fr, -a * cg - l * sg * s_fr, l * cg * c_fr],
+        [l * cg * c_rl, a * cg - l * sg * s_rl, l * cg * c_rl],
+        [l * cg * c_rr, -a * cg + l * sg * s_rr, -l * cg * c_rr],
+    ]
+}
+
+/// Horizontal (along-track) offset of each wheel centre from frame zero, m,
+/// in the same rotation order as [`heights`] (roll does not move x).
+#[inline]
+pub fn along_track(g: &Geometry, pitch: f64, rocker: f64) -> [f64; WHEELS] {
+    let (l, phi) = (g.arm_m, g.phi_rad());
+    [
+        l * (rocker + pitch + phi).cos(),
+        l * (rocker - pitch - phi).cos(),
+        -l * (rocker + pitch - phi).cos(),
+        -l * (rocker - pitch + phi).cos(),
+    ]
+}
+
+/// Wheel-centre positions in a level frame at frame zero, m, for the exact
+/// ZYX attitude (yaw, then pitch, then roll), FL, FR, RL, RR.
+pub fn positions_exact(
+    g: &Geometry,
+    roll: f64,
+    pitch: f64,
+    yaw: f64,
+    rocker: f64,
+) -> [Vector3<f64>; WHEELS] {
+    let r = Rotation3::from_euler_angles(roll, pitch, yaw);
+    body_positions(g, rocker).map(|p| r * p)
+}
+
+/// Heights for the exact ZYX attitude (yaw does not change them), m: the
+/// z row of `Ry(pitch)·Rx(roll)`, `-x sin β + cos β (y sin γ + z cos γ)`,
+/// applied to [`body_positions`] in scalar form. Equal to the z components
+/// of [`positions_exact`] (tested), at the cost of four `sin_cos`.
+#[inline]
+pub fn heights_exact(g: &Geometry, roll: f64, pitch: f64, rocker: f64) -> [f64; WHEELS] {
+    let (l, a, phi) = (g.arm_m, 0.5 * g.rho_m, g.phi_rad());
+    let (sb, cb) = pitch.sin_cos();
+    let (sg, cg) = roll.sin_cos();
+    let (sp, cp) = (rocker + phi).sin_cos();
+    let (sm, cm) = (rocker - phi).sin_cos();
+    let side = cb * a * sg;
+    let z = |x: f64, y_side: f64, zb: f64| -x * sb + y_side + cb * zb * cg;
+    [
+        z(l * cp, side, -l * sp),
+        z(l * cm, -side, l * sm),
+        z(-l * cm, side, l * sm),
+        z(-l * cp, -side, -l * sp),
+    ]
+}
+
+/// Heights for the paper's rotation order, `Rx(roll)·Ry(pitch)`, computed with
+/// nalgebra from the full positions. Equal to [`heights`]; it is the proof
+/// that eqs. 1-4 (fixed) are exact for that order.
+pub fn heights_roll_after_pitch(g: &Geometry, roll: f64, pitch: f64, rocker: f64) -> [f64; WHEELS] {
+    let r = Rotation3::from_axis_angle(&Vector3::x_axis(), roll)
+        * Rotation3::from_axis_angle(&Vector3::y_axis(), pitch);
+    body_positions(g, rocker).map(|p| (r * p).z)
+}

@@ -1,0 +1,373 @@
+//! The controller against the paper's numbers, its invariants, bad input and
+//! limits.
+
+mod common;
+use common::{solve, Pose};
+use truetrack_core::config::{CompensationMode, ControllerConfig};
+use truetrack_core::flags;
+use truetrack_core::geometry::Geometry;
+use truetrack_core::preview::TerrainMemory;
+use truetrack_core::{Controller, Sample, StepError};
+
+const G: Geometry = Geometry::ORYX2;
+const DT_US: i64 = 50_000;
+
+/// Samples for a rover whose wheels stand on `ground(k)` at step k.
+fn samples(n: usize, vd: f64, yaw_rate: f64, ground: impl Fn(usize) -> [f64; 4]) -> Vec<Sample> {
+    let mut pose = Pose::default();
+    (0..n)
+        .map(|k| {
+            pose = solve(&G, &ground(k), pose);
+            Sample {
+                utime: 1_000_000 + k as i64 * DT_US,
+                roll: pose.roll,
+                pitch: pose.pitch,
+                rocker: pose.rocker,
+                forward: vd,
+                yaw_rate,
+            }
+        })
+        .collect()
+}
+
+/// FR climbs a 45° ramp at 0.13 m/s horizontally from step 5.
+fn ramp45(k: usize) -> [f64; 4] {
+    let rise = 0.13 * 0.05 * (k.saturating_sub(5)) as f64;
+    [0.0, rise, 0.0, 0.0]
+}
+
+#[test]
+fn paper_45_degree_slope_gives_0_1838() {
+    let mut c = Controller::new(ControllerConfig::paper()).unwrap();
+    let out: Vec<_> = samples(20, 0.13, 0.0, ramp45)
+        .iter()
+        .map(|s| c.step(s).unwrap())
+        .collect();
+    let v = out[15].wheel_velocity;
+    assert!((v[1] - 0.18385).abs() < 1e-4, "{v:?}");
+    assert!(
+        (v[1] / 0.13 - 1.0 - 0.414).abs() < 1e-3,
+        "about 41 % faster"
+    );
+    for i in [0, 2, 3] {
+        assert!((v[i] - 0.13).abs() < 1e-12, "{v:?}");
+    }
+}
+
+#[test]
+fn paper_profile_output_is_eq5_number_for_number() {
+    let mut c = Controller::new(ControllerConfig::paper()).unwrap();
+    let seq = samples(60, 0.2, 0.0, |k| {
+        let x = k as f64 * 0.01;
+        [
+            0.02 * (3.0 * x).sin(),
+            0.05 * x,
+            -0.01 * x * x,
+            0.03 * (5.0 * x).cos(),
+        ]
+    });
+    let mut prev: Option<truetrack_core::Output> = None;
+    for s in &seq {
+        let o = c.step(s).unwrap();
+        if let Some(p) = prev {
+            for i in 0..4 {
+                let vz = o.vertical_velocity[i];
+                let expect = (vz * vz + 0.2 * 0.2).sqrt();
+                assert_eq!(o.wheel_velocity[i], expect, "eq. 5 exactly");
+                let dp = (o.pseudo_height[i] - p.pseudo_height[i]) / o.dt_s;
+                assert!((dp - vz).abs() < 1e-9, "vz is the pseudo-height difference");
+            }
+        }
+        prev = Some(o);
+    }
+}
+
+#[test]
+fn first_step_commands_base_speed() {
+    for cfg in [ControllerConfig::paper(), ControllerConfig::truetrack()] {
+        let mut c = Controller::new(ControllerConfig {
+            compensation: truetrack_core::config::CompensationConfig {
+                max_accel_mps2: 0.0,
+                ..cfg.compensation
+            },
+            ..cfg
+        })
+        .unwrap();
+        let s = samples(1, 0.13, 0.0, ramp45)[0];
+        let o = c.step(&s).unwrap();
+        assert_eq!(o.wheel_velocity, [0.13; 4]);
+        assert!(o.flags & flags::FIRST_STEP != 0);
+    }
+}
+
+#[test]
+fn flat_ground_constant_attitude_gives_vd() {
+    for cfg in [ControllerConfig::paper(), ControllerConfig::truetrack()] {
+        let mut c = Controller::new(cfg).unwrap();
+        for k in 0..200 {
+            let s = Sample {
+                utime: k * DT_US,
+                roll: 0.05,
+                pitch: -0.03,
+                rocker: 0.02,
+                forward: 0.13,
+                yaw_rate: 0.0,
+            };
+            let o = c.step(&s).unwrap();
+            if k > 10 {
+                assert_eq!(o.wheel_velocity, [0.13; 4], "step {k}");
+            }
+        }
+    }
+}
+
+#[test]
+fn zero_demand_never_moves_a_wheel() {
+    for cfg in [ControllerConfig::paper(), ControllerConfig::truetrack()] {
+        let mut c = Controller::new(cfg).unwrap();
+        for s in samples(40, 0.0, 0.0, ramp45) {
+            let o = c.step(&s).unwrap();
+            assert_eq!(o.wheel_velocity, [0.0; 4], "{o:?}");
+        }
+    }
+}
+
+#[test]
+fn reverse_is_signed_and_compensated() {
+    let mut c = Controller::new(ControllerConfig::paper()).unwrap();
+    let out: Vec<_> = samples(20, -0.13, 0.0, ramp45)
+        .iter()
+        .map(|s| c.step(s).unwrap())
+        .collect();
+    let v = out[15].wheel_velocity;
+    assert!((v[1] + 0.18385).abs() < 1e-4, "{v:?}");
+    assert!((v[0] + 0.13).abs() < 1e-12);
+}
+
+#[test]
+fn turning_uses_per_side_base_speeds() {
+    let mut c = Controller::new(ControllerConfig::paper()).unwrap();
+    let w = 0.2;
+    let out: Vec<_> = samples(20, 0.13, w, ramp45)
+        .iter()
+        .map(|s| c.step(s).unwrap())
+        .collect();
+    let o = out[15];
+    let (l, r) = (0.13 - 0.5 * w * G.track_m, 0.13 + 0.5 * w * G.track_m);
+    assert_eq!(o.base_velocity, [l, r, l, r]);
+    assert!((o.wheel_velocity[0] - l).abs() < 1e-12);
+    let vz = o.vertical_velocity[1];
+    assert!((o.wheel_velocity[1] - (vz * vz + r * r).sqrt()).abs() < 1e-15);
+}
+
+#[test]
+fn slope_clamp_limits_compensation() {
+    let mut cfg = ControllerConfig::paper();
+    cfg.compensation.max_slope_deg = 60.0;
+    let mut c = Controller::new(cfg).unwrap();
+    // An 80° ramp: vz = 0.13 tan 80° per unit of horizontal speed.
+    let steep = 80f64.to_radians().tan();
+    let seq = samples(12, 0.13, 0.0, |k| {
+        [
+            0.0,
+            0.13 * steep * 0.05 * k.saturating_sub(5) as f64,
+            0.0,
+            0.0,
+        ]
+    });
+    let out: Vec<_> = seq.iter().map(|s| c.step(s).unwrap()).collect();
+    let o = out[10];
+    assert!(o.flags & flags::SLOPE_CLAMPED != 0);
+    assert!(
+        (o.wheel_velocity[1] - 0.26).abs() < 1e-9,
+        "2 v_d at 60°: {:?}",
+        o.wheel_velocity
+    );
+}
+
+#[test]
+fn bad_input_is_rejected_and_changes_nothing() {
+    let seq = samples(40, 0.13, 0.0, ramp45);
+    for cfg in [ControllerConfig::paper(), ControllerConfig::truetrack()] {
+        let mut clean = Controller::new(cfg).unwrap();
+        let mut dirty = Controller::new(cfg).unwrap();
+        for (k, s) in seq.iter().enumerate() {
+            if k == 12 {
+                let mut bad = *s;
+                bad.pitch = f64::NAN;
+                assert_eq!(
+                    dirty.step(&bad),
+                    Err(StepError::NonFinite { field: "pitch" })
+                );
+                bad = *s;
+                bad.forward = f64::INFINITY;
+                assert!(matches!(dirty.step(&bad), Err(StepError::NonFinite { .. })));
+                bad = *s;
+                bad.roll = 1.0; // 57°
+                assert!(matches!(
+                    dirty.step(&bad),
+                    Err(StepError::OutOfRange { field: "roll", .. })
+                ));
+                bad = *s;
+                bad.utime = seq[k - 1].utime;
+                assert!(matches!(
+                    dirty.step(&bad),
+                    Err(StepError::TimeNotIncreasing { .. })
+                ));
+                bad.utime -= 10;
+                assert!(matches!(
+                    dirty.step(&bad),
+                    Err(StepError::TimeNotIncreasing { .. })
+                ));
+                bad.utime = s.utime + 2_000_000;
+                assert!(matches!(dirty.step(&bad), Err(StepError::Gap { .. })));
+            }
+            let a = clean.step(s).unwrap();
+            let b = dirty.step(s).unwrap();
+            assert_eq!(a, b, "state changed by rejected input at step {k}");
+        }
+    }
+}
+
+#[test]
+fn after_a_gap_reset_commands_base_speed() {
+    let mut cfg = ControllerConfig::paper();
+    cfg.compensation.max_accel_mps2 = 0.0;
+    let mut c = Controller::new(cfg).unwrap();
+    let seq = samples(20, 0.13, 0.0, ramp45);
+    for s in &seq[..15] {
+        c.step(s).unwrap();
+    }
+    let mut late = seq[15];
+    late.utime += 5_000_000;
+    assert!(matches!(c.step(&late), Err(StepError::Gap { .. })));
+    c.reset();
+    let o = c.step(&late).unwrap();
+    assert_eq!(o.wheel_velocity, [0.13; 4]);
+    assert!(o.flags & flags::FIRST_STEP != 0);
+}
+
+#[test]
+fn speed_and_acceleration_limits_hold() {
+    let mut cfg = ControllerConfig::truetrack();
+    cfg.compensation.max_speed_mps = 0.3;
+    cfg.compensation.max_accel_mps2 = 1.0;
+    let mut c = Controller::new(cfg).unwrap();
+    // A violent ground: big steps every few samples.
+    let seq = samples(80, 0.28, 0.0, |k| {
+        [0.0, if (k / 3) % 2 == 0 { 0.0 } else { 0.12 }, 0.0, 0.0]
+    });
+    let mut prev = [0.0; 4];
+    let mut limited = false;
+    for s in &seq {
+        let o = c.step(s).unwrap();
+        for i in 0..4 {
+            assert!(o.wheel_velocity[i].abs() <= 0.3);
+            assert!((o.wheel_velocity[i] - prev[i]).abs() <= 1.0 * 0.05 + 1e-12);
+        }
+        limited |= o.flags & flags::LIMITED != 0;
+        prev = o.wheel_velocity;
+    }
+    assert!(limited, "the limits should have acted");
+}
+
+#[test]
+fn ramp_to_zero_uses_the_acceleration_limit() {
+    let mut c = Controller::new(ControllerConfig::truetrack()).unwrap();
+    for s in samples(40, 0.13, 0.0, |_| [0.0; 4]) {
+        c.step(&s).unwrap();
+    }
+    assert_eq!(c.last_command(), [0.13; 4]);
+    let t = 39 * DT_US + 1_000_000;
+    let v = c.ramp_to_zero(t + DT_US);
+    assert!((v[0] - 0.03).abs() < 1e-12, "2 m/s² for 50 ms: {v:?}");
+    assert_eq!(c.ramp_to_zero(t + 2 * DT_US), [0.0; 4]);
+    let base = c.command_base(t + 3 * DT_US, 0.1, 0.0);
+    assert!((base[0] - 0.1).abs() < 1e-12);
+    let base = c.command_base(t + 3 * DT_US, 0.3, 0.0);
+    assert!((base[0] - 0.1).abs() < 1e-12, "no time passed: held");
+}
+
+#[test]
+fn slope_mode_uses_forward_progress() {
+    // A wheel commanded at 0.1838 that climbs at 0.13 m/s moves 0.13 m/s
+    // horizontally: slope 1, and the command stays at 0.1838, where eq. 5
+    // on the same data would also give 0.1838 only because v_d = 0.13. With
+    // v_d = 0.1 but the wheel still climbing at 0.13 (it was moving faster),
+    // eq. 5 says sqrt(0.13² + 0.1²) = 0.164; the slope form says 0.1 sqrt(2).
+    let mut cfg = ControllerConfig::truetrack();
+    cfg.derivative.window = 2;
+    cfg.derivative.noise_bias_correction = false;
+    cfg.prediction.enabled = false;
+    cfg.preview.enabled = false;
+    cfg.compensation.max_accel_mps2 = 0.0;
+    cfg.actuator.tau_s = 0.0;
+    cfg.actuator.delay_steps = 0;
+    assert_eq!(cfg.compensation.mode, CompensationMode::Slope);
+    let mut c = Controller::new(cfg).unwrap();
+    let seq = samples(20, 0.13, 0.0, ramp45);
+    let mut last = None;
+    for s in &seq {
+        last = Some(c.step(s).unwrap());
+    }
+    let v = last.unwrap().wheel_velocity[1];
+    assert!((v - 0.13 * 2f64.sqrt()).abs() < 1e-3, "{v}");
+}
+
+#[test]
+fn terrain_memory_reads_what_was_written_in_both_directions() {
+    let mut m = TerrainMemory::new(0.01);
+    for k in 0..100 {
+        m.write(k as f64 * 0.01 + 0.005, k as f64);
+    }
+    assert!((m.read(0.505).unwrap() - 50.0).abs() < 1e-9);
+    assert!((m.read(0.51).unwrap() - 50.5).abs() < 1e-9);
+    assert_eq!(m.read(5.0), None, "never written");
+    // Far away, the ring wraps: old cells must not alias.
+    m.write(2.56 + 0.005, 7.0);
+    assert_eq!(m.read(0.005), None);
+    assert_eq!(m.read(2.565), Some(7.0));
+    // Negative coordinates (reverse) work the same way.
+    m.write(-0.305, -3.0);
+    assert_eq!(m.read(-0.305), Some(-3.0));
+}
+
+#[test]
+fn bad_configs_name_the_key() {
+    let mut cfg = ControllerConfig::truetrack();
+    cfg.geometry.arm_m = -0.3;
+    assert_eq!(Controller::new(cfg).unwrap_err().key, "geometry.arm_m");
+    let mut cfg = ControllerConfig::truetrack();
+    cfg.geometry.phi_deg = 95.0;
+    assert_eq!(Controller::new(cfg).unwrap_err().key, "geometry.phi_deg");
+    let mut cfg = ControllerConfig::truetrack();
+    cfg.derivative.window = 1;
+    assert_eq!(Controller::new(cfg).unwrap_err().key, "derivative.window");
+    let mut cfg = ControllerConfig::truetrack();
+    cfg.compensation.max_slope_deg = 0.0;
+    assert_eq!(
+        Controller::new(cfg).unwrap_err().key,
+        "compensation.max_slope_deg"
+    );
+    let err = toml::from_str::<ControllerConfig>("[estimator]\nkind = \"median\"\n").unwrap_err();
+    assert!(
+        err.to_string().contains("unknown variant `median`"),
+        "{err}"
+    );
+    let err = toml::from_str::<ControllerConfig>("[geometry]\nrho = 1.0\n").unwrap_err();
+    assert!(err.to_string().contains("unknown field `rho`"), "{err}");
+}
+
+#[test]
+fn profiles_round_trip_through_toml() {
+    for p in [
+        truetrack_core::Profile::Paper,
+        truetrack_core::Profile::Truetrack,
+    ] {
+        let cfg = p.config();
+        let text = toml::to_string(&cfg).unwrap();
+        let back: ControllerConfig = toml::from_str(&text).unwrap();
+        assert_eq!(back, cfg);
+        assert_eq!(truetrack_core::Profile::from_name(p.name()), Some(p));
+    }
+}

@@ -1,0 +1,80 @@
+//! The controller allocates nothing after construction. A counting global
+//! allocator wraps the system one; a long run of every profile and
+//! estimator must leave the count unchanged.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use truetrack_core::{Controller, ControllerConfig, EstimatorKind, Sample};
+
+struct Counting;
+
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+// SAFETY: forwards every call to the system allocator unchanged; the
+// counter is a plain atomic.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: same contract as the caller's.
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        // SAFETY: `p` came from `alloc` above with the same layout.
+        unsafe { System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: same contract as the caller's.
+        unsafe { System.realloc(p, l, n) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn long_run_allocates_nothing() {
+    let mut configs = vec![ControllerConfig::paper(), ControllerConfig::truetrack()];
+    for kind in EstimatorKind::ALL {
+        let mut c = ControllerConfig::truetrack();
+        c.estimator.kind = kind;
+        configs.push(c);
+    }
+    let mut controllers: Vec<Controller> = configs
+        .into_iter()
+        .map(|c| Controller::new(c).unwrap())
+        .collect();
+    let before = ALLOCS.load(Ordering::SeqCst);
+    let mut sum = 0.0;
+    for c in controllers.iter_mut() {
+        for k in 0..100_000i64 {
+            let x = k as f64 * 0.003;
+            let s = Sample {
+                utime: k * 50_000,
+                roll: 0.1 * x.sin(),
+                pitch: 0.08 * (0.7 * x).cos(),
+                rocker: 0.12 * (1.3 * x).sin(),
+                forward: 0.13,
+                yaw_rate: 0.05 * (0.1 * x).sin(),
+            };
+            match c.step(&s) {
+                Ok(o) => sum += o.wheel_velocity[1],
+                Err(e) => panic!("{e}"),
+            }
+            if k % 10_000 == 5_000 {
+                // Errors and resets are part of steady state too.
+                let _ = c.step(&Sample {
+                    roll: f64::NAN,
+                    ..s
+                });
+                c.reset();
+                c.ramp_to_zero(s.utime + 1);
+                c.command_base(s.utime + 2, 0.1, 0.0);
+            }
+        }
+    }
+    let after = ALLOCS.load(Ordering::SeqCst);
+    assert!(sum.is_finite());
+    assert_eq!(after - before, 0, "allocations in the hot loop");
+}

@@ -1,0 +1,127 @@
+//! Property tests over random input sequences.
+
+use proptest::prelude::*;
+use truetrack_core::geometry::mirror_wheels;
+use truetrack_core::{Controller, ControllerConfig, Profile, Sample};
+
+#[derive(Debug, Clone, Copy)]
+struct Step {
+    dt_us: i64,
+    roll: f64,
+    pitch: f64,
+    rocker: f64,
+    forward: f64,
+    yaw_rate: f64,
+}
+
+fn step() -> impl Strategy<Value = Step> {
+    (
+        1_000i64..200_000,
+        -0.7f64..0.7,
+        -0.7f64..0.7,
+        -0.7f64..0.7,
+        -1.5f64..1.5,
+        -2.0f64..2.0,
+    )
+        .prop_map(|(dt_us, roll, pitch, rocker, forward, yaw_rate)| Step {
+            dt_us,
+            roll,
+            pitch,
+            rocker,
+            forward,
+            yaw_rate,
+        })
+}
+
+fn run(cfg: ControllerConfig, steps: &[Step], mirror: bool) -> Vec<[f64; 4]> {
+    let mut c = Controller::new(cfg).unwrap();
+    let mut t = 0;
+    let m = if mirror { -1.0 } else { 1.0 };
+    steps
+        .iter()
+        .map(|s| {
+            t += s.dt_us;
+            let o = c
+                .step(&Sample {
+                    utime: t,
+                    roll: m * s.roll,
+                    pitch: s.pitch,
+                    rocker: m * s.rocker,
+                    forward: s.forward,
+                    yaw_rate: m * s.yaw_rate,
+                })
+                .unwrap();
+            o.wheel_velocity
+        })
+        .collect()
+}
+
+fn profiles() -> [ControllerConfig; 2] {
+    [Profile::Paper.config(), Profile::Truetrack.config()]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(300))]
+
+    #[test]
+    fn never_nan_and_limits_hold(steps in prop::collection::vec(step(), 1..120)) {
+        for cfg in profiles() {
+            let out = run(cfg, &steps, false);
+            let vmax = cfg.compensation.max_speed_mps;
+            let amax = cfg.compensation.max_accel_mps2;
+            let mut prev = [0.0; 4];
+            for (k, v) in out.iter().enumerate() {
+                for i in 0..4 {
+                    prop_assert!(v[i].is_finite(), "NaN at step {}", k);
+                    prop_assert!(v[i].abs() <= vmax);
+                    if amax > 0.0 {
+                        let dt = if k == 0 { 0.0 } else { steps[k].dt_us as f64 * 1e-6 };
+                        prop_assert!((v[i] - prev[i]).abs() <= amax * dt + 1e-12);
+                    }
+                }
+                prev = *v;
+            }
+        }
+    }
+
+    #[test]
+    fn constant_attitude_gives_base_speed(
+        roll in -0.7f64..0.7, pitch in -0.7f64..0.7, rocker in -0.7f64..0.7,
+        forward in -1.0f64..1.0, n in 20usize..60,
+    ) {
+        for cfg in profiles() {
+            let steps: Vec<Step> = (0..n)
+                .map(|_| Step { dt_us: 50_000, roll, pitch, rocker, forward, yaw_rate: 0.0 })
+                .collect();
+            let out = run(cfg, &steps, false);
+            // Past the acceleration ramp every wheel runs at exactly v_d
+            // (within the speed limit).
+            let vmax = cfg.compensation.max_speed_mps;
+            prop_assert_eq!(out[n - 1], [forward.clamp(-vmax, vmax); 4]);
+        }
+    }
+
+    #[test]
+    fn mirror_symmetry(steps in prop::collection::vec(step(), 1..80)) {
+        for cfg in profiles() {
+            let a = run(cfg, &steps, false);
+            let b = run(cfg, &steps, true);
+            for (x, y) in a.iter().zip(&b) {
+                let my = mirror_wheels(y);
+                for i in 0..4 {
+                    prop_assert!((x[i] - my[i]).abs() < 1e-9, "{:?} vs mirrored {:?}", x, my);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn zero_demand_is_exactly_zero(steps in prop::collection::vec(step(), 1..80)) {
+        let steps: Vec<Step> = steps.into_iter().map(|s| Step { forward: 0.0, yaw_rate: 0.0, ..s }).collect();
+        for cfg in profiles() {
+            for v in run(cfg, &steps, false) {
+                prop_assert_eq!(v, [0.0; 4]);
+            }
+        }
+    }
+}
