@@ -16,7 +16,7 @@ use crate::geometry::{Geometry, WHEELS};
 /// counter-clockwise, so the right side runs faster).
 #[inline]
 pub fn base_speeds(g: &Geometry, forward: f64, yaw_rate: f64) -> [f64; WHEELS] {
-    let half = 0.5 * yaw_rate * g.track_m;
+    let half = 0.5 * yaw_rate * g.effective_track_m();
     let (l, r) = (forward - half, forward + half);
     [l, r, l, r]
 }

@@ -62,7 +62,7 @@ pub struct DerivativeConfig {
 impl Default for DerivativeConfig {
     fn default() -> Self {
         Self {
-            window: 3,
+            window: 5,
             noise_bias_correction: true,
             angle_noise_deg: 0.1,
         }
@@ -81,6 +81,12 @@ pub struct CompensationConfig {
     pub max_speed_mps: f64,
     /// Largest change of a wheel's command, m/s²; 0 disables the limit.
     pub max_accel_mps2: f64,
+    /// Rocker-swing compensation (slope mode only): as the rocker turns,
+    /// each wheel moves fore and aft relative to the chassis (the kinematic
+    /// model gives how fast). Use that in the wheel's ground speed when
+    /// measuring its slope, and command each wheel the speed its own centre
+    /// must move, so that the chassis, not the wheels' mean, keeps v_d.
+    pub rocker_swing: bool,
 }
 
 impl Default for CompensationConfig {
@@ -90,6 +96,7 @@ impl Default for CompensationConfig {
             max_slope_deg: 60.0,
             max_speed_mps: 0.5,
             max_accel_mps2: 2.0,
+            rocker_swing: true,
         }
     }
 }
@@ -121,8 +128,12 @@ pub struct PreviewConfig {
     pub enabled: bool,
     /// Memory cell length, m.
     pub cell_m: f64,
-    /// How far ahead in time the trailing wheel looks, s (covers the drive's
-    /// lag and the transport delay).
+    /// Length of ground the trailing wheel's slope is fitted over, m:
+    /// longer is less noisy, shorter follows sharp edges more closely.
+    pub baseline_m: f64,
+    /// How far ahead in time the trailing wheel looks, s: the drives' lag and
+    /// transport delay, so that the command meets the ground it was meant
+    /// for.
     pub lead_s: f64,
 }
 
@@ -130,7 +141,8 @@ impl Default for PreviewConfig {
     fn default() -> Self {
         Self {
             enabled: true,
-            cell_m: 0.01,
+            cell_m: 0.005,
+            baseline_m: 0.03,
             lead_s: 0.05,
         }
     }
@@ -277,6 +289,7 @@ impl ControllerConfig {
                 max_slope_deg: 90.0,
                 max_speed_mps: 10.0,
                 max_accel_mps2: 0.0,
+                rocker_swing: false,
             },
             prediction: PredictionConfig {
                 enabled: false,
@@ -332,6 +345,7 @@ impl ControllerConfig {
         non_negative("prediction.steps", self.prediction.steps, 10.0)?;
         let p = &self.preview;
         positive("preview.cell_m", p.cell_m, 1.0)?;
+        positive("preview.baseline_m", p.baseline_m, 1.0)?;
         non_negative("preview.lead_s", p.lead_s, 2.0)?;
         if p.enabled && p.cell_m * crate::preview::CELLS as f64 <= 1.5 * self.geometry.wheelbase_m()
         {

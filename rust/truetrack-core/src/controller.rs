@@ -102,11 +102,12 @@ pub struct Controller {
     max_step_rate: f64,
     height_var: f64,
     estimator: Estimator,
-    derivative: Derivative,
+    /// Tracked heights (0..4) and along-track offsets (4..8).
+    derivative: Derivative<8>,
     memory: [TerrainMemory; 2],
     odometry_m: [f64; 2],
-    /// Last horizontal progress of each side, m/s (warm start).
-    progress: [f64; 2],
+    /// Last pivot speed of each side, m/s (warm start).
+    progress: [Option<f64>; 2],
     epoch: Option<i64>,
     prev_utime: i64,
     last_cmd_utime: Option<i64>,
@@ -152,7 +153,7 @@ impl Controller {
                 TerrainMemory::new(cfg.preview.cell_m),
             ],
             odometry_m: [0.0; 2],
-            progress: [0.0; 2],
+            progress: [None; 2],
             epoch: None,
             prev_utime: 0,
             last_cmd_utime: None,
@@ -188,7 +189,7 @@ impl Controller {
         }
         self.epoch = None;
         self.prev_slope = None;
-        self.progress = [0.0; 2];
+        self.progress = [None; 2];
     }
 
     /// Give the measured wheel surface speeds (m/s) for the next step; they
@@ -249,11 +250,17 @@ impl Controller {
     pub fn step(&mut self, s: &Sample) -> Result<Output, StepError> {
         let dt = self.validate(s)?;
         let g = self.cfg.geometry;
-        let h = self.cfg.kinematics.heights(&g, s.roll, s.pitch, s.rocker);
+        let (h, ax) = self
+            .cfg
+            .kinematics
+            .heights_and_x(&g, s.roll, s.pitch, s.rocker);
         let est = self.estimator.update(&h, dt);
         let epoch = *self.epoch.get_or_insert(s.utime);
         let t = (s.utime - epoch) as f64 * 1e-6;
-        self.derivative.push(t, &est.track);
+        let mut series = [0.0; 8];
+        series[..WHEELS].copy_from_slice(&est.track);
+        series[WHEELS..].copy_from_slice(&ax);
+        self.derivative.push(t, &series);
         let base = base_speeds(&g, s.forward, s.yaw_rate);
         let mut out = Output {
             base_velocity: base,
@@ -269,7 +276,7 @@ impl Controller {
         let mut cmd = base;
         match self.derivative.slope() {
             None => out.flags |= flags::FIRST_STEP,
-            Some(slope) => self.compensate(&slope, dt, &mut out, &mut cmd),
+            Some(slope) => self.compensate(&slope, &est.track, &ax, dt, &mut out, &mut cmd),
         }
         if self.apply_limits(&mut cmd, s.utime) {
             out.flags |= flags::LIMITED;
@@ -279,9 +286,12 @@ impl Controller {
         Ok(out)
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn compensate(
         &mut self,
-        slope: &crate::derivative::Slope,
+        slope: &crate::derivative::Slope<8>,
+        track: &[f64; WHEELS],
+        ax: &[f64; WHEELS],
         dt: f64,
         out: &mut Output,
         cmd: &mut [f64; WHEELS],
@@ -293,31 +303,37 @@ impl Controller {
             0.0
         };
         let paper_mode = cfg.compensation.mode == CompensationMode::Paper;
+        let swing = cfg.compensation.rocker_swing && !paper_mode;
         let base = out.base_velocity;
         let mut vz = [0.0; WHEELS];
-        for (i, v) in vz.iter_mut().enumerate() {
-            *v = debias(slope.rate[i], var);
-        }
-        let mut s = [0.0; WHEELS];
-        let mut horiz = [0.0; 2];
-        for side in 0..2 {
-            let (f, r) = SIDES[side];
-            let h = if paper_mode {
-                // Assumption 3: the rover moves forward at v_d.
-                base[f].abs()
-            } else {
-                self.side_progress(side, &vz)
-            };
-            horiz[side] = h;
-            for i in [f, r] {
-                s[i] = if h > 1e-6 { vz[i] / h } else { 0.0 };
+        let mut axr = [0.0; WHEELS];
+        for i in 0..WHEELS {
+            vz[i] = debias(slope.rate[i], var);
+            if swing {
+                axr[i] = slope.rate[WHEELS + i];
             }
         }
         out.vertical_velocity = vz;
-        // Odometry for the preview: each side's horizontal progress.
-        for (side, &h) in horiz.iter().enumerate() {
-            let (f, _) = SIDES[side];
-            self.odometry_m[side] += h * self.wheel_speed[f].signum() * dt;
+        // Slope of each wheel's path, dz/dx, from its vertical velocity and
+        // its ground speed along x; and each side's pivot speed.
+        let mut s = [0.0; WHEELS];
+        let mut pivot = [0.0; 2];
+        for side in 0..2 {
+            let (f, r) = SIDES[side];
+            pivot[side] = if paper_mode {
+                // Assumption 3: the rover moves at v_d.
+                for i in [f, r] {
+                    s[i] = if base[i].abs() > 1e-9 {
+                        vz[i] / base[i]
+                    } else {
+                        0.0
+                    };
+                }
+                base[f]
+            } else {
+                self.pivot_speed(side, &vz, &axr, &mut s)
+            };
+            self.odometry_m[side] += pivot[side] * dt;
         }
         let mut used = s;
         if cfg.prediction.enabled {
@@ -329,49 +345,49 @@ impl Controller {
         }
         let mut previewed = [false; WHEELS];
         if cfg.preview.enabled {
-            let half_wb = 0.5 * cfg.geometry.wheelbase_m();
             for side in 0..2 {
                 let (f, r) = SIDES[side];
                 let dir = base[f].signum();
                 if dir == 0.0 {
                     continue;
                 }
-                let (lead, trail, x_lead, x_trail) = if dir > 0.0 {
-                    (
-                        f,
-                        r,
-                        self.odometry_m[side] + half_wb,
-                        self.odometry_m[side] - half_wb,
-                    )
-                } else {
-                    (
-                        r,
-                        f,
-                        self.odometry_m[side] - half_wb,
-                        self.odometry_m[side] + half_wb,
-                    )
-                };
-                // The leading wheel's slope is the window-centre value:
-                // record it where the wheel was then. Slopes are stored per
-                // metre of +x.
-                let back = horiz[side] * slope.lag_s;
-                self.memory[side].write(x_lead - dir * back, s[lead] * dir);
-                let ahead = horiz[side] * cfg.preview.lead_s;
-                if let Some(sx) = self.memory[side].read(x_trail + dir * ahead) {
-                    used[trail] = sx * dir;
+                let (lead, trail) = if dir > 0.0 { (f, r) } else { (r, f) };
+                let odo = self.odometry_m[side];
+                // The leading wheel's height, where it is now.
+                self.memory[side].write(odo + ax[lead], track[lead]);
+                // The slope under the trailing wheel over the next step,
+                // after the drives' lead time: a centred fit over the
+                // baseline (or the step, if longer).
+                let v = pivot[side] + axr[trail];
+                let x_mid = odo + ax[trail] + v * (cfg.preview.lead_s + 0.5 * dt);
+                let half = (0.5 * cfg.preview.baseline_m).max((0.5 * v * dt).abs());
+                if let Some(sx) = self.memory[side].slope(x_mid, half) {
+                    used[trail] = sx.clamp(-self.tan_max, self.tan_max);
                     previewed[trail] = true;
                     out.flags |= flags::PREVIEW;
                 }
             }
         }
         for i in 0..WHEELS {
+            // The speed this wheel's centre must move along x for its pivot
+            // to move at the base speed: the rocker swings it fore and aft.
+            let b = if swing && base[i] != 0.0 {
+                let b = base[i] + axr[i];
+                if b.signum() == base[i].signum() {
+                    b
+                } else {
+                    0.0
+                }
+            } else {
+                base[i]
+            };
             let vz_used = if paper_mode && !cfg.prediction.enabled && !previewed[i] {
                 vz[i]
             } else {
-                used[i] * base[i].abs()
+                used[i] * b
             };
-            let (v, clamped) = eq5(vz_used, base[i], self.tan_max);
-            cmd[i] = v;
+            let (v, clamped) = eq5(vz_used, b, self.tan_max);
+            cmd[i] = if base[i] == 0.0 { 0.0 } else { v };
             if clamped {
                 out.flags |= flags::SLOPE_CLAMPED;
             }
@@ -380,35 +396,48 @@ impl Controller {
         self.prev_slope = Some(s);
     }
 
-    /// A side's horizontal progress, m/s. Both wheels of a rocker move
-    /// forward together (skid steer drags the slower one), so the side
-    /// moves at the mean of the horizontal speeds its wheels' surface speeds
-    /// `w` allow on their slopes, `w / sqrt(1 + s²)`, where each slope is
-    /// `s = vz / h` in turn: a fixed point, found in a few iterations.
-    fn side_progress(&mut self, side: usize, vz: &[f64; WHEELS]) -> f64 {
+    /// A side's pivot speed along x, m/s (signed), and its wheels' path
+    /// slopes (dz/dx) into `s`.
+    ///
+    /// Each wheel rolls along its path at its surface speed `w`, so over
+    /// the ground it moves along x at `w / sqrt(1 + s²)`. Both wheels of a
+    /// rocker are tied to one pivot; skid steer drags them to the mean of
+    /// those speeds. The rocker's swing also moves each wheel fore and aft
+    /// relative to the pivot, at `ȧx` (from the kinematic model), so wheel
+    /// `i` moves at `p + ȧx_i` and its slope is `vz_i / (p + ȧx_i)`, with
+    /// `p = mean(w / sqrt(1 + s²)) - mean(ȧx)`: a fixed point, warm-started
+    /// from the last step.
+    fn pivot_speed(
+        &mut self,
+        side: usize,
+        vz: &[f64; WHEELS],
+        axr: &[f64; WHEELS],
+        s: &mut [f64; WHEELS],
+    ) -> f64 {
         let (f, r) = SIDES[side];
-        let (wf, wr) = (self.wheel_speed[f].abs(), self.wheel_speed[r].abs());
-        let mean = 0.5 * (wf + wr);
-        // Warm start from the last step's answer: the fixed point moves
-        // little between steps, so two iterations suffice.
-        let mut h = if self.progress[side] > 0.0 && self.progress[side] <= mean {
-            self.progress[side]
-        } else {
-            mean
+        let (wf, wr) = (self.wheel_speed[f], self.wheel_speed[r]);
+        let swing = 0.5 * (axr[f] + axr[r]);
+        let mut p = match self.progress[side] {
+            Some(p) => p,
+            None => 0.5 * (wf + wr) - swing,
         };
-        let t2 = self.tan_max * self.tan_max;
-        for _ in 0..2 {
-            if h <= 1e-6 {
-                h = 0.0;
-                break;
+        let t = self.tan_max;
+        let slope_of = |i: usize, p: f64| {
+            let g = p + axr[i];
+            if g.abs() > 1e-6 {
+                (vz[i] / g).clamp(-t, t)
+            } else {
+                0.0
             }
-            let inv = 1.0 / (h * h);
-            let sf = (vz[f] * vz[f] * inv).min(t2);
-            let sr = (vz[r] * vz[r] * inv).min(t2);
-            h = 0.5 * (wf / (1.0 + sf).sqrt() + wr / (1.0 + sr).sqrt());
+        };
+        for _ in 0..2 {
+            let (sf, sr) = (slope_of(f, p), slope_of(r, p));
+            p = 0.5 * (wf / (1.0 + sf * sf).sqrt() + wr / (1.0 + sr * sr).sqrt()) - swing;
         }
-        self.progress[side] = h;
-        h
+        s[f] = slope_of(f, p);
+        s[r] = slope_of(r, p);
+        self.progress[side] = Some(p);
+        p
     }
 
     /// Advance the drive model by one step: the speed each wheel really had

@@ -7,8 +7,6 @@
 //! as `N⁻³` at a fixed rate, for a lag of `(N-1)/2` steps. With `N = 2` it is
 //! exactly the paper's difference.
 
-use crate::geometry::WHEELS;
-
 /// Largest window, samples.
 pub const MAX_WINDOW: usize = 32;
 
@@ -16,18 +14,18 @@ pub const MAX_WINDOW: usize = 32;
 /// first in a fixed array (a shift per push is cheaper than ring arithmetic
 /// for the small windows used).
 #[derive(Debug, Clone)]
-pub struct Derivative {
+pub struct Derivative<const N: usize> {
     window: usize,
     len: usize,
     t: [f64; MAX_WINDOW],
-    y: [[f64; WHEELS]; MAX_WINDOW],
+    y: [[f64; N]; MAX_WINDOW],
 }
 
 /// One derivative estimate.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Slope {
+pub struct Slope<const N: usize> {
     /// d/dt of each series, units per second.
-    pub rate: [f64; WHEELS],
+    pub rate: [f64; N],
     /// `Σ (t_i - t̄)²`, s². A sample noise of `σ` gives a rate variance of
     /// `σ² / sxx`.
     pub sxx: f64,
@@ -35,14 +33,14 @@ pub struct Slope {
     pub lag_s: f64,
 }
 
-impl Derivative {
+impl<const N: usize> Derivative<N> {
     /// A window of `window` samples, clamped to `2..=MAX_WINDOW`.
     pub fn new(window: usize) -> Self {
         Self {
             window: window.clamp(2, MAX_WINDOW),
             len: 0,
             t: [0.0; MAX_WINDOW],
-            y: [[0.0; WHEELS]; MAX_WINDOW],
+            y: [[0.0; N]; MAX_WINDOW],
         }
     }
 
@@ -52,7 +50,7 @@ impl Derivative {
     }
 
     /// Add a sample at time `t` (s).
-    pub fn push(&mut self, t: f64, y: &[f64; WHEELS]) {
+    pub fn push(&mut self, t: f64, y: &[f64; N]) {
         if self.len == self.window {
             self.t.copy_within(1..self.window, 0);
             self.y.copy_within(1..self.window, 0);
@@ -64,7 +62,7 @@ impl Derivative {
     }
 
     /// The slope, once two samples are in.
-    pub fn slope(&self) -> Option<Slope> {
+    pub fn slope(&self) -> Option<Slope<N>> {
         let n = self.len;
         if n < 2 {
             return None;
@@ -73,7 +71,7 @@ impl Derivative {
         if n == 2 {
             // The paper's two-point difference, computed exactly as printed.
             let dt = t[1] - t[0];
-            let mut rate = [0.0; WHEELS];
+            let mut rate = [0.0; N];
             for (i, r) in rate.iter_mut().enumerate() {
                 *r = (y[1][i] - y[0][i]) / dt;
             }
@@ -86,10 +84,10 @@ impl Derivative {
         let t0 = t[n - 1];
         let inv = 1.0 / n as f64;
         let mut tm = 0.0;
-        let mut ym = [0.0; WHEELS];
+        let mut ym = [0.0; N];
         for k in 0..n {
             tm += t[k] - t0;
-            for i in 0..WHEELS {
+            for i in 0..N {
                 ym[i] += y[k][i];
             }
         }
@@ -98,11 +96,11 @@ impl Derivative {
             *m *= inv;
         }
         let mut sxx = 0.0;
-        let mut sxy = [0.0; WHEELS];
+        let mut sxy = [0.0; N];
         for k in 0..n {
             let d = t[k] - t0 - tm;
             sxx += d * d;
-            for i in 0..WHEELS {
+            for i in 0..N {
                 sxy[i] += d * (y[k][i] - ym[i]);
             }
         }

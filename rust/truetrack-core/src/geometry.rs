@@ -97,9 +97,17 @@ pub struct Geometry {
     /// different places; 32 cm is the one in the specification list that
     /// also gives the track and wheelbase, so the default is 0.16 m.
     pub wheel_radius_m: f64,
-    /// Effective skid-steer track (distance between the left and right wheel
-    /// contact lines), m. The paper gives a 76 cm wheel track.
+    /// Wheel track (distance between the left and right wheel contact
+    /// lines), m. The paper gives 76 cm.
     pub track_m: f64,
+    /// Skid-steer ICR expansion factor χ ≥ 1: a skid-steered vehicle turns
+    /// as if its track were `χ · track_m`, because its wheels slip sideways
+    /// (Mandow et al., IROS 2007, measured χ of 1.2 to 1.5 on small
+    /// rovers). Used for the per-side speeds of a yaw-rate command, and by
+    /// the simulator. 1.1 is a calibration: with it the simulator's
+    /// uncompensated paper trapezoid ends at 8.9° of yaw, inside the
+    /// 7-9° that ORYX 2.0 showed (9.8° at χ = 1).
+    pub icr_expansion: f64,
 }
 
 impl Default for Geometry {
@@ -116,6 +124,7 @@ impl Geometry {
         phi_deg: 8.5,
         wheel_radius_m: 0.16,
         track_m: 0.76,
+        icr_expansion: 1.1,
     };
 
     /// φ in radians.
@@ -130,12 +139,23 @@ impl Geometry {
         2.0 * self.arm_m * self.phi_rad().cos()
     }
 
+    /// The track a yaw rate acts over, `χ · track_m`, m.
+    pub fn effective_track_m(&self) -> f64 {
+        self.icr_expansion * self.track_m
+    }
+
     /// Check every parameter; the error names the key and the reason.
     pub fn validate(&self) -> Result<(), ConfigError> {
         positive("geometry.rho_m", self.rho_m, 10.0)?;
         positive("geometry.arm_m", self.arm_m, 10.0)?;
         positive("geometry.wheel_radius_m", self.wheel_radius_m, 5.0)?;
         positive("geometry.track_m", self.track_m, 10.0)?;
+        if !(self.icr_expansion.is_finite() && (1.0..=3.0).contains(&self.icr_expansion)) {
+            return Err(ConfigError::invalid(
+                "geometry.icr_expansion",
+                format!("{} is outside [1, 3]", self.icr_expansion),
+            ));
+        }
         if !(self.phi_deg.is_finite() && self.phi_deg > -80.0 && self.phi_deg < 80.0) {
             return Err(ConfigError::invalid(
                 "geometry.phi_deg",

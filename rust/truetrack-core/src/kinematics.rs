@@ -66,6 +66,25 @@ impl KinematicModel {
             KinematicModel::Exact => heights_exact(g, roll, pitch, rocker),
         }
     }
+
+    /// Heights and along-track offsets (level-frame x of each wheel centre
+    /// relative to frame zero), m, in one pass.
+    #[inline]
+    pub fn heights_and_x(
+        self,
+        g: &Geometry,
+        roll: f64,
+        pitch: f64,
+        rocker: f64,
+    ) -> ([f64; WHEELS], [f64; WHEELS]) {
+        match self {
+            KinematicModel::Paper => (
+                heights(g, roll, pitch, rocker),
+                along_track(g, pitch, rocker),
+            ),
+            KinematicModel::Exact => exact_z_x(g, roll, pitch, rocker),
+        }
+    }
 }
 
 /// Wheel-centre positions in the body frame, m, FL, FR, RL, RR.
@@ -145,6 +164,75 @@ pub fn positions_exact(
 ) -> [Vector3<f64>; WHEELS] {
     let r = Rotation3::from_euler_angles(roll, pitch, yaw);
     body_positions(g, rocker).map(|p| r * p)
+}
+
+/// Heights and level-frame x offsets for the exact ZYX attitude (yaw 0), m.
+/// The x row of `Ry(β)·Rx(γ)` is `cos β x + sin β (y sin γ + z cos γ)`.
+#[inline]
+pub fn exact_z_x(
+    g: &Geometry,
+    roll: f64,
+    pitch: f64,
+    rocker: f64,
+) -> ([f64; WHEELS], [f64; WHEELS]) {
+    let (l, a, phi) = (g.arm_m, 0.5 * g.rho_m, g.phi_rad());
+    let (sb, cb) = pitch.sin_cos();
+    let (sg, cg) = roll.sin_cos();
+    let (sp, cp) = (rocker + phi).sin_cos();
+    let (sm, cm) = (rocker - phi).sin_cos();
+    let ys = a * sg;
+    // (body x, body y sin γ, body z) per wheel.
+    let w = [
+        (l * cp, ys, -l * sp),
+        (l * cm, -ys, l * sm),
+        (-l * cm, ys, l * sm),
+        (-l * cp, -ys, -l * sp),
+    ];
+    let mut z = [0.0; WHEELS];
+    let mut x = [0.0; WHEELS];
+    for (i, &(xb, yb, zb)) in w.iter().enumerate() {
+        let q = yb + zb * cg;
+        z[i] = -xb * sb + cb * q;
+        x[i] = cb * xb + sb * q;
+    }
+    (z, x)
+}
+
+/// Partial derivatives of [`exact_z_x`]'s heights with respect to (pitch,
+/// roll, rocker), per wheel, m/rad; and the level-frame lateral (y) offset
+/// of each wheel centre, m. Used by the simulator's pose solver.
+pub fn exact_jacobian(
+    g: &Geometry,
+    roll: f64,
+    pitch: f64,
+    rocker: f64,
+) -> ([[f64; 3]; WHEELS], [f64; WHEELS]) {
+    let (l, a, phi) = (g.arm_m, 0.5 * g.rho_m, g.phi_rad());
+    let (sb, cb) = pitch.sin_cos();
+    let (sg, cg) = roll.sin_cos();
+    let (sp, cp) = (rocker + phi).sin_cos();
+    let (sm, cm) = (rocker - phi).sin_cos();
+    // (body x, body y, body z, +1 for a left wheel whose rocker turns by -θ)
+    let w = [
+        (l * cp, a, -l * sp, 1.0),
+        (l * cm, -a, l * sm, -1.0),
+        (-l * cm, a, l * sm, 1.0),
+        (-l * cp, -a, -l * sp, -1.0),
+    ];
+    let mut j = [[0.0; 3]; WHEELS];
+    let mut y = [0.0; WHEELS];
+    for (i, &(xb, yb, zb, left)) in w.iter().enumerate() {
+        // d(xb, zb)/dθ: (zb, -xb) on the left rocker, (-zb, xb) on the right.
+        let (dx, dz) = (left * zb, -left * xb);
+        let q = yb * sg + zb * cg;
+        j[i] = [
+            -xb * cb - sb * q,
+            cb * (yb * cg - zb * sg),
+            -sb * dx + cb * cg * dz,
+        ];
+        y[i] = cg * yb - sg * zb;
+    }
+    (j, y)
 }
 
 /// Heights for the exact ZYX attitude (yaw does not change them), m: the

@@ -1,23 +1,27 @@
 //! Terrain preview: the rear wheel on each side later crosses the ground the
 //! front wheel already measured.
 //!
-//! Each side keeps a memory of the slope its leading wheel measured,
-//! indexed by distance travelled along the track (odometry from the wheel
-//! speeds). The trailing wheel looks up the slope at its own position, a
-//! little ahead to cover the actuator's delay, so it is compensated without
-//! the one-step lag of differencing. It works in reverse as well: then the
-//! rear wheel leads. The memory is a fixed ring of cells.
+//! Each side keeps a memory of the height profile its leading wheel
+//! measured (its pseudo-global height), indexed by distance travelled along
+//! the track (odometry from the wheel speeds). The trailing wheel reads the
+//! profile where it is and where it will be one step later, and takes the
+//! secant slope between them: exactly the slope of the ground it is about to
+//! cross, with neither the one-step lag nor the smoothing of differencing.
+//! It works in reverse as well: then the rear wheel leads. The memory is a
+//! fixed ring of cells.
 
-/// Cells in one side's memory. With the default 1 cm cell, 2.56 m of track.
-pub const CELLS: usize = 256;
+/// Cells in one side's memory. With the default 5 mm cell, 2.56 m of track.
+pub const CELLS: usize = 512;
 const _: () = assert!(CELLS.is_power_of_two());
 
-/// Slope memory for one side, indexed by terrain coordinate.
+/// Height memory for one side, indexed by terrain coordinate.
 #[derive(Debug, Clone)]
 pub struct TerrainMemory {
     cell_m: f64,
     id: [i64; CELLS],
-    slope: [f64; CELLS],
+    value: [f64; CELLS],
+    /// The last point written, to fill the cells in between.
+    last: Option<(f64, f64)>,
 }
 
 impl TerrainMemory {
@@ -26,17 +30,15 @@ impl TerrainMemory {
         Self {
             cell_m,
             id: [i64::MIN; CELLS],
-            slope: [0.0; CELLS],
+            value: [0.0; CELLS],
+            last: None,
         }
     }
 
     /// Forget everything.
     pub fn clear(&mut self) {
         self.id = [i64::MIN; CELLS];
-    }
-
-    fn cell(&self, x_m: f64) -> i64 {
-        floor_i64(x_m / self.cell_m)
+        self.last = None;
     }
 
     /// Ring slot of a cell: `CELLS` is a power of two, so masking the two's
@@ -46,15 +48,74 @@ impl TerrainMemory {
         (c as u64 & (CELLS as u64 - 1)) as usize
     }
 
-    /// Record the slope (dz/dx) measured at terrain coordinate `x_m`.
-    pub fn write(&mut self, x_m: f64, slope: f64) {
-        let c = self.cell(x_m);
-        let k = Self::slot(c);
-        self.id[k] = c;
-        self.slope[k] = slope;
+    /// Record the value (a height, m) measured at terrain coordinate `x_m`.
+    /// Each cell holds the value at its centre, interpolated along the
+    /// segment from the previous point written, so a wheel moving more than
+    /// a cell per step leaves no holes (a segment longer than a quarter of
+    /// the memory restarts it instead).
+    pub fn write(&mut self, x_m: f64, value: f64) {
+        if let Some((x0, v0)) = self.last {
+            let dx = x_m - x0;
+            if dx.abs() < 1e-12 {
+                return;
+            }
+            let (lo, hi) = if dx > 0.0 { (x0, x_m) } else { (x_m, x0) };
+            let first = floor_i64(lo / self.cell_m - 0.5) + 1;
+            let last = floor_i64(hi / self.cell_m - 0.5);
+            if last - first < (CELLS / 4) as i64 {
+                for c in first..=last {
+                    let xc = (c as f64 + 0.5) * self.cell_m;
+                    self.set(c, v0 + (value - v0) * (xc - x0) / dx);
+                }
+            }
+        }
+        self.last = Some((x_m, value));
     }
 
-    /// The slope recorded at `x_m`, if that cell was written during the
+    fn set(&mut self, c: i64, value: f64) {
+        let k = Self::slot(c);
+        self.id[k] = c;
+        self.value[k] = value;
+    }
+
+    /// The secant slope of the recorded profile from `x0` to `x1` (m), if
+    /// both ends are known and apart by at least a tenth of a cell.
+    pub fn secant(&self, x0: f64, x1: f64) -> Option<f64> {
+        if (x1 - x0).abs() < 0.1 * self.cell_m {
+            return None;
+        }
+        Some((self.read(x1)? - self.read(x0)?) / (x1 - x0))
+    }
+
+    /// The least-squares slope of the recorded profile over the cells within
+    /// `half_m` of `x_m`, if every one of them is known. Centred, so across
+    /// a kink it errs equally on both sides and the distance rolled still
+    /// comes out right; its noise falls as `half_m^-1.5`.
+    pub fn slope(&self, x_m: f64, half_m: f64) -> Option<f64> {
+        let lo = floor_i64((x_m - half_m) / self.cell_m - 0.5) + 1;
+        let hi = floor_i64((x_m + half_m) / self.cell_m - 0.5);
+        if hi - lo < 1 || hi - lo >= (CELLS / 2) as i64 {
+            return None;
+        }
+        let (mut n, mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for c in lo..=hi {
+            let k = Self::slot(c);
+            if self.id[k] != c {
+                return None;
+            }
+            let x = (c - lo) as f64 * self.cell_m;
+            let y = self.value[k];
+            n += 1.0;
+            sx += x;
+            sy += y;
+            sxx += x * x;
+            sxy += x * y;
+        }
+        let d = n * sxx - sx * sx;
+        Some((n * sxy - sx * sy) / d)
+    }
+
+    /// The value recorded at `x_m`, if that cell was written during the
     /// current pass (interpolated with its neighbour when both are known).
     pub fn read(&self, x_m: f64) -> Option<f64> {
         let u = x_m / self.cell_m - 0.5;
@@ -62,7 +123,7 @@ impl TerrainMemory {
         let f = u - c0 as f64;
         let get = |c: i64| {
             let k = Self::slot(c);
-            (self.id[k] == c).then_some(self.slope[k])
+            (self.id[k] == c).then_some(self.value[k])
         };
         match (get(c0), get(c0 + 1)) {
             (Some(a), Some(b)) => Some(a + (b - a) * f),

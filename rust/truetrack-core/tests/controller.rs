@@ -153,7 +153,8 @@ fn turning_uses_per_side_base_speeds() {
         .map(|s| c.step(s).unwrap())
         .collect();
     let o = out[15];
-    let (l, r) = (0.13 - 0.5 * w * G.track_m, 0.13 + 0.5 * w * G.track_m);
+    let t = G.effective_track_m();
+    let (l, r) = (0.13 - 0.5 * w * t, 0.13 + 0.5 * w * t);
     assert_eq!(o.base_velocity, [l, r, l, r]);
     assert!((o.wheel_velocity[0] - l).abs() < 1e-12);
     let vz = o.vertical_velocity[1];
@@ -301,6 +302,9 @@ fn slope_mode_uses_forward_progress() {
     cfg.prediction.enabled = false;
     cfg.preview.enabled = false;
     cfg.compensation.max_accel_mps2 = 0.0;
+    // The synthetic poses are not rigid-body motion along x; test the
+    // forward-progress slope on its own.
+    cfg.compensation.rocker_swing = false;
     cfg.actuator.tau_s = 0.0;
     cfg.actuator.delay_steps = 0;
     assert_eq!(cfg.compensation.mode, CompensationMode::Slope);
@@ -317,19 +321,35 @@ fn slope_mode_uses_forward_progress() {
 #[test]
 fn terrain_memory_reads_what_was_written_in_both_directions() {
     let mut m = TerrainMemory::new(0.01);
-    for k in 0..100 {
-        m.write(k as f64 * 0.01 + 0.005, k as f64);
+    // A profile z = 100 x written every 7 mm forwards.
+    for k in 0..150 {
+        let x = k as f64 * 0.007;
+        m.write(x, 100.0 * x);
     }
-    assert!((m.read(0.505).unwrap() - 50.0).abs() < 1e-9);
-    assert!((m.read(0.51).unwrap() - 50.5).abs() < 1e-9);
+    assert!((m.read(0.505).unwrap() - 50.5).abs() < 1e-9);
+    assert!((m.read(0.51).unwrap() - 51.0).abs() < 1e-9);
+    assert!((m.secant(0.2, 0.3).unwrap() - 100.0).abs() < 1e-9);
     assert_eq!(m.read(5.0), None, "never written");
+    assert_eq!(m.secant(0.5, 5.0), None);
+    // In reverse, over the same cells: z = -2 x now.
+    for k in (0..150).rev() {
+        let x = k as f64 * 0.007;
+        m.write(x, -2.0 * x);
+    }
+    assert!((m.secant(0.3, 0.2).unwrap() + 2.0).abs() < 1e-9);
     // Far away, the ring wraps: old cells must not alias.
-    m.write(2.56 + 0.005, 7.0);
-    assert_eq!(m.read(0.005), None);
-    assert_eq!(m.read(2.565), Some(7.0));
-    // Negative coordinates (reverse) work the same way.
-    m.write(-0.305, -3.0);
-    assert_eq!(m.read(-0.305), Some(-3.0));
+    let span = 0.01 * truetrack_core::preview::CELLS as f64;
+    m.clear();
+    m.write(span, 1.0);
+    m.write(span + 0.1, 2.0);
+    assert_eq!(m.read(0.05), None);
+    assert!((m.read(span + 0.05).unwrap() - 1.5).abs() < 1e-9);
+    // Negative coordinates work the same way.
+    m.write(-0.3, -3.0);
+    m.clear();
+    m.write(-0.3, -3.0);
+    m.write(-0.2, -2.0);
+    assert!((m.read(-0.25).unwrap() + 2.5).abs() < 1e-9);
 }
 
 #[test]
@@ -369,5 +389,20 @@ fn profiles_round_trip_through_toml() {
         let back: ControllerConfig = toml::from_str(&text).unwrap();
         assert_eq!(back, cfg);
         assert_eq!(truetrack_core::Profile::from_name(p.name()), Some(p));
+    }
+}
+
+#[test]
+fn terrain_memory_fills_between_sparse_writes() {
+    let mut m = TerrainMemory::new(0.005);
+    // A wheel moving 6.5 mm per step on a 5 mm grid, over a 45° ramp.
+    for k in 0..40 {
+        let x = k as f64 * 0.0065;
+        m.write(x, x);
+    }
+    for k in 0..40 {
+        let x0 = 0.01 + k as f64 * 0.006;
+        let s = m.secant(x0, x0 + 0.0065).expect("no holes");
+        assert!((s - 1.0).abs() < 1e-9, "secant {s} at {x0}");
     }
 }

@@ -156,3 +156,27 @@ fn scalar_exact_heights_equal_nalgebra_positions() {
         assert!(close(&h, &pos, 1e-15), "{h:?} {pos:?}");
     }
 }
+
+#[test]
+fn exact_jacobian_matches_finite_differences() {
+    let (r, p, t) = (0.15, -0.11, 0.07);
+    let (j, _) = exact_jacobian(&G, r, p, t);
+    let e = 1e-7;
+    let fd = |dp: f64, dr: f64, dt: f64| {
+        let a = heights_exact(&G, r + dr, p + dp, t + dt);
+        let b = heights_exact(&G, r - dr, p - dp, t - dt);
+        [0, 1, 2, 3].map(|i| (a[i] - b[i]) / (2.0 * e))
+    };
+    let (dp, dr, dt) = (fd(e, 0.0, 0.0), fd(0.0, e, 0.0), fd(0.0, 0.0, e));
+    for i in 0..4 {
+        assert!((j[i][0] - dp[i]).abs() < 1e-7, "pitch {i}");
+        assert!((j[i][1] - dr[i]).abs() < 1e-7, "roll {i}");
+        assert!((j[i][2] - dt[i]).abs() < 1e-7, "rocker {i}");
+    }
+    // The x offsets agree with nalgebra's full rotation too.
+    let (_, x) = exact_z_x(&G, r, p, t);
+    let pos = positions_exact(&G, r, p, 0.0, t);
+    for i in 0..4 {
+        assert!((x[i] - pos[i].x).abs() < 1e-15);
+    }
+}

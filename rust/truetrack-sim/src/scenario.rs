@@ -1,0 +1,258 @@
+//! Scenarios: terrain, drive command, rates, duration and sensor/actuator
+//! realism. Built-ins by name, or loaded from TOML.
+
+use serde::{Deserialize, Serialize};
+
+use crate::terrain::{Bump, Side, TerrainSpec};
+use crate::SimError;
+
+/// Sensor and actuator imperfections. Every field defaults to "ideal".
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Realism {
+    /// RMS white noise on IMU roll and pitch, degrees.
+    pub imu_noise_deg: f64,
+    /// Constant IMU bias on roll and pitch, degrees.
+    pub imu_bias_deg: [f64; 2],
+    /// Rocker encoder resolution, bits per turn (0 = exact).
+    pub rocker_bits: u32,
+    /// First-order lag of the wheel drives, s (0 = ideal).
+    pub actuator_tau_s: f64,
+    /// Control steps between a command and the drives acting on it.
+    pub delay_steps: usize,
+    /// IMU and rocker sample rate, Hz (0 = the control rate).
+    pub sensor_hz: u32,
+}
+
+/// A scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Name.
+    pub name: String,
+    /// Desired forward speed v_d, m/s.
+    #[serde(default = "default_speed")]
+    pub forward_mps: f64,
+    /// Desired yaw rate, rad/s.
+    #[serde(default)]
+    pub yaw_rate: f64,
+    /// Control rate, Hz.
+    #[serde(default = "default_rate")]
+    pub control_hz: u32,
+    /// Length of the run, s.
+    pub duration_s: f64,
+    /// Terrain.
+    pub terrain: TerrainSpec,
+    /// Imperfections.
+    #[serde(default)]
+    pub realism: Realism,
+}
+
+fn default_speed() -> f64 {
+    0.13
+}
+fn default_rate() -> u32 {
+    20
+}
+
+/// The realism of `paper-trapezoid-realistic`: 0.1° IMU noise, a 12-bit
+/// rocker encoder, a 0.1 s drive lag and one step of transport delay.
+pub const REALISTIC: Realism = Realism {
+    imu_noise_deg: 0.1,
+    imu_bias_deg: [0.0, 0.0],
+    rocker_bits: 12,
+    actuator_tau_s: 0.1,
+    delay_steps: 1,
+    sensor_hz: 0,
+};
+
+/// The paper's trapezoid (Figs. 6-7): 45° ramps, 0.18 m high, 0.33 m flat
+/// top, under the right wheels, its foot 0.5 m ahead of the rover's centre.
+/// The text gives no dimensions; these fit Figs. 8 and 9's timeline (FR
+/// climbs from step ~20 to ~50, RR leaves it near step 240 at 20 Hz) and
+/// the 20 cm obstacle limit.
+pub fn paper_trapezoid(side: Side) -> TerrainSpec {
+    TerrainSpec::Trapezoid {
+        side,
+        start_m: 0.5,
+        height_m: 0.18,
+        ramp_deg: 45.0,
+        top_m: 0.33,
+    }
+}
+
+fn base(name: &str, duration_s: f64, terrain: TerrainSpec) -> Scenario {
+    Scenario {
+        name: name.to_string(),
+        forward_mps: 0.13,
+        yaw_rate: 0.0,
+        control_hz: 20,
+        duration_s,
+        terrain,
+        realism: Realism::default(),
+    }
+}
+
+/// Names of the built-in scenarios.
+pub const BUILTIN: [&str; 8] = [
+    "paper-trapezoid",
+    "paper-trapezoid-realistic",
+    "pit",
+    "bumps",
+    "step",
+    "rough",
+    "turning-trapezoid",
+    "flat",
+];
+
+/// The suite (besides the two paper scenarios); `rough` runs over ten seeds.
+pub const SUITE: [&str; 5] = ["pit", "bumps", "step", "rough", "turning-trapezoid"];
+
+impl Scenario {
+    /// A built-in scenario by name.
+    pub fn builtin(name: &str) -> Option<Scenario> {
+        Some(match name {
+            "paper-trapezoid" => base(name, 14.0, paper_trapezoid(Side::Right)),
+            "paper-trapezoid-realistic" => Scenario {
+                realism: REALISTIC,
+                ..base(name, 14.0, paper_trapezoid(Side::Right))
+            },
+            "pit" => base(
+                name,
+                12.0,
+                TerrainSpec::Pit {
+                    side: Side::Right,
+                    start_m: 0.5,
+                    depth_m: 0.1,
+                    wall_deg: 45.0,
+                    bottom_m: 0.3,
+                },
+            ),
+            "bumps" => base(
+                name,
+                14.0,
+                TerrainSpec::Bumps {
+                    left: vec![
+                        Bump {
+                            at_m: 0.7,
+                            height_m: 0.08,
+                            width_m: 0.3,
+                        },
+                        Bump {
+                            at_m: 1.4,
+                            height_m: 0.05,
+                            width_m: 0.2,
+                        },
+                    ],
+                    right: vec![
+                        Bump {
+                            at_m: 0.9,
+                            height_m: 0.12,
+                            width_m: 0.4,
+                        },
+                        Bump {
+                            at_m: 1.2,
+                            height_m: -0.04,
+                            width_m: 0.25,
+                        },
+                    ],
+                },
+            ),
+            "step" => base(
+                name,
+                10.0,
+                TerrainSpec::Step {
+                    side: Side::Right,
+                    start_m: 0.5,
+                    height_m: 0.08,
+                },
+            ),
+            "rough" => base(
+                name,
+                16.0,
+                TerrainSpec::Rough {
+                    amplitude_m: 0.06,
+                    from_m: 0.4,
+                    to_m: 2.0,
+                    density_per_m: 3.0,
+                },
+            ),
+            "turning-trapezoid" => Scenario {
+                yaw_rate: 0.05,
+                ..base(name, 14.0, paper_trapezoid(Side::Right))
+            },
+            "flat" => base(name, 10.0, TerrainSpec::Flat),
+            _ => return None,
+        })
+    }
+
+    /// A built-in by name, or a TOML file if `name` ends in `.toml`.
+    pub fn load(name: &str) -> Result<Scenario, SimError> {
+        if name.ends_with(".toml") {
+            let text = std::fs::read_to_string(name).map_err(|e| SimError::Io {
+                path: name.to_string(),
+                reason: e.to_string(),
+            })?;
+            return Self::from_toml(&text, name);
+        }
+        Self::builtin(name).ok_or_else(|| SimError::UnknownScenario(name.to_string()))
+    }
+
+    /// Parse and validate TOML; `origin` names it in errors.
+    pub fn from_toml(text: &str, origin: &str) -> Result<Scenario, SimError> {
+        let s: Scenario = toml::from_str(text).map_err(|e| SimError::Toml {
+            path: origin.to_string(),
+            reason: e.to_string(),
+        })?;
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// Check the values.
+    pub fn validate(&self) -> Result<(), SimError> {
+        let bad = |key: &'static str, reason: &str| {
+            Err(SimError::Scenario {
+                key,
+                reason: reason.to_string(),
+            })
+        };
+        if !(self.forward_mps.is_finite() && self.forward_mps.abs() <= 2.0) {
+            return bad("forward_mps", "must be finite and at most 2 m/s");
+        }
+        if !(self.yaw_rate.is_finite() && self.yaw_rate.abs() <= 2.0) {
+            return bad("yaw_rate", "must be finite and at most 2 rad/s");
+        }
+        if !(1..=2000).contains(&self.control_hz) {
+            return bad("control_hz", "must be 1 to 2000 Hz");
+        }
+        if !(self.duration_s > 0.0 && self.duration_s <= 3600.0) {
+            return bad("duration_s", "must be in (0, 3600] s");
+        }
+        let r = &self.realism;
+        if !(r.imu_noise_deg >= 0.0 && r.imu_noise_deg < 10.0) {
+            return bad("realism.imu_noise_deg", "must be in [0, 10)");
+        }
+        if r.rocker_bits > 24 {
+            return bad("realism.rocker_bits", "must be at most 24");
+        }
+        if !(r.actuator_tau_s >= 0.0 && r.actuator_tau_s < 10.0) {
+            return bad("realism.actuator_tau_s", "must be in [0, 10) s");
+        }
+        if r.delay_steps > 64 {
+            return bad("realism.delay_steps", "must be at most 64");
+        }
+        if r.sensor_hz > 10_000 {
+            return bad("realism.sensor_hz", "must be at most 10 kHz");
+        }
+        Ok(())
+    }
+
+    /// The sensor rate, Hz.
+    pub fn sensor_hz(&self) -> u32 {
+        if self.realism.sensor_hz == 0 {
+            self.control_hz
+        } else {
+            self.realism.sensor_hz
+        }
+    }
+}

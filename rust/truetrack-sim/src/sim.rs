@@ -1,0 +1,536 @@
+//! The simulated rover: quasi-static pose over the terrain, wheels rolling
+//! without slip, skid-steer motion, and the sensors and drives with their
+//! imperfections. Stepwise, so that a daemon (the sim node) can drive it,
+//! and in a batch [`run`] for the command line and the tests.
+
+use truetrack_core::geometry::{Geometry, WHEELS};
+use truetrack_core::{Controller, ControllerConfig, Profile, Sample};
+
+use crate::pose::{solve, Pose};
+use crate::rng::Rng;
+use crate::scenario::Scenario;
+use crate::terrain::CentrePath;
+use crate::SimError;
+
+/// Largest transport delay, control steps.
+const MAX_DELAY: usize = 64;
+
+/// What the sensors report at one instant.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SensorSample {
+    /// Sample time, µs since the start of the run.
+    pub utime: i64,
+    /// IMU roll, pitch, yaw (ZYX Euler), rad, with noise and bias.
+    pub roll: f64,
+    /// Pitch, rad.
+    pub pitch: f64,
+    /// Yaw, rad.
+    pub yaw: f64,
+    /// Rocker encoder, rad, quantised.
+    pub rocker: f64,
+}
+
+/// The rover and its world.
+#[derive(Debug, Clone)]
+pub struct Sim {
+    scenario: Scenario,
+    geometry: Geometry,
+    paths: [CentrePath; 2],
+    rng: Rng,
+    /// Position of the rover centre, m, and heading, rad.
+    x: f64,
+    y: f64,
+    yaw: f64,
+    pose: Pose,
+    wheel_x: [f64; WHEELS],
+    /// Actual wheel surface speeds, m/s.
+    wheel_speed: [f64; WHEELS],
+    /// Commands in flight (transport delay), a ring of control steps.
+    queue: [[f64; WHEELS]; MAX_DELAY + 1],
+    queue_head: usize,
+    target: [f64; WHEELS],
+    t_us: i64,
+    max_abs_yaw_err: f64,
+    bias: [f64; 2],
+    /// Mean body-x of each side's two wheel centres, m, and its rate, m/s.
+    side_x: [f64; 2],
+    side_x_rate: [f64; 2],
+}
+
+/// Mean body-frame x of each side's wheel centres (left, right), m.
+fn side_body_x(g: &Geometry, pose: &Pose) -> [f64; 2] {
+    let (_, ax) = truetrack_core::kinematics::exact_z_x(g, pose.roll, pose.pitch, pose.rocker);
+    [0.5 * (ax[0] + ax[2]), 0.5 * (ax[1] + ax[3])]
+}
+
+impl Sim {
+    /// A rover at the start of `scenario`, moving at the base speeds.
+    pub fn new(scenario: &Scenario, geometry: Geometry, seed: u64) -> Result<Sim, SimError> {
+        scenario.validate()?;
+        geometry.validate().map_err(|e| SimError::Scenario {
+            key: e.key,
+            reason: e.reason,
+        })?;
+        // Terrain only where the rover can go: its wheels start within a
+        // wheelbase of the origin, and it cannot outrun its fastest wheel.
+        let travel = scenario.forward_mps.abs() * scenario.duration_s * 1.5;
+        let margin = 2.0 * geometry.arm_m + 2.0 * geometry.wheel_radius_m + 0.5;
+        let (lo, hi) = if scenario.forward_mps >= 0.0 {
+            (-margin, travel + margin)
+        } else {
+            (-travel - margin, margin)
+        };
+        let ground = scenario.terrain.sample(lo, hi, seed)?;
+        let r = geometry.wheel_radius_m;
+        let paths = [
+            CentrePath::new(ground.x0, &ground.left, r),
+            CentrePath::new(ground.x0, &ground.right, r),
+        ];
+        let base = truetrack_core::compensation::base_speeds(
+            &geometry,
+            scenario.forward_mps,
+            scenario.yaw_rate,
+        );
+        let (pose, wheel_x) = solve(
+            &geometry,
+            &paths,
+            0.0,
+            0.0,
+            Pose {
+                z: r + geometry.arm_m * geometry.phi_rad().sin(),
+                ..Pose::default()
+            },
+        );
+        let bias = scenario.realism.imu_bias_deg.map(f64::to_radians);
+        let side_x = side_body_x(&geometry, &pose);
+        Ok(Sim {
+            scenario: scenario.clone(),
+            geometry,
+            paths,
+            rng: Rng::new(seed),
+            x: 0.0,
+            y: 0.0,
+            yaw: 0.0,
+            pose,
+            wheel_x,
+            wheel_speed: base,
+            queue: [base; MAX_DELAY + 1],
+            queue_head: 0,
+            target: base,
+            t_us: 0,
+            max_abs_yaw_err: 0.0,
+            bias,
+            side_x,
+            side_x_rate: [0.0; 2],
+        })
+    }
+
+    /// The scenario.
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    /// Time since the start, µs.
+    pub fn utime(&self) -> i64 {
+        self.t_us
+    }
+
+    /// True pose (no sensor errors).
+    pub fn pose(&self) -> Pose {
+        self.pose
+    }
+
+    /// Rover centre (x, y), m, and heading, rad.
+    pub fn position(&self) -> (f64, f64, f64) {
+        (self.x, self.y, self.yaw)
+    }
+
+    /// Actual wheel surface speeds, m/s (what the drives' encoders measure).
+    pub fn wheel_speeds(&self) -> [f64; WHEELS] {
+        self.wheel_speed
+    }
+
+    /// True wheel-centre heights, m (world z).
+    pub fn wheel_centre_heights(&self) -> [f64; WHEELS] {
+        let mut h = [0.0; WHEELS];
+        for i in 0..WHEELS {
+            h[i] = self.paths[i % 2].at(self.wheel_x[i]).0;
+        }
+        h
+    }
+
+    /// Read the sensors now.
+    pub fn sense(&mut self) -> SensorSample {
+        let p = self.pose;
+        let (roll, pitch, yaw) = (p.roll, p.pitch, self.yaw);
+        let re = &self.scenario.realism;
+        let sigma = re.imu_noise_deg.to_radians();
+        let (nr, np) = if sigma > 0.0 {
+            (sigma * self.rng.normal(), sigma * self.rng.normal())
+        } else {
+            (0.0, 0.0)
+        };
+        let rocker = if re.rocker_bits > 0 {
+            let q = std::f64::consts::TAU / f64::from(1u32 << re.rocker_bits);
+            (p.rocker / q).round() * q
+        } else {
+            p.rocker
+        };
+        SensorSample {
+            utime: self.t_us,
+            roll: roll + self.bias[0] + nr,
+            pitch: pitch + self.bias[1] + np,
+            yaw,
+            rocker,
+        }
+    }
+
+    /// Hand the drives a new command (one control step). It takes effect
+    /// after the scenario's transport delay.
+    pub fn command(&mut self, cmd: [f64; WHEELS]) {
+        let d = self.scenario.realism.delay_steps.min(MAX_DELAY);
+        let n = MAX_DELAY + 1;
+        self.queue[self.queue_head] = cmd;
+        self.target = self.queue[(self.queue_head + n - d) % n];
+        self.queue_head = (self.queue_head + 1) % n;
+    }
+
+    /// Advance the world by `dt` seconds.
+    pub fn advance(&mut self, dt: f64) {
+        let tau = self.scenario.realism.actuator_tau_s;
+        let alpha = if tau > 0.0 {
+            1.0 - (-dt / tau).exp()
+        } else {
+            1.0
+        };
+        for i in 0..WHEELS {
+            self.wheel_speed[i] += alpha * (self.target[i] - self.wheel_speed[i]);
+        }
+        // Horizontal speed of each wheel rolling along its centre path.
+        let cy = self.yaw.cos();
+        let mut hz = [0.0; WHEELS];
+        for i in 0..WHEELS {
+            let s = self.paths[i % 2].at(self.wheel_x[i]).1 * cy;
+            hz[i] = self.wheel_speed[i] / (1.0 + s * s).sqrt();
+        }
+        // Skid steer: each side's wheels move over the ground at the mean
+        // of their rolling speeds. As the rocker swings, the wheels also
+        // move fore and aft relative to the chassis (up to 2.6 cm on the
+        // paper's trapezoid), so the chassis' side moves at that mean less
+        // the wheels' own body-x rate over the step. That rate depends on
+        // the new pose: predict it from the last step, solve, correct once.
+        let start = (self.x, self.y, self.yaw, self.pose);
+        let mut rate = self.side_x_rate;
+        for _ in 0..2 {
+            let (x0, y0, yaw0, pose0) = start;
+            let left = 0.5 * (hz[0] + hz[2]) - rate[0];
+            let right = 0.5 * (hz[1] + hz[3]) - rate[1];
+            let u = 0.5 * (left + right);
+            let w = (right - left) / self.geometry.effective_track_m();
+            let mid = yaw0 + 0.5 * w * dt;
+            let (s, c) = mid.sin_cos();
+            self.x = x0 + u * c * dt;
+            self.y = y0 + u * s * dt;
+            self.yaw = yaw0 + w * dt;
+            let (pose, wx) = solve(&self.geometry, &self.paths, self.x, self.yaw, pose0);
+            self.pose = pose;
+            self.wheel_x = wx;
+            let sx = side_body_x(&self.geometry, &pose);
+            for k in 0..2 {
+                rate[k] = (sx[k] - self.side_x[k]) / dt;
+            }
+        }
+        self.side_x_rate = rate;
+        self.side_x = side_body_x(&self.geometry, &self.pose);
+        self.t_us += (dt * 1e6).round() as i64;
+        let err = self.yaw_error().abs();
+        if err > self.max_abs_yaw_err {
+            self.max_abs_yaw_err = err;
+        }
+    }
+
+    /// Heading error from the commanded path (yaw − yaw_rate·t), rad.
+    pub fn yaw_error(&self) -> f64 {
+        self.yaw - self.scenario.yaw_rate * self.t_us as f64 * 1e-6
+    }
+
+    /// The run's figures so far.
+    pub fn metrics(&self) -> Metrics {
+        // The ideal path: v_d and yaw_rate held exactly from the start.
+        let t = self.t_us as f64 * 1e-6;
+        let (v, w) = (self.scenario.forward_mps, self.scenario.yaw_rate);
+        let (xi, yi, psi) = if w.abs() < 1e-12 {
+            (v * t, 0.0, 0.0)
+        } else {
+            let psi = w * t;
+            (v / w * psi.sin(), v / w * (1.0 - psi.cos()), psi)
+        };
+        let (dx, dy) = (self.x - xi, self.y - yi);
+        Metrics {
+            end_yaw_deg: self.yaw_error().to_degrees(),
+            max_abs_yaw_deg: self.max_abs_yaw_err.to_degrees(),
+            lateral_offset_m: -psi.sin() * dx + psi.cos() * dy,
+            distance_m: (self.x * self.x + self.y * self.y).sqrt(),
+        }
+    }
+}
+
+/// A run's headline figures.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct Metrics {
+    /// Heading error at the end, degrees (positive: turned left).
+    pub end_yaw_deg: f64,
+    /// Largest |heading error| during the run, degrees.
+    pub max_abs_yaw_deg: f64,
+    /// Sideways offset from the commanded path at the end, m (positive left).
+    pub lateral_offset_m: f64,
+    /// Straight-line distance from the start, m.
+    pub distance_m: f64,
+}
+
+/// Which controller drives the simulated rover.
+// A few hundred bytes by value, once per run: being `Copy` is worth more
+// than boxing the custom config.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ControllerChoice {
+    /// No compensation: every wheel gets its base speed.
+    Off,
+    /// A shipped profile.
+    Profile(Profile),
+    /// Any configuration, named for reports.
+    Custom(&'static str, ControllerConfig),
+}
+
+impl ControllerChoice {
+    /// Parse `off`, `paper` or `truetrack`.
+    pub fn from_name(s: &str) -> Option<Self> {
+        match s {
+            "off" => Some(ControllerChoice::Off),
+            _ => Profile::from_name(s).map(ControllerChoice::Profile),
+        }
+    }
+
+    /// Its name.
+    pub fn name(&self) -> &'static str {
+        match self {
+            ControllerChoice::Off => "off",
+            ControllerChoice::Profile(p) => p.name(),
+            ControllerChoice::Custom(n, _) => n,
+        }
+    }
+}
+
+/// One recorded step.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct TraceRow {
+    /// Time, s.
+    pub t_s: f64,
+    /// Rover centre, m.
+    pub x_m: f64,
+    /// Sideways position, m.
+    pub y_m: f64,
+    /// Heading error, degrees.
+    pub yaw_err_deg: f64,
+    /// Measured roll, pitch (rad) and rocker (rad).
+    pub roll: f64,
+    /// Measured pitch, rad.
+    pub pitch: f64,
+    /// Measured rocker, rad.
+    pub rocker: f64,
+    /// Commanded wheel speeds, m/s.
+    pub command: [f64; WHEELS],
+    /// Actual wheel speeds, m/s.
+    pub wheel_speed: [f64; WHEELS],
+    /// Controller's kinematic heights, m (0 when off).
+    pub kinematic: [f64; WHEELS],
+    /// Controller's pseudo-global heights, m (0 when off).
+    pub pseudo: [f64; WHEELS],
+    /// True wheel-centre heights, m.
+    pub true_height: [f64; WHEELS],
+    /// Controller flags.
+    pub flags: u32,
+}
+
+/// Options of a batch run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunOptions {
+    /// Seed for noise and rough terrain.
+    pub seed: u64,
+    /// Keep a trace of every control step.
+    pub record: bool,
+    /// Feed the drives' measured wheel speeds to the controller, as the
+    /// daemon does from `ROVER_WHEEL_STATE`.
+    pub measured_wheel_speed: bool,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        Self {
+            seed: 0,
+            record: false,
+            measured_wheel_speed: true,
+        }
+    }
+}
+
+/// The result of a batch run.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct RunResult {
+    /// Scenario name.
+    pub scenario: String,
+    /// Controller name.
+    pub controller: String,
+    /// Seed.
+    pub seed: u64,
+    /// Figures.
+    #[serde(flatten)]
+    pub metrics: Metrics,
+    /// Control steps run.
+    pub steps: u64,
+    /// Samples the controller rejected.
+    pub rejected: u64,
+    /// The trace, when recorded.
+    #[serde(skip)]
+    pub trace: Vec<TraceRow>,
+}
+
+fn gcd(a: u32, b: u32) -> u32 {
+    if b == 0 {
+        a
+    } else {
+        gcd(b, a % b)
+    }
+}
+
+/// Run a scenario to its end.
+pub fn run(
+    scenario: &Scenario,
+    choice: ControllerChoice,
+    opts: RunOptions,
+) -> Result<RunResult, SimError> {
+    let cfg = match choice {
+        ControllerChoice::Off => None,
+        ControllerChoice::Profile(p) => Some(p.config()),
+        ControllerChoice::Custom(_, c) => Some(c),
+    };
+    let geometry = cfg.map_or(Geometry::ORYX2, |c| c.geometry);
+    let sim = Sim::new(scenario, geometry, opts.seed)?;
+    run_sim(sim, choice, opts)
+}
+
+/// Run a world built with [`Sim::new`] to the end of its scenario (a clone
+/// of one world can be run many times, as parameter sweeps do).
+pub fn run_sim(
+    mut sim: Sim,
+    choice: ControllerChoice,
+    opts: RunOptions,
+) -> Result<RunResult, SimError> {
+    let scenario = &sim.scenario().clone();
+    let cfg = match choice {
+        ControllerChoice::Off => None,
+        ControllerChoice::Profile(p) => Some(p.config()),
+        ControllerChoice::Custom(_, c) => Some(c),
+    };
+    let geometry = sim.geometry;
+    let mut ctl = match cfg {
+        Some(c) => Some(Controller::new(c).map_err(|e| SimError::Scenario {
+            key: e.key,
+            reason: e.reason,
+        })?),
+        None => None,
+    };
+    let (fc, fs) = (scenario.control_hz, scenario.sensor_hz());
+    let physics_hz = u64::from(fc / gcd(fc, fs)) * u64::from(fs);
+    if physics_hz > 20_000 {
+        return Err(SimError::Scenario {
+            key: "realism.sensor_hz",
+            reason: format!(
+                "control {fc} Hz and sensor {fs} Hz need a {physics_hz} Hz physics rate"
+            ),
+        });
+    }
+    let physics_hz = physics_hz as u32;
+    let (every_c, every_s) = (physics_hz / fc, physics_hz / fs);
+    let dt = 1.0 / f64::from(physics_hz);
+    let total = (scenario.duration_s * f64::from(physics_hz)).round() as u64;
+    let base = truetrack_core::compensation::base_speeds(
+        &geometry,
+        scenario.forward_mps,
+        scenario.yaw_rate,
+    );
+    let mut trace = Vec::new();
+    if opts.record {
+        trace.reserve((total / u64::from(every_c) + 1) as usize);
+    }
+    let mut latest = None;
+    let mut used_utime = i64::MIN;
+    let (mut steps, mut rejected) = (0u64, 0u64);
+    for k in 0..total {
+        if k % u64::from(every_s) == 0 {
+            latest = Some(sim.sense());
+        }
+        if k % u64::from(every_c) == 0 {
+            let s = latest.expect("sensed at k = 0");
+            let mut row = TraceRow::default();
+            let cmd = match ctl.as_mut() {
+                None => Some(base),
+                Some(c) if s.utime != used_utime => {
+                    used_utime = s.utime;
+                    if opts.measured_wheel_speed {
+                        c.set_measured_wheel_speeds(sim.wheel_speeds());
+                    }
+                    let sample = Sample {
+                        utime: s.utime,
+                        roll: s.roll,
+                        pitch: s.pitch,
+                        rocker: s.rocker,
+                        forward: scenario.forward_mps,
+                        yaw_rate: scenario.yaw_rate,
+                    };
+                    match c.step(&sample) {
+                        Ok(o) => {
+                            row.kinematic = o.kinematic_height;
+                            row.pseudo = o.pseudo_height;
+                            row.flags = o.flags;
+                            Some(o.wheel_velocity)
+                        }
+                        Err(_) => {
+                            rejected += 1;
+                            None
+                        }
+                    }
+                }
+                Some(_) => None,
+            };
+            if let Some(cmd) = cmd {
+                sim.command(cmd);
+                steps += 1;
+                if opts.record {
+                    let (x, y, _) = sim.position();
+                    row.t_s = sim.utime() as f64 * 1e-6;
+                    row.x_m = x;
+                    row.y_m = y;
+                    row.yaw_err_deg = sim.yaw_error().to_degrees();
+                    row.roll = s.roll;
+                    row.pitch = s.pitch;
+                    row.rocker = s.rocker;
+                    row.command = cmd;
+                    row.wheel_speed = sim.wheel_speeds();
+                    row.true_height = sim.wheel_centre_heights();
+                    trace.push(row);
+                }
+            }
+        }
+        sim.advance(dt);
+    }
+    Ok(RunResult {
+        scenario: scenario.name.clone(),
+        controller: choice.name().to_string(),
+        seed: opts.seed,
+        metrics: sim.metrics(),
+        steps,
+        rejected,
+        trace,
+    })
+}

@@ -1,0 +1,275 @@
+//! The simulator: geometry, determinism, and the figures it must reach.
+
+use truetrack_core::geometry::Geometry;
+use truetrack_core::Profile;
+use truetrack_sim::terrain::{parse_csv, CentrePath, TerrainSpec};
+use truetrack_sim::*;
+
+fn end_yaw(name: &str, c: ControllerChoice, seed: u64) -> f64 {
+    let sc = Scenario::builtin(name).unwrap();
+    run(
+        &sc,
+        c,
+        RunOptions {
+            seed,
+            ..Default::default()
+        },
+    )
+    .unwrap()
+    .metrics
+    .end_yaw_deg
+}
+
+fn mean_abs(name: &str, c: ControllerChoice) -> f64 {
+    (0..10).map(|s| end_yaw(name, c, s).abs()).sum::<f64>() / 10.0
+}
+
+const OFF: ControllerChoice = ControllerChoice::Off;
+const PAPER: ControllerChoice = ControllerChoice::Profile(Profile::Paper);
+const TT: ControllerChoice = ControllerChoice::Profile(Profile::Truetrack);
+
+#[test]
+fn rolling_circle_centre_path() {
+    let g = TerrainSpec::Trapezoid {
+        side: terrain::Side::Both,
+        start_m: 0.5,
+        height_m: 0.18,
+        ramp_deg: 45.0,
+        top_m: 0.33,
+    }
+    .sample(-1.0, 3.0, 0)
+    .unwrap();
+    let r = 0.16;
+    let p = CentrePath::new(g.x0, &g.right, r);
+    // Flat: one radius up. On the ramp: r / cos 45° above it. With r = 0.16
+    // the centre runs straight at 45° only for x in [0.434, 0.567]: from the
+    // foot, where the wheel touches flat and ramp at once, to where it
+    // starts to pivot over the top edge.
+    assert!((p.at(0.0).0 - r).abs() < 1e-9);
+    let (h, s) = p.at(0.5);
+    assert!((h - r * 2f64.sqrt()).abs() < 2e-3, "{h}");
+    assert!((s - 1.0).abs() < 0.02, "{s}");
+    // Over the convex top edge the wheel pivots: a circle around the corner.
+    let (h, _) = p.at(0.68);
+    assert!((h - (0.18 + r)).abs() < 2e-3, "{h}");
+    // The path never dips into the ground.
+    for k in 0..2000 {
+        let x = -1.0 + k as f64 * 0.002;
+        let gi = ((x - g.x0) / terrain::DX).round() as usize;
+        assert!(p.at(x).0 >= g.right[gi] + r - 1e-9);
+    }
+}
+
+#[test]
+fn flat_ground_drives_straight_for_every_controller() {
+    for c in [OFF, PAPER, TT] {
+        let sc = Scenario::builtin("flat").unwrap();
+        let r = run(
+            &sc,
+            c,
+            RunOptions {
+                record: true,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        assert_eq!(r.metrics.end_yaw_deg, 0.0, "{}", r.controller);
+        let h = r.trace.last().unwrap().true_height;
+        assert!(h.iter().all(|&x| (x - 0.16).abs() < 1e-12));
+    }
+}
+
+#[test]
+fn pose_solver_keeps_every_wheel_on_the_ground() {
+    let sc = Scenario::builtin("rough").unwrap();
+    let mut sim = Sim::new(&sc, Geometry::ORYX2, 4).unwrap();
+    for _ in 0..300 {
+        sim.command([0.13; 4]);
+        sim.advance(0.05);
+        let p = sim.pose();
+        let (h, _) =
+            truetrack_core::kinematics::exact_z_x(&Geometry::ORYX2, p.roll, p.pitch, p.rocker);
+        let truth = sim.wheel_centre_heights();
+        for i in 0..4 {
+            assert!(
+                (p.z + h[i] - truth[i]).abs() < 1e-8,
+                "wheel {i} off the ground"
+            );
+        }
+    }
+}
+
+#[test]
+fn runs_are_deterministic_per_seed() {
+    let sc = Scenario::builtin("paper-trapezoid-realistic").unwrap();
+    let a = run(
+        &sc,
+        TT,
+        RunOptions {
+            seed: 7,
+            record: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let b = run(
+        &sc,
+        TT,
+        RunOptions {
+            seed: 7,
+            record: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let c = run(
+        &sc,
+        TT,
+        RunOptions {
+            seed: 8,
+            record: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(a.trace, b.trace);
+    assert_ne!(a.trace, c.trace);
+}
+
+#[test]
+fn realism_is_applied() {
+    let sc = Scenario::builtin("paper-trapezoid-realistic").unwrap();
+    let mut sim = Sim::new(&sc, Geometry::ORYX2, 1).unwrap();
+    let q = std::f64::consts::TAU / 4096.0;
+    let mut rolls = vec![];
+    for _ in 0..200 {
+        let s = sim.sense();
+        assert!(
+            ((s.rocker / q) - (s.rocker / q).round()).abs() < 1e-9,
+            "12-bit rocker"
+        );
+        rolls.push(s.roll - sim.pose().roll);
+        sim.command([0.13; 4]);
+        sim.advance(0.05);
+    }
+    let rms = (rolls.iter().map(|x| x * x).sum::<f64>() / rolls.len() as f64).sqrt();
+    assert!(
+        (rms.to_degrees() - 0.1).abs() < 0.02,
+        "IMU noise {}",
+        rms.to_degrees()
+    );
+    // One step of transport delay: a command acts one step later.
+    let mut sim = Sim::new(
+        &Scenario {
+            realism: Realism {
+                delay_steps: 1,
+                ..Default::default()
+            },
+            ..sc.clone()
+        },
+        Geometry::ORYX2,
+        1,
+    )
+    .unwrap();
+    sim.command([0.3; 4]);
+    sim.advance(0.05);
+    assert!((sim.wheel_speeds()[0] - 0.13).abs() < 1e-12);
+    sim.command([0.3; 4]);
+    sim.advance(0.05);
+    assert!((sim.wheel_speeds()[0] - 0.3).abs() < 1e-12);
+}
+
+/// The figures the issue asks for. Each bound is the measured figure with a
+/// small margin, so a regression fails here.
+#[test]
+fn paper_trapezoid_figures() {
+    let off = end_yaw("paper-trapezoid", OFF, 0).abs();
+    assert!(
+        (7.0..=9.0).contains(&off),
+        "off: {off}° (the hardware showed 7-9°)"
+    );
+    let paper = end_yaw("paper-trapezoid", PAPER, 0).abs();
+    let tt = end_yaw("paper-trapezoid", TT, 0).abs();
+    println!("paper-trapezoid: off {off:.3}°, paper {paper:.3}°, truetrack {tt:.3}°");
+    assert!(paper < 0.1 * off, "paper {paper}");
+    assert!(tt < 0.25, "truetrack {tt}");
+    assert!(tt < paper);
+}
+
+#[test]
+fn realistic_trapezoid_figures() {
+    let off = mean_abs("paper-trapezoid-realistic", OFF);
+    let paper = mean_abs("paper-trapezoid-realistic", PAPER);
+    let tt = mean_abs("paper-trapezoid-realistic", TT);
+    println!("realistic, mean of 10 seeds: off {off:.3}°, paper {paper:.3}°, truetrack {tt:.3}°");
+    assert!((7.0..=9.0).contains(&off));
+    assert!(tt < 0.4, "truetrack {tt}");
+    assert!(tt < 0.25 * paper);
+}
+
+#[test]
+fn suite_figures() {
+    for name in ["pit", "bumps", "step", "turning-trapezoid"] {
+        let off = end_yaw(name, OFF, 0).abs();
+        let tt = end_yaw(name, TT, 0).abs();
+        println!(
+            "{name}: off {off:.3}°, truetrack {tt:.3}° ({:.1} %)",
+            100.0 * tt / off
+        );
+        assert!(tt <= 0.1 * off, "{name}: truetrack {tt}° vs off {off}°");
+    }
+    let off = mean_abs("rough", OFF);
+    let tt = mean_abs("rough", TT);
+    println!("rough, mean of 10 seeds: off {off:.3}°, truetrack {tt:.3}°");
+    assert!(tt < 0.7 * off, "rough: {tt} vs {off}");
+}
+
+#[test]
+fn scenarios_load_from_toml_and_csv() {
+    let text = r#"
+name = "mine"
+duration_s = 6.0
+[terrain]
+kind = "step"
+side = "left"
+start_m = 0.4
+height_m = 0.05
+[realism]
+imu_noise_deg = 0.05
+"#;
+    let sc = Scenario::from_toml(text, "mine.toml").unwrap();
+    assert_eq!(sc.control_hz, 20);
+    let off = run(&sc, OFF, RunOptions::default()).unwrap();
+    assert!(
+        off.metrics.end_yaw_deg > 0.3,
+        "a left step turns the rover left"
+    );
+    let err = Scenario::from_toml(
+        "name = \"x\"\nduration_s = 1\n[terrain]\nkind = \"volcano\"\n",
+        "bad.toml",
+    )
+    .unwrap_err();
+    assert!(
+        err.to_string().contains("bad.toml") && err.to_string().contains("volcano"),
+        "{err}"
+    );
+    let err = Scenario::from_toml(
+        "name = \"x\"\nduration_s = -1\n[terrain]\nkind = \"flat\"\n",
+        "neg.toml",
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("duration_s"), "{err}");
+    let g = parse_csv(
+        "x_m,left_m,right_m\n0,0,0\n1,0.1,0\n2,0,0\n",
+        "t.csv",
+        -1.0,
+        3.0,
+    )
+    .unwrap();
+    let mid = ((1.0 - g.x0) / terrain::DX).round() as usize;
+    assert!((g.left[mid] - 0.1).abs() < 1e-9 && g.right[mid] == 0.0);
+    let err = parse_csv("0,0,0\n1,oops,0\n", "t.csv", 0.0, 1.0).unwrap_err();
+    assert_eq!(err.to_string(), "t.csv:2: `oops` is not a number");
+    let err = parse_csv("0,0,0\n0,1,0\n", "t.csv", 0.0, 1.0).unwrap_err();
+    assert!(err.to_string().contains("x must increase"));
+}
