@@ -1,0 +1,2 @@
+#include <lcm/lcm.h>
+#include <lcm/eventlog.h>
