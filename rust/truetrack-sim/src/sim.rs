@@ -195,6 +195,15 @@ impl Sim {
         self.queue_head = (self.queue_head + 1) % n;
     }
 
+    /// Set the wheels' actual speeds, m/s: the drives are real (or
+    /// emulated) and report what they do, so the simulator's own drive
+    /// model and delay are bypassed.
+    pub fn set_wheel_speeds(&mut self, v: [f64; WHEELS]) {
+        self.wheel_speed = v;
+        self.target = v;
+        self.queue = [v; MAX_DELAY + 1];
+    }
+
     /// Advance the world by `dt` seconds.
     pub fn advance(&mut self, dt: f64) {
         let tau = self.scenario.realism.actuator_tau_s;

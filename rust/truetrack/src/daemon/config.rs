@@ -1,0 +1,312 @@
+//! The daemon's configuration: a TOML file naming a controller profile,
+//! with overrides, the channels, the trigger, the safety thresholds and the
+//! real-time settings. A bad file fails at start with the file, the key and
+//! the reason.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+use truetrack_core::{ControllerConfig, Profile};
+
+/// Channel names.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Channels {
+    /// `imu_t` in.
+    pub imu: String,
+    /// `rocker_t` in.
+    pub rocker: String,
+    /// `drive_cmd_t` in.
+    pub drive: String,
+    /// `wheel_state_t` in (measured wheel speeds).
+    pub wheel_state: String,
+    /// `wheel_cmd_t` out.
+    pub wheel_cmd: String,
+    /// `ff_status_t` out.
+    pub ff_status: String,
+}
+
+impl Default for Channels {
+    fn default() -> Self {
+        use truetrack_msgs::channels as c;
+        Self {
+            imu: c::IMU.into(),
+            rocker: c::ROCKER.into(),
+            drive: c::DRIVE.into(),
+            wheel_state: c::WHEEL_STATE.into(),
+            wheel_cmd: c::WHEEL_CMD.into(),
+            ff_status: c::FF_STATUS.into(),
+        }
+    }
+}
+
+/// What makes the controller step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum TriggerMode {
+    /// One step per IMU sample, dt from the samples' `utime`.
+    #[default]
+    Sensor,
+    /// A fixed rate with absolute deadlines, on the latest samples.
+    Timer,
+}
+
+/// The trigger.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Trigger {
+    /// `sensor` or `timer`.
+    pub mode: TriggerMode,
+    /// Timer rate, Hz (up to 1000).
+    pub rate_hz: f64,
+    /// A step uses the newest rocker sample whose `utime` is within this of
+    /// the IMU sample's, s.
+    pub max_skew_s: f64,
+}
+
+impl Default for Trigger {
+    fn default() -> Self {
+        Self {
+            mode: TriggerMode::Sensor,
+            rate_hz: 50.0,
+            max_skew_s: 0.05,
+        }
+    }
+}
+
+/// Timeouts and thresholds, judged by arrival time (monotonic clock) and
+/// by the skew between samples, never by a sample's `utime` against the
+/// host's clock.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Safety {
+    /// No drive command for this long: ramp to zero, s (0 disables).
+    pub drive_timeout_s: f64,
+    /// A sensor older than this: base speeds, no compensation, s.
+    pub stale_s: f64,
+    /// A sensor older than this: stop, s.
+    pub stop_s: f64,
+    /// Consecutive increasing samples behind the current timeline that make
+    /// it a new one (a sensor restarted).
+    pub resync_after: u32,
+    /// Use measured wheel speeds from `wheel_state_t` when fresher than
+    /// this, s (0: never).
+    pub wheel_state_max_age_s: f64,
+}
+
+impl Default for Safety {
+    fn default() -> Self {
+        Self {
+            drive_timeout_s: 0.5,
+            stale_s: 0.2,
+            stop_s: 1.0,
+            resync_after: 3,
+            wheel_state_max_age_s: 0.2,
+        }
+    }
+}
+
+/// Real-time settings, applied once at start.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Rt {
+    /// SCHED_FIFO priority of the RT thread (1-99; 0 = normal scheduling).
+    pub priority: i32,
+    /// CPU to pin the RT thread to (none when absent).
+    pub cpu: Option<usize>,
+    /// Lock all memory (mlockall).
+    pub mlockall: bool,
+    /// Capacity of each crossbeam queue between the threads, messages.
+    pub queue_capacity: usize,
+}
+
+impl Default for Rt {
+    fn default() -> Self {
+        Self {
+            priority: 0,
+            cpu: None,
+            mlockall: false,
+            queue_capacity: 1024,
+        }
+    }
+}
+
+/// The file as written.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct File {
+    #[serde(default)]
+    profile: Profile,
+    #[serde(default)]
+    lcm_url: Option<String>,
+    #[serde(default)]
+    channels: Channels,
+    #[serde(default)]
+    trigger: Trigger,
+    #[serde(default)]
+    safety: Safety,
+    #[serde(default)]
+    rt: Rt,
+    #[serde(default)]
+    controller: toml::Table,
+}
+
+/// The daemon's whole configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DaemonConfig {
+    /// The profile the controller settings start from.
+    pub profile: Profile,
+    /// LCM URL (liblcm's default when absent).
+    pub lcm_url: Option<String>,
+    /// Channels.
+    pub channels: Channels,
+    /// Trigger.
+    pub trigger: Trigger,
+    /// Safety.
+    pub safety: Safety,
+    /// Real-time settings.
+    pub rt: Rt,
+    /// The controller: the profile with the file's `[controller]` overrides.
+    pub controller: ControllerConfig,
+}
+
+impl Default for DaemonConfig {
+    fn default() -> Self {
+        Self::for_profile(Profile::Truetrack)
+    }
+}
+
+/// A configuration that cannot be used.
+#[derive(Debug, thiserror::Error)]
+#[error("{origin}: {reason}")]
+pub struct ConfigFileError {
+    /// The file (or "defaults").
+    pub origin: String,
+    /// The key and what is wrong.
+    pub reason: String,
+}
+
+fn merge(base: &mut toml::Table, over: &toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
+            _ => {
+                base.insert(k.clone(), v.clone());
+            }
+        }
+    }
+}
+
+impl DaemonConfig {
+    /// Defaults for a profile.
+    pub fn for_profile(profile: Profile) -> Self {
+        Self {
+            profile,
+            lcm_url: None,
+            channels: Channels::default(),
+            trigger: Trigger::default(),
+            safety: Safety::default(),
+            rt: Rt::default(),
+            controller: profile.config(),
+        }
+    }
+
+    /// Load a file.
+    pub fn load(path: &Path) -> Result<Self, ConfigFileError> {
+        let origin = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigFileError {
+            origin: origin.clone(),
+            reason: e.to_string(),
+        })?;
+        Self::parse(&text, &origin)
+    }
+
+    /// Parse TOML text; `origin` names it in errors.
+    pub fn parse(text: &str, origin: &str) -> Result<Self, ConfigFileError> {
+        let err = |reason: String| ConfigFileError {
+            origin: origin.to_string(),
+            reason,
+        };
+        let f: File =
+            toml::from_str(text).map_err(|e| err(e.to_string().trim_end().to_string()))?;
+        let mut base = toml::Table::try_from(f.profile.config()).map_err(|e| err(e.to_string()))?;
+        merge(&mut base, &f.controller);
+        let controller: ControllerConfig = toml::Value::Table(base)
+            .try_into()
+            .map_err(|e: toml::de::Error| err(format!("in [controller]: {}", e.message())))?;
+        let cfg = Self {
+            profile: f.profile,
+            lcm_url: f.lcm_url,
+            channels: f.channels,
+            trigger: f.trigger,
+            safety: f.safety,
+            rt: f.rt,
+            controller,
+        };
+        cfg.validate().map_err(err)?;
+        Ok(cfg)
+    }
+
+    /// Check every value; the message names the key.
+    pub fn validate(&self) -> Result<(), String> {
+        self.controller
+            .validate()
+            .map_err(|e| format!("invalid `controller.{}`: {}", e.key, e.reason))?;
+        let t = &self.trigger;
+        if !(t.rate_hz > 0.0 && t.rate_hz <= 1000.0) {
+            return Err(format!(
+                "invalid `trigger.rate_hz`: {} must be in (0, 1000] Hz",
+                t.rate_hz
+            ));
+        }
+        if !(t.max_skew_s > 0.0 && t.max_skew_s <= 1.0) {
+            return Err(format!(
+                "invalid `trigger.max_skew_s`: {} must be in (0, 1] s",
+                t.max_skew_s
+            ));
+        }
+        let s = &self.safety;
+        for (k, v) in [
+            ("safety.drive_timeout_s", s.drive_timeout_s),
+            ("safety.wheel_state_max_age_s", s.wheel_state_max_age_s),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("invalid `{k}`: {v} must be 0 or more seconds"));
+            }
+        }
+        if !(s.stale_s > 0.0 && s.stop_s > s.stale_s && s.stop_s.is_finite()) {
+            return Err(format!(
+                "invalid `safety.stop_s`: need 0 < stale_s ({}) < stop_s ({})",
+                s.stale_s, s.stop_s
+            ));
+        }
+        if s.resync_after == 0 {
+            return Err("invalid `safety.resync_after`: must be at least 1".into());
+        }
+        if !(0..=99).contains(&self.rt.priority) {
+            return Err(format!(
+                "invalid `rt.priority`: {} must be 0 to 99",
+                self.rt.priority
+            ));
+        }
+        if !(2..=1 << 20).contains(&self.rt.queue_capacity) {
+            return Err(format!(
+                "invalid `rt.queue_capacity`: {}",
+                self.rt.queue_capacity
+            ));
+        }
+        for (k, v) in [
+            ("channels.imu", &self.channels.imu),
+            ("channels.rocker", &self.channels.rocker),
+            ("channels.drive", &self.channels.drive),
+            ("channels.wheel_state", &self.channels.wheel_state),
+            ("channels.wheel_cmd", &self.channels.wheel_cmd),
+            ("channels.ff_status", &self.channels.ff_status),
+        ] {
+            if v.is_empty() || v.contains('\0') {
+                return Err(format!("invalid `{k}`: `{v}`"));
+            }
+        }
+        Ok(())
+    }
+}

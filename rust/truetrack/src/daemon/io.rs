@@ -1,0 +1,209 @@
+//! `truetrack run`: the I/O thread owns the LCM handle, decodes messages
+//! into the input queue, and publishes what the RT thread computes.
+//!
+//! Publishing happens here, not on the RT thread: liblcm's `lcm_publish`
+//! takes a mutex and makes a `sendto` call, which the RT thread must not.
+//! The RT thread hands each step over a bounded crossbeam queue and an
+//! eventfd; the latency this adds is measured by `truetrack-bench latency`.
+
+use std::os::fd::AsRawFd;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use crossbeam_channel::bounded;
+use lcm::{Channel, Lcm, Message, DEFAULT_QUEUE};
+use truetrack_msgs::truetrack::{DriveCmdT, ImuT, RockerT, WheelStateT};
+
+use super::config::DaemonConfig;
+use super::os::{apply_rt, monotonic_ns, poll_readable, Wake};
+use super::rt::{Counters, Outgoing, RtLoop};
+use super::supervisor::{Input, Source, Step, Supervisor};
+
+/// Encode and publish one step (no allocation: fixed buffers).
+pub struct Publisher {
+    cmd: Channel,
+    status: Channel,
+    buf: [u8; 512],
+}
+
+impl Publisher {
+    /// For the configured channels.
+    pub fn new(cfg: &DaemonConfig) -> Result<Self> {
+        Ok(Self {
+            cmd: Channel::new(&cfg.channels.wheel_cmd)?,
+            status: Channel::new(&cfg.channels.ff_status)?,
+            buf: [0; 512],
+        })
+    }
+
+    /// Publish the command, then the status.
+    pub fn publish(&mut self, lcm: &Lcm, step: &Step) -> Result<()> {
+        lcm.publish_into(&self.cmd, &step.cmd, &mut self.buf)?;
+        lcm.publish_into(&self.status, &step.status, &mut self.buf)?;
+        Ok(())
+    }
+}
+
+fn subscribe<M: Message + 'static>(
+    lcm: &mut Lcm,
+    channel: &str,
+    tx: &crossbeam_channel::Sender<Input>,
+    wake: &Arc<Wake>,
+    counters: &Arc<Counters>,
+    source: Source,
+    make: fn(i64, M) -> Input,
+) -> Result<()> {
+    let (tx, wake, counters) = (tx.clone(), wake.clone(), counters.clone());
+    lcm.subscribe::<M, _>(channel, DEFAULT_QUEUE, move |_, m| {
+        let at = monotonic_ns();
+        let input = match m {
+            Ok(m) => make(at, m),
+            Err(_) => Input::Undecodable(at, source),
+        };
+        // On overflow the newest input is dropped and counted; the RT
+        // thread adds the count to `rejected_inputs` and flags it.
+        if tx.try_send(input).is_err() {
+            counters.input_overflow.fetch_add(1, Ordering::Relaxed);
+        }
+        wake.notify();
+    })
+    .with_context(|| format!("subscribing to {channel}"))?;
+    Ok(())
+}
+
+/// Run the daemon until SIGINT or SIGTERM.
+pub fn run(cfg: DaemonConfig) -> Result<()> {
+    let mut lcm = Lcm::new(cfg.lcm_url.as_deref())?;
+    let cap = cfg.rt.queue_capacity;
+    let (in_tx, in_rx) = bounded::<Input>(cap);
+    let (out_tx, out_rx) = bounded::<Outgoing>(cap);
+    let wake_rt = Arc::new(Wake::new()?);
+    let wake_io = Arc::new(Wake::new()?);
+    let counters = Arc::new(Counters::default());
+    let stop = Arc::new(AtomicBool::new(false));
+    let c = &cfg.channels;
+    subscribe::<ImuT>(
+        &mut lcm,
+        &c.imu,
+        &in_tx,
+        &wake_rt,
+        &counters,
+        Source::Imu,
+        Input::Imu,
+    )?;
+    subscribe::<RockerT>(
+        &mut lcm,
+        &c.rocker,
+        &in_tx,
+        &wake_rt,
+        &counters,
+        Source::Rocker,
+        Input::Rocker,
+    )?;
+    subscribe::<DriveCmdT>(
+        &mut lcm,
+        &c.drive,
+        &in_tx,
+        &wake_rt,
+        &counters,
+        Source::Drive,
+        Input::Drive,
+    )?;
+    subscribe::<WheelStateT>(
+        &mut lcm,
+        &c.wheel_state,
+        &in_tx,
+        &wake_rt,
+        &counters,
+        Source::WheelState,
+        Input::WheelState,
+    )?;
+
+    let (sig_r, sig_w) = std::os::unix::net::UnixStream::pair()?;
+    sig_r.set_nonblocking(true)?;
+    for s in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::low_level::pipe::register(s, sig_w.try_clone()?)?;
+    }
+
+    let sup = Supervisor::new(&cfg)
+        .map_err(|e| anyhow::anyhow!("invalid `controller.{}`: {}", e.key, e.reason))?;
+    let rt = RtLoop {
+        sup,
+        rx: in_rx,
+        tx: out_tx,
+        wake_rt: wake_rt.clone(),
+        wake_io: wake_io.clone(),
+        stop: stop.clone(),
+        counters: counters.clone(),
+        mode: cfg.trigger.mode,
+        period_ns: (1e9 / cfg.trigger.rate_hz).round() as i64,
+    };
+    let rtc = cfg.rt;
+    let rt_thread = std::thread::Builder::new()
+        .name("truetrack-rt".into())
+        .spawn(move || {
+            // Set once at start; warnings are printed before steady state.
+            for w in apply_rt(rtc.priority, rtc.cpu, rtc.mlockall) {
+                eprintln!("truetrack: warning: {w}");
+            }
+            // SAFETY: gettid has no preconditions.
+            let tid = unsafe { libc::syscall(libc::SYS_gettid) };
+            eprintln!("truetrack: rt thread tid {tid}");
+            rt.run()
+        })?;
+
+    let mut publisher = Publisher::new(&cfg)?;
+    eprintln!(
+        "truetrack: running ({} profile, {:?} trigger) on {} -> {}",
+        cfg.profile.name(),
+        cfg.trigger.mode,
+        c.imu,
+        c.wheel_cmd
+    );
+    let mut last_report = Instant::now();
+    let mut last_utime = 0;
+    loop {
+        let [lcm_ready, io_ready, sig] =
+            poll_readable([lcm.fileno(), wake_io.fd(), sig_r.as_raw_fd()], 1000);
+        if lcm_ready {
+            lcm.handle_timeout(Duration::ZERO)?;
+        }
+        if io_ready {
+            wake_io.wait();
+            while let Ok(o) = out_rx.try_recv() {
+                last_utime = o.step.cmd.utime;
+                publisher.publish(&lcm, &o.step)?;
+            }
+        }
+        if sig {
+            break;
+        }
+        if last_report.elapsed() > Duration::from_secs(10) {
+            last_report = Instant::now();
+            let o = counters.output_overflow.load(Ordering::Relaxed);
+            if o > 0 {
+                eprintln!("truetrack: warning: {o} steps dropped (output queue full)");
+            }
+        }
+    }
+    eprintln!("truetrack: stopping");
+    stop.store(true, Ordering::Release);
+    wake_rt.notify();
+    let sup = rt_thread
+        .join()
+        .map_err(|_| anyhow::anyhow!("the RT thread panicked"))?;
+    while let Ok(o) = out_rx.try_recv() {
+        last_utime = o.step.cmd.utime;
+        publisher.publish(&lcm, &o.step)?;
+    }
+    // The last command the drives hear is an explicit zero.
+    publisher.publish(&lcm, &sup.final_zero(last_utime))?;
+    eprintln!(
+        "truetrack: stopped after {} steps, {} inputs rejected; last command zero",
+        counters.steps.load(Ordering::Relaxed),
+        sup.rejected()
+    );
+    Ok(())
+}

@@ -1,0 +1,146 @@
+//! The few Linux calls the daemon needs, each wrapped once: eventfd
+//! wake-ups between the threads, absolute-deadline sleeps, the monotonic
+//! clock, and the real-time settings.
+
+use std::io;
+use std::os::fd::{AsRawFd, FromRawFd, OwnedFd, RawFd};
+
+/// Nanoseconds on CLOCK_MONOTONIC.
+pub fn monotonic_ns() -> i64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec * 1_000_000_000 + ts.tv_nsec
+}
+
+/// Sleep until `deadline_ns` on CLOCK_MONOTONIC (absolute, so periods do
+/// not drift), retrying on signals.
+pub fn sleep_until(deadline_ns: i64) {
+    let ts = libc::timespec {
+        tv_sec: deadline_ns / 1_000_000_000,
+        tv_nsec: deadline_ns % 1_000_000_000,
+    };
+    loop {
+        // SAFETY: `ts` is a valid timespec; the remainder pointer may be
+        // NULL for TIMER_ABSTIME.
+        let rc = unsafe {
+            libc::clock_nanosleep(
+                libc::CLOCK_MONOTONIC,
+                libc::TIMER_ABSTIME,
+                &ts,
+                std::ptr::null_mut(),
+            )
+        };
+        if rc != libc::EINTR {
+            return;
+        }
+    }
+}
+
+/// A counting wake-up between threads: `notify` never blocks or allocates;
+/// `wait` blocks in the kernel (no userspace lock) until notified.
+#[derive(Debug)]
+pub struct Wake(OwnedFd);
+
+impl Wake {
+    /// A new eventfd.
+    pub fn new() -> io::Result<Self> {
+        // SAFETY: plain syscall; the fd is checked and then owned.
+        let fd = unsafe { libc::eventfd(0, libc::EFD_CLOEXEC) };
+        if fd < 0 {
+            return Err(io::Error::last_os_error());
+        }
+        // SAFETY: `fd` is a fresh descriptor that nothing else owns.
+        Ok(Self(unsafe { OwnedFd::from_raw_fd(fd) }))
+    }
+
+    /// Wake the waiter (adds one to the counter).
+    pub fn notify(&self) {
+        let one: u64 = 1;
+        // SAFETY: writes 8 bytes from a valid u64 to our eventfd.
+        unsafe { libc::write(self.0.as_raw_fd(), (&one as *const u64).cast(), 8) };
+    }
+
+    /// Block until notified; returns and clears the count.
+    pub fn wait(&self) -> u64 {
+        let mut n: u64 = 0;
+        loop {
+            // SAFETY: reads 8 bytes into a valid u64 from our eventfd.
+            let rc = unsafe { libc::read(self.0.as_raw_fd(), (&mut n as *mut u64).cast(), 8) };
+            if rc == 8 {
+                return n;
+            }
+            if io::Error::last_os_error().kind() != io::ErrorKind::Interrupted {
+                return 0;
+            }
+        }
+    }
+
+    /// The fd, for poll.
+    pub fn fd(&self) -> RawFd {
+        self.0.as_raw_fd()
+    }
+}
+
+/// Wait until any of `fds` is readable, or `timeout_ms` passes. Returns the
+/// readable flags.
+pub fn poll_readable<const N: usize>(fds: [RawFd; N], timeout_ms: i32) -> [bool; N] {
+    let mut p = fds.map(|fd| libc::pollfd {
+        fd,
+        events: libc::POLLIN,
+        revents: 0,
+    });
+    // SAFETY: `p` is an array of N valid pollfd structures.
+    let rc = unsafe { libc::poll(p.as_mut_ptr(), N as libc::nfds_t, timeout_ms) };
+    if rc <= 0 {
+        return [false; N];
+    }
+    p.map(|x| x.revents & (libc::POLLIN | libc::POLLERR | libc::POLLHUP) != 0)
+}
+
+/// Apply the real-time settings to the calling thread, once, at start.
+/// Returns one warning per setting that could not be applied.
+pub fn apply_rt(priority: i32, cpu: Option<usize>, lock_memory: bool) -> Vec<String> {
+    let mut warnings = Vec::new();
+    if lock_memory {
+        // SAFETY: plain syscall with constant flags.
+        if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
+            warnings.push(format!(
+                "mlockall failed ({}): memory may be paged out; run as root or raise RLIMIT_MEMLOCK",
+                io::Error::last_os_error()
+            ));
+        }
+    }
+    if let Some(cpu) = cpu {
+        // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET writes
+        // within it; sched_setaffinity reads it.
+        let rc = unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            libc::CPU_SET(cpu, &mut set);
+            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
+        };
+        if rc != 0 {
+            warnings.push(format!(
+                "cannot pin the RT thread to CPU {cpu} ({})",
+                io::Error::last_os_error()
+            ));
+        }
+    }
+    if priority > 0 {
+        let param = libc::sched_param {
+            sched_priority: priority,
+        };
+        // SAFETY: `param` is valid; 0 means the calling thread.
+        if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } != 0 {
+            warnings.push(format!(
+                "cannot set SCHED_FIFO priority {priority} ({}): running with normal scheduling; \
+                 run as root or grant CAP_SYS_NICE / an rtprio limit",
+                io::Error::last_os_error()
+            ));
+        }
+    }
+    warnings
+}

@@ -1,0 +1,8 @@
+//! The `truetrack` binary's pieces, as a library so that tests and
+//! benchmarks drive the same code: the daemon (`run`, `replay`,
+//! `simnode`), the simulator front end and the demo.
+
+pub mod daemon;
+pub mod demo;
+pub mod plot;
+pub mod sim_cmd;

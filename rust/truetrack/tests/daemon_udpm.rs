@@ -1,0 +1,285 @@
+//! The daemon over real UDP multicast, each test in its own network
+//! namespace: determinism against the golden log and `truetrack replay`
+//! with lcm-logplayer at -s 1 and -s 10, bad messages on the wire, shutdown,
+//! and the RT thread's system calls under strace.
+
+use std::cell::RefCell;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::rc::Rc;
+use std::time::{Duration, Instant};
+
+use lcm::{Channel, EventLog, Lcm, Message, Mode, DEFAULT_QUEUE};
+use testnet::{isolate, LCM_URL};
+use truetrack_msgs::truetrack::{DriveCmdT, FfStatusT, ImuT, RockerT, WheelCmdT};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn golden() -> PathBuf {
+    root().join("tests/golden/trapezoid-realistic.lcmlog")
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("truetrack-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn daemon(extra: &[&str]) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_truetrack"))
+        .args(["run", "--lcm-url", LCM_URL])
+        .args(extra)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn stop(child: Child, signal: &str) -> String {
+    Command::new("kill")
+        .args([signal, &child.id().to_string()])
+        .status()
+        .unwrap();
+    finish(child)
+}
+
+fn finish(mut child: Child) -> String {
+    let st = child.wait().unwrap();
+    assert!(st.success(), "daemon exit {st}");
+    let mut err = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+    err
+}
+
+/// Wheel commands of a log, as exact bits.
+fn commands(log: &Path) -> Vec<(i64, [u64; 4])> {
+    EventLog::open(log, Mode::Read)
+        .unwrap()
+        .filter(|e| e.channel == "ROVER_WHEEL_CMD")
+        .map(|e| {
+            let c = WheelCmdT::decode(&e.data).unwrap();
+            (c.utime, c.velocity.map(f64::to_bits))
+        })
+        .collect()
+}
+
+type Cmds = Rc<RefCell<Vec<(i64, [u64; 4])>>>;
+
+fn collect(lcm: &mut Lcm) -> Cmds {
+    let got: Cmds = Rc::default();
+    let g = got.clone();
+    lcm.subscribe::<WheelCmdT, _>("ROVER_WHEEL_CMD", DEFAULT_QUEUE, move |_, m| {
+        let c = m.unwrap();
+        g.borrow_mut().push((c.utime, c.velocity.map(f64::to_bits)));
+    })
+    .unwrap();
+    got
+}
+
+fn pump(lcm: &mut Lcm, dur: Duration) {
+    let start = Instant::now();
+    while start.elapsed() < dur {
+        lcm.handle_timeout(Duration::from_millis(20)).unwrap();
+    }
+}
+
+#[test]
+fn replay_reproduces_the_golden_log() {
+    let dir = tmp("replay");
+    let out = dir.join("replayed.lcmlog");
+    let st = Command::new(env!("CARGO_BIN_EXE_truetrack"))
+        .args(["replay", "--log"])
+        .arg(golden())
+        .arg("--out")
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let live = commands(&golden());
+    let replayed = commands(&out);
+    assert_eq!(replayed.len(), 280);
+    assert_eq!(live.len(), 281, "280 steps and the shutdown zero");
+    assert_eq!(
+        &live[..280],
+        &replayed[..],
+        "replay differs from the recorded live run"
+    );
+    assert_eq!(
+        live[280].1,
+        [0f64.to_bits(); 4],
+        "the last command recorded is zero"
+    );
+}
+
+#[test]
+fn live_runs_fed_by_lcm_logplayer_match_replay_bit_for_bit() {
+    if isolate("live_runs_fed_by_lcm_logplayer_match_replay_bit_for_bit") {
+        return;
+    }
+    let want: Vec<_> = commands(&golden())[..280].to_vec();
+    for speed in ["1", "10"] {
+        let mut lcm = Lcm::new(Some(LCM_URL)).unwrap();
+        let got = collect(&mut lcm);
+        let d = daemon(&[]);
+        pump(&mut lcm, Duration::from_millis(400));
+        let mut player = Command::new("/usr/bin/lcm-logplayer")
+            .args([
+                "-s",
+                speed,
+                "-e",
+                "^ROVER_(IMU|ROCKER|DRIVE|WHEEL_STATE)$",
+                "-l",
+                LCM_URL,
+            ])
+            .arg(golden())
+            .spawn()
+            .unwrap();
+        while player.try_wait().unwrap().is_none() {
+            lcm.handle_timeout(Duration::from_millis(20)).unwrap();
+        }
+        pump(&mut lcm, Duration::from_millis(300));
+        stop(d, "-INT");
+        pump(&mut lcm, Duration::from_millis(200));
+        let got = got.borrow();
+        assert_eq!(got.len(), 281, "-s {speed}: 280 steps and a final zero");
+        assert_eq!(
+            &got[..280],
+            &want[..],
+            "-s {speed}: live commands differ from replay"
+        );
+        assert_eq!(got[280].1, [0f64.to_bits(); 4]);
+    }
+}
+
+#[test]
+fn bad_messages_are_survived_counted_and_shutdown_ends_on_zero() {
+    if isolate("bad_messages_are_survived_counted_and_shutdown_ends_on_zero") {
+        return;
+    }
+    let mut lcm = Lcm::new(Some(LCM_URL)).unwrap();
+    let got = collect(&mut lcm);
+    let status: Rc<RefCell<Vec<FfStatusT>>> = Rc::default();
+    let s = status.clone();
+    lcm.subscribe::<FfStatusT, _>("ROVER_FF_STATUS", DEFAULT_QUEUE, move |_, m| {
+        s.borrow_mut().push(m.unwrap())
+    })
+    .unwrap();
+    // Under strace, to see the RT thread's system calls.
+    let trace = tmp("strace").join("futex.txt");
+    let d = Command::new("strace")
+        .args(["-f", "-qq", "-e", "trace=futex", "-o"])
+        .arg(&trace)
+        .arg(env!("CARGO_BIN_EXE_truetrack"))
+        .args(["run", "--lcm-url", LCM_URL])
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    pump(&mut lcm, Duration::from_millis(600));
+    let (imu, rocker, drive) = (
+        Channel::new("ROVER_IMU").unwrap(),
+        Channel::new("ROVER_ROCKER").unwrap(),
+        Channel::new("ROVER_DRIVE").unwrap(),
+    );
+    let send = |lcm: &Lcm, k: i64, roll: f64| {
+        let utime = 1_000_000 + k * 50_000;
+        lcm.publish_message(
+            &drive,
+            &DriveCmdT {
+                utime,
+                forward_velocity: 0.13,
+                yaw_rate: 0.0,
+            },
+        )
+        .unwrap();
+        lcm.publish_message(&rocker, &RockerT { utime, angle: 0.0 })
+            .unwrap();
+        lcm.publish_message(
+            &imu,
+            &ImuT {
+                utime,
+                roll,
+                pitch: 0.0,
+                yaw: 0.0,
+            },
+        )
+        .unwrap();
+    };
+    for k in 0..200 {
+        match k {
+            100 => lcm
+                .publish_message(
+                    &imu,
+                    &RockerT {
+                        utime: 1,
+                        angle: 0.0,
+                    },
+                )
+                .unwrap(), // wrong fingerprint
+            101 => lcm.publish(&imu, &[1, 2, 3]).unwrap(), // truncated
+            102 => send(&lcm, k, f64::NAN),
+            103 => send(&lcm, k, 2.0), // 115° of roll
+            _ => send(&lcm, k, 0.0),
+        }
+        pump(&mut lcm, Duration::from_millis(10));
+    }
+    pump(&mut lcm, Duration::from_millis(300));
+    // SIGTERM goes to the daemon, strace's child, not to strace.
+    Command::new("pkill")
+        .args(["-TERM", "-P", &d.id().to_string()])
+        .status()
+        .unwrap();
+    let err = finish(d);
+    pump(&mut lcm, Duration::from_millis(300));
+    let got = got.borrow();
+    let status = status.borrow();
+    assert!(
+        got.len() >= 199,
+        "the daemon kept publishing: {}",
+        got.len()
+    );
+    assert_eq!(
+        got.last().unwrap().1,
+        [0f64.to_bits(); 4],
+        "the last command is zero"
+    );
+    assert!(got
+        .iter()
+        .all(|(_, v)| v.iter().all(|b| f64::from_bits(*b).abs() <= 0.13 + 1e-9)));
+    let rejected = status.iter().map(|s| s.rejected_inputs).max().unwrap();
+    assert_eq!(
+        rejected, 4,
+        "wrong fingerprint, truncated, NaN, out of range"
+    );
+    let flagged = status
+        .iter()
+        .filter(|s| s.flags as u32 & truetrack_core::flags::INPUT_REJECTED != 0)
+        .count();
+    assert!(flagged >= 2, "rejections flagged in ff_status: {flagged}");
+    assert!(
+        err.contains("stopped after") && err.contains("last command zero"),
+        "{err}"
+    );
+    // The RT thread's tid, and its futex calls (a contended lock or a
+    // blocking wait in userspace would show here).
+    let tid: String = err
+        .lines()
+        .find_map(|l| l.strip_prefix("truetrack: rt thread tid "))
+        .expect("the daemon prints its RT thread's tid")
+        .to_string();
+    let text = std::fs::read_to_string(&trace).unwrap();
+    let rt_futex: Vec<&str> = text
+        .lines()
+        .filter(|l| l.starts_with(&format!("{tid} ")))
+        .collect();
+    assert!(
+        text.lines().count() > 0,
+        "strace saw the other threads' futex calls"
+    );
+    assert!(
+        rt_futex.is_empty(),
+        "the RT thread made futex calls:\n{}",
+        rt_futex.join("\n")
+    );
+}
