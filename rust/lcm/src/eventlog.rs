@@ -56,9 +56,20 @@ impl EventLog {
         };
         // SAFETY: both strings are NUL-terminated and outlive the call.
         let raw = unsafe { sys::lcm_eventlog_create(cp.as_ptr(), m.as_ptr()) };
-        NonNull::new(raw)
-            .map(|raw| Self { raw })
-            .ok_or_else(|| Error::LogOpen(path.display().to_string()))
+        let raw = NonNull::new(raw).ok_or_else(|| Error::LogOpen(path.display().to_string()))?;
+        // liblcm reads and writes each record with several stdio calls, and
+        // glibc locks the FILE on every one. This log has one owner at a
+        // time (`EventLog` is not `Sync`), so let the caller own the
+        // locking, and give stdio a larger buffer: replay is then bound by
+        // the controller, not by locks.
+        // SAFETY: `f` is the open FILE* liblcm keeps in its public struct;
+        // nothing else uses it concurrently, and setvbuf runs before any I/O.
+        unsafe {
+            let f = (*raw.as_ptr()).f as *mut libc::FILE;
+            libc::setvbuf(f, std::ptr::null_mut(), libc::_IOFBF, 1 << 20);
+            fsetlocking(f);
+        }
+        Ok(Self { raw })
     }
 
     /// The next event, or `None` at the end of the log (or at a damaged
@@ -126,4 +137,18 @@ impl Drop for EventLog {
         // SAFETY: the log is open and closed exactly once.
         unsafe { sys::lcm_eventlog_destroy(self.raw.as_ptr()) };
     }
+}
+
+extern "C" {
+    fn __fsetlocking(f: *mut libc::FILE, kind: libc::c_int) -> libc::c_int;
+}
+
+/// `__fsetlocking(f, FSETLOCKING_BYCALLER)` (glibc's stdio_ext.h).
+///
+/// # Safety
+/// `f` must be a valid, open FILE* used by one thread at a time.
+unsafe fn fsetlocking(f: *mut libc::FILE) {
+    const FSETLOCKING_BYCALLER: libc::c_int = 2;
+    // SAFETY: the caller guarantees `f` is valid and single-threaded.
+    unsafe { __fsetlocking(f, FSETLOCKING_BYCALLER) };
 }

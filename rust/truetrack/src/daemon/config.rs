@@ -118,6 +118,10 @@ pub struct Rt {
     pub mlockall: bool,
     /// Capacity of each crossbeam queue between the threads, messages.
     pub queue_capacity: usize,
+    /// After handing an IMU sample to the RT thread, the I/O thread
+    /// busy-waits up to this long for the step before sleeping, µs (saves a
+    /// thread wake-up per step; 0 disables).
+    pub io_spin_us: u32,
 }
 
 impl Default for Rt {
@@ -127,6 +131,7 @@ impl Default for Rt {
             cpu: None,
             mlockall: false,
             queue_capacity: 1024,
+            io_spin_us: 0,
         }
     }
 }
@@ -287,6 +292,12 @@ impl DaemonConfig {
             return Err(format!(
                 "invalid `rt.priority`: {} must be 0 to 99",
                 self.rt.priority
+            ));
+        }
+        if self.rt.io_spin_us > 10_000 {
+            return Err(format!(
+                "invalid `rt.io_spin_us`: {} must be at most 10000",
+                self.rt.io_spin_us
             ));
         }
         if !(2..=1 << 20).contains(&self.rt.queue_capacity) {

@@ -93,6 +93,10 @@ pub fn run(cfg: DaemonConfig) -> Result<()> {
         Source::Imu,
         Input::Imu,
     )?;
+    // Set by the IMU subscriber: a step is coming.
+    let imu_seen = Arc::new(AtomicBool::new(false));
+    let seen = imu_seen.clone();
+    lcm.subscribe_raw(&c.imu, 16, move |_| seen.store(true, Ordering::Relaxed))?;
     subscribe::<RockerT>(
         &mut lcm,
         &c.rocker,
@@ -163,12 +167,27 @@ pub fn run(cfg: DaemonConfig) -> Result<()> {
         c.wheel_cmd
     );
     let mut last_report = Instant::now();
+    let spin_ns = i64::from(cfg.rt.io_spin_us) * 1000;
     let mut last_utime = 0;
     loop {
         let [lcm_ready, io_ready, sig] =
             poll_readable([lcm.fileno(), wake_io.fd(), sig_r.as_raw_fd()], 1000);
         if lcm_ready {
             lcm.handle_timeout(Duration::ZERO)?;
+            // An IMU sample went to the RT thread: rather than sleep in
+            // poll and pay a second wake-up, wait a little for its step
+            // and publish it at once (bounded by `rt.io_spin_us`).
+            if spin_ns > 0 && imu_seen.swap(false, Ordering::Relaxed) {
+                let until = monotonic_ns() + spin_ns;
+                while monotonic_ns() < until {
+                    if let Ok(o) = out_rx.try_recv() {
+                        last_utime = o.step.cmd.utime;
+                        publisher.publish(&lcm, &o.step)?;
+                        break;
+                    }
+                    std::hint::spin_loop();
+                }
+            }
         }
         if io_ready {
             wake_io.wait();

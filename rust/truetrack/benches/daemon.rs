@@ -1,0 +1,386 @@
+//! Daemon benchmarks; each prints its figures.
+//!
+//!   cargo bench -p truetrack --bench daemon -- latency   IMU publish -> WHEEL_CMD receive over udpm
+//!   cargo bench -p truetrack --bench daemon -- jitter    1 kHz timer lateness, idle and loaded
+//!   cargo bench -p truetrack --bench daemon -- replay    `truetrack replay` on a 1-hour 20 Hz log
+//!
+//! With no argument, all three. `latency` runs in a private network
+//! namespace (needs root) and compares (a) the truetrack daemon, (b) a C
+//! echo on Debian's liblcm that republishes each IMU message at once (the
+//! floor), and (c) the paper's controller as a plain Python node on the PyPI
+//! `lcm` wheel, at 20 Hz, 200 Hz and 1 kHz.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use lcm::{Channel, EventLog, Lcm, Message, Mode};
+use truetrack::daemon::config::DaemonConfig;
+use truetrack::daemon::os::{apply_rt, monotonic_ns, sleep_until};
+use truetrack_msgs::truetrack::{DriveCmdT, ImuT, RockerT, WheelCmdT, WheelStateT};
+
+const URL: &str = testnet::LCM_URL;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let i = ((sorted.len() as f64 - 1.0) * p).round() as usize;
+    sorted[i]
+}
+
+/// Publish drive, rocker and IMU at `rate_hz` for `n` samples; return the
+/// latency, µs, of each reply that matches an IMU sample's utime.
+fn measure(
+    rate_hz: u32,
+    n: i64,
+    reply: &'static str,
+    utime_of: fn(&[u8]) -> Option<i64>,
+) -> (Vec<f64>, i64) {
+    let sent: Arc<Mutex<Vec<i64>>> = Arc::new(Mutex::new(vec![0; n as usize]));
+    let got: Arc<Mutex<Vec<(i64, i64)>>> = Arc::default();
+    let stop = Arc::new(AtomicBool::new(false));
+    let (g, st) = (got.clone(), stop.clone());
+    let rx = std::thread::spawn(move || {
+        let mut lcm = Lcm::new(Some(URL)).unwrap();
+        lcm.subscribe_raw(reply, 100_000, move |r| {
+            let t = monotonic_ns();
+            if let Some(u) = utime_of(r.data) {
+                g.lock().unwrap().push((u, t));
+            }
+        })
+        .unwrap();
+        while !st.load(Ordering::Relaxed) {
+            lcm.handle_timeout(Duration::from_millis(20)).unwrap();
+        }
+    });
+    std::thread::sleep(Duration::from_millis(200));
+    let lcm = Lcm::new(Some(URL)).unwrap();
+    let (imu, rocker, drive) = (
+        Channel::new("ROVER_IMU").unwrap(),
+        Channel::new("ROVER_ROCKER").unwrap(),
+        Channel::new("ROVER_DRIVE").unwrap(),
+    );
+    let period_us = 1_000_000 / i64::from(rate_hz);
+    let start = monotonic_ns() + 10_000_000;
+    let mut buf = [0u8; 256];
+    for k in 0..n {
+        sleep_until(start + k * period_us * 1000);
+        let utime = 1_000_000 + k * period_us;
+        let x = k as f64 * 0.01;
+        lcm.publish_into(
+            &drive,
+            &DriveCmdT {
+                utime,
+                forward_velocity: 0.13,
+                yaw_rate: 0.0,
+            },
+            &mut buf,
+        )
+        .unwrap();
+        lcm.publish_into(
+            &rocker,
+            &RockerT {
+                utime,
+                angle: 0.05 * x.sin(),
+            },
+            &mut buf,
+        )
+        .unwrap();
+        let m = ImuT {
+            utime,
+            roll: 0.03 * x.cos(),
+            pitch: 0.02 * x.sin(),
+            yaw: 0.0,
+        };
+        let n = m.encode_into(&mut buf).unwrap();
+        let t = monotonic_ns();
+        lcm.publish(&imu, &buf[..n]).unwrap();
+        sent.lock().unwrap()[k as usize] = t;
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    stop.store(true, Ordering::Relaxed);
+    rx.join().unwrap();
+    let sent = sent.lock().unwrap();
+    let mut lat: Vec<f64> = got
+        .lock()
+        .unwrap()
+        .iter()
+        .filter_map(|&(u, t)| {
+            let k = (u - 1_000_000) / period_us;
+            (0..n)
+                .contains(&k)
+                .then(|| (t - sent[k as usize]) as f64 * 1e-3)
+        })
+        .collect();
+    lat.sort_by(f64::total_cmp);
+    (lat, n)
+}
+
+fn spawn(cmd: &mut Command) -> Child {
+    cmd.stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
+fn latency() {
+    if !testnet::inside() {
+        let exe = std::env::current_exe().unwrap();
+        let st = Command::new("unshare")
+            .args(["--net", "--", "sh", "-c", "ip link set lo up; ip link set lo multicast on; ip route add 224.0.0.0/4 dev lo; exec \"$0\" latency"])
+            .arg(exe)
+            .env("TESTNET_INSIDE", "1")
+            .status()
+            .unwrap();
+        assert!(st.success());
+        return;
+    }
+    let tmp = std::env::temp_dir().join(format!("truetrack-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).unwrap();
+    let echo = tmp.join("echo");
+    assert!(Command::new("cc")
+        .arg("-O2")
+        .arg(root().join("tests/bench/echo.c"))
+        .arg("-o")
+        .arg(&echo)
+        .arg("-llcm")
+        .status()
+        .unwrap()
+        .success());
+    let types = tmp.join("types");
+    assert!(Command::new(root().join("tools/build-lcmtypes"))
+        .arg(&types)
+        .stdout(Stdio::null())
+        .status()
+        .unwrap()
+        .success());
+    let truetrack = root().join("target/release/truetrack");
+    assert!(
+        truetrack.exists(),
+        "build it first: cargo build --release -p truetrack"
+    );
+    fn cmd_utime(b: &[u8]) -> Option<i64> {
+        WheelCmdT::decode(b).ok().map(|c| c.source_utime)
+    }
+    fn imu_utime(b: &[u8]) -> Option<i64> {
+        ImuT::decode(b).ok().map(|c| c.utime)
+    }
+    type Target = (
+        &'static str,
+        Box<dyn Fn() -> Child>,
+        &'static str,
+        fn(&[u8]) -> Option<i64>,
+    );
+    let targets: Vec<Target> = vec![
+        (
+            "(a) truetrack run",
+            Box::new(move || spawn(Command::new(&truetrack).args(["run", "--lcm-url", URL]))),
+            "ROVER_WHEEL_CMD",
+            cmd_utime,
+        ),
+        (
+            "(b) C echo, liblcm",
+            Box::new(move || spawn(Command::new(&echo).arg(URL))),
+            "ECHO_ROVER_IMU",
+            imu_utime,
+        ),
+        (
+            "(c) Python node, PyPI lcm",
+            Box::new(move || {
+                spawn(
+                    Command::new("python3")
+                        .arg(root().join("tests/bench/paper_node.py"))
+                        .arg(types.join("python"))
+                        .arg(URL),
+                )
+            }),
+            "ROVER_WHEEL_CMD",
+            cmd_utime,
+        ),
+    ];
+    println!("End-to-end latency, IMU publish -> reply receive, udpm on loopback in a network namespace, µs");
+    println!(
+        "{:<28} {:>7} {:>8} {:>9} {:>9} {:>9} {:>7}",
+        "target", "rate", "samples", "median", "p99", "p99.9", "lost"
+    );
+    for (rate, n) in [(20u32, 400i64), (200, 2000), (1000, 10_000)] {
+        let mut medians = Vec::new();
+        for (name, start, reply, f) in &targets {
+            let mut child = start();
+            std::thread::sleep(Duration::from_millis(900));
+            let (lat, sent) = measure(rate, n, reply, *f);
+            child.kill().ok();
+            child.wait().ok();
+            let med = percentile(&lat, 0.5);
+            medians.push(med);
+            println!(
+                "{:<28} {:>5}Hz {:>8} {:>9.1} {:>9.1} {:>9.1} {:>7}",
+                name,
+                rate,
+                lat.len(),
+                med,
+                percentile(&lat, 0.99),
+                percentile(&lat, 0.999),
+                sent - lat.len() as i64
+            );
+        }
+        println!(
+            "{:<28} {:>5}Hz  truetrack adds {:.1} µs median over the C echo",
+            "",
+            rate,
+            medians[0] - medians[1]
+        );
+    }
+}
+
+fn jitter_run(load: bool, rt: bool, seconds: f64) -> (f64, f64, f64) {
+    let stop = Arc::new(AtomicBool::new(false));
+    let loader = load.then(|| {
+        let s = stop.clone();
+        std::thread::spawn(move || {
+            apply_rt(0, Some(1), false);
+            let mut v = vec![0u64; 1 << 20];
+            let mut k = 0usize;
+            while !s.load(Ordering::Relaxed) {
+                k = k.wrapping_mul(6364136223846793005).wrapping_add(1);
+                let i = k % v.len();
+                v[i] = v[i].wrapping_add(k as u64);
+            }
+            std::hint::black_box(v);
+        })
+    });
+    let n = (seconds * 1000.0) as usize;
+    let h = std::thread::spawn(move || {
+        let warnings = apply_rt(if rt { 80 } else { 0 }, Some(0), false);
+        for w in warnings {
+            eprintln!("jitter: {w}");
+        }
+        let mut late = Vec::with_capacity(n);
+        let mut deadline = monotonic_ns() + 1_000_000;
+        for _ in 0..n {
+            sleep_until(deadline);
+            late.push((monotonic_ns() - deadline) as f64 * 1e-3);
+            deadline += 1_000_000;
+        }
+        late
+    });
+    let mut late = h.join().unwrap();
+    stop.store(true, Ordering::Relaxed);
+    if let Some(l) = loader {
+        l.join().unwrap();
+    }
+    late.sort_by(f64::total_cmp);
+    (
+        percentile(&late, 0.5),
+        percentile(&late, 0.99),
+        *late.last().unwrap(),
+    )
+}
+
+fn jitter() {
+    println!("Timer lateness at 1 kHz (clock_nanosleep, absolute deadlines, pinned to CPU 0), µs");
+    println!("{:<36} {:>8} {:>8} {:>9}", "case", "median", "p99", "max");
+    for (rt, load) in [(false, false), (false, true), (true, false), (true, true)] {
+        let (m, p99, max) = jitter_run(load, rt, 10.0);
+        let name = format!(
+            "{}, {}",
+            if rt { "SCHED_FIFO 80" } else { "normal" },
+            if load { "CPU 1 loaded" } else { "idle" }
+        );
+        println!("{name:<36} {m:>8.1} {p99:>8.1} {max:>9.1}");
+    }
+}
+
+fn replay() {
+    let tmp = std::env::temp_dir().join(format!("truetrack-replay-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).unwrap();
+    let log = tmp.join("hour.lcmlog");
+    let steps = 20 * 3600i64;
+    {
+        let mut w = EventLog::open(&log, Mode::Write).unwrap();
+        let mut buf = [0u8; 256];
+        for k in 0..steps {
+            let utime = 1_000_000 + k * 50_000;
+            let ts = 1_700_000_000_000_000 + k * 50_000;
+            let x = k as f64 * 0.01;
+            let mut put = |ch: &str, n: usize, buf: &[u8]| w.write(ts, ch, &buf[..n]).unwrap();
+            let n = DriveCmdT {
+                utime,
+                forward_velocity: 0.13,
+                yaw_rate: 0.0,
+            }
+            .encode_into(&mut buf)
+            .unwrap();
+            put("ROVER_DRIVE", n, &buf);
+            let n = WheelStateT {
+                utime,
+                velocity: [0.13; 4],
+                ..Default::default()
+            }
+            .encode_into(&mut buf)
+            .unwrap();
+            put("ROVER_WHEEL_STATE", n, &buf);
+            let n = RockerT {
+                utime,
+                angle: 0.05 * x.sin(),
+            }
+            .encode_into(&mut buf)
+            .unwrap();
+            put("ROVER_ROCKER", n, &buf);
+            let n = ImuT {
+                utime,
+                roll: 0.03 * x.cos(),
+                pitch: 0.02 * x.sin(),
+                yaw: 0.0,
+            }
+            .encode_into(&mut buf)
+            .unwrap();
+            put("ROVER_IMU", n, &buf);
+        }
+    }
+    let size = std::fs::metadata(&log).unwrap().len();
+    let cfg = DaemonConfig::default();
+    let t = Instant::now();
+    let stats =
+        truetrack::daemon::replay::replay(&cfg, &log, &tmp.join("out.lcmlog"), |_| {}).unwrap();
+    let secs = t.elapsed().as_secs_f64();
+    println!(
+        "Replay of a 1-hour 20 Hz log ({} events, {:.1} MB): {} steps in {:.3} s = {:.0} steps/s ({:.0} events/s)",
+        stats.events,
+        size as f64 / 1e6,
+        stats.steps,
+        secs,
+        stats.steps as f64 / secs,
+        stats.events as f64 / secs
+    );
+    if std::env::var_os("KEEP_LOG").is_some() {
+        println!("kept {}", log.display());
+    } else {
+        std::fs::remove_dir_all(&tmp).ok();
+    }
+}
+
+fn main() {
+    let what: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| !a.starts_with("--"))
+        .collect();
+    let all = what.is_empty();
+    let has = |w: &str| all || what.iter().any(|a| a == w);
+    if has("replay") {
+        replay();
+    }
+    if has("jitter") {
+        jitter();
+    }
+    if has("latency") {
+        latency();
+    }
+}
