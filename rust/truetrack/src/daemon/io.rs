@@ -145,18 +145,31 @@ pub fn run(cfg: DaemonConfig) -> Result<()> {
         period_ns: (1e9 / cfg.trigger.rate_hz).round() as i64,
     };
     let rtc = cfg.rt;
+    // The RT thread never writes to stderr (its lock could contend with
+    // this thread's): it leaves its tid and its warnings here, and this
+    // thread prints them.
+    let started: Arc<std::sync::OnceLock<(i64, Vec<String>)>> = Arc::default();
+    let st = started.clone();
     let rt_thread = std::thread::Builder::new()
         .name("truetrack-rt".into())
         .spawn(move || {
-            // Set once at start; warnings are printed before steady state.
-            for w in apply_rt(rtc.priority, rtc.cpu, rtc.mlockall) {
-                eprintln!("truetrack: warning: {w}");
-            }
+            // Set once at start, before steady state.
+            let warnings = apply_rt(rtc.priority, rtc.cpu, rtc.mlockall);
             // SAFETY: gettid has no preconditions.
             let tid = unsafe { libc::syscall(libc::SYS_gettid) };
-            eprintln!("truetrack: rt thread tid {tid}");
+            let _ = st.set((tid, warnings));
             rt.run()
         })?;
+    let (tid, warnings) = loop {
+        if let Some(v) = started.get() {
+            break v.clone();
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    };
+    for w in warnings {
+        eprintln!("truetrack: warning: {w}");
+    }
+    eprintln!("truetrack: rt thread tid {tid}");
 
     let mut publisher = Publisher::new(&cfg)?;
     eprintln!(
