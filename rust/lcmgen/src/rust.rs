@@ -88,8 +88,13 @@ fn is_array(d: &Dim) -> Option<usize> {
 }
 
 fn member_type(root: &str, m: &Member) -> String {
-    let mut t = elem_type(root, &m.ty);
-    for d in m.dims.iter().rev() {
+    dims_type(root, &m.ty, &m.dims)
+}
+
+/// The Rust type of an element of `ty` nested in `dims`.
+fn dims_type(root: &str, ty: &TypeRef, dims: &[Dim]) -> String {
+    let mut t = elem_type(root, ty);
+    for d in dims.iter().rev() {
         t = match is_array(d) {
             Some(n) => format!("[{t}; {n}]"),
             None => format!("Vec<{t}>"),
@@ -161,16 +166,7 @@ fn dec(root: &str, m: &Member, dims: &[Dim]) -> String {
     match (is_array(d), d) {
         (Some(_), _) => format!(
             "{{ let mut a: {t} = ::core::default::Default::default(); for x in a.iter_mut() {{ *x = {inner}; }} a }}",
-            t = {
-                let mut t = elem_type(root, &m.ty);
-                for dd in dims.iter().rev() {
-                    t = match is_array(dd) {
-                        Some(n) => format!("[{t}; {n}]"),
-                        None => format!("Vec<{t}>"),
-                    };
-                }
-                t
-            }
+            t = dims_type(root, &m.ty, dims)
         ),
         (None, Dim::Const(_, n)) => format!(
             "{{ let n = {n}usize; let mut v = Vec::with_capacity(n.min(d.remaining())); for _ in 0..n {{ v.push({inner}); }} v }}"

@@ -153,6 +153,17 @@ fn sub_ref(h: &[f64; WHEELS], r: usize) -> [f64; WHEELS] {
     h.map(|x| x - h[r])
 }
 
+/// Heights above wheel `r`, as both series, with `r` the ground.
+fn single_reference(h: &[f64; WHEELS], r: usize) -> Estimate {
+    let d = sub_ref(h, r);
+    Estimate {
+        track: d,
+        display: d,
+        reference: r as u8,
+        ground_set: 1 << r,
+    }
+}
+
 /// Estimator state: the current reference and ground set, and the last
 /// continuous series. Fixed size, no allocation.
 #[derive(Debug, Clone)]
@@ -216,24 +227,11 @@ impl Estimator {
             EstimatorKind::Lowest | EstimatorKind::Hysteresis => argmin(h),
             _ => paper_reference(h, true),
         };
-        let d = sub_ref(h, r);
-        Estimate {
-            track: d,
-            display: d,
-            reference: r as u8,
-            ground_set: 1 << r,
-        }
+        single_reference(h, r)
     }
 
     fn paper(&self, h: &[f64; WHEELS]) -> Estimate {
-        let r = paper_reference(h, true);
-        let d = sub_ref(h, r);
-        Estimate {
-            track: d,
-            display: d,
-            reference: r as u8,
-            ground_set: 1 << r,
-        }
+        single_reference(h, paper_reference(h, true))
     }
 
     /// `lowest` and `hysteresis`: pick a reference wheel in height, but only
