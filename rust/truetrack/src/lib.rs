@@ -4,5 +4,7 @@
 
 pub mod daemon;
 pub mod demo;
+pub mod export;
 pub mod plot;
+pub mod plot_log;
 pub mod sim_cmd;

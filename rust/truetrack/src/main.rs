@@ -1,7 +1,7 @@
 //! `truetrack`: one binary for the simulator, the demo and (with the daemon
 //! issue) the rover-side controller.
 
-use truetrack::{daemon, demo, sim_cmd};
+use truetrack::{daemon, demo, export, plot_log, sim_cmd};
 
 use std::path::PathBuf;
 
@@ -32,6 +32,34 @@ enum Cmd {
     Replay(ReplayArgs),
     /// The simulated rover as an LCM node, for running the stack without a robot.
     Simnode(daemon::simnode::SimNodeArgs),
+    /// Plot a truetrack log: attitude, heights, wheel velocities, yaw, flags.
+    Plot(PlotArgs),
+    /// Export a log, one CSV or JSON file per channel.
+    Export(ExportArgs),
+}
+
+#[derive(clap::Args)]
+struct PlotArgs {
+    /// The log.
+    log: PathBuf,
+    /// Where the PNGs go.
+    #[arg(long, default_value = "out/plot")]
+    out: PathBuf,
+    /// Another log (a replay, say) whose commands to plot against this one's.
+    #[arg(long)]
+    compare: Option<PathBuf>,
+}
+
+#[derive(clap::Args)]
+struct ExportArgs {
+    /// The log.
+    log: PathBuf,
+    /// Write CSV files into this folder.
+    #[arg(long, conflicts_with = "json", required_unless_present = "json")]
+    csv: Option<PathBuf>,
+    /// Write JSON files into this folder.
+    #[arg(long)]
+    json: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -61,6 +89,10 @@ struct ReplayArgs {
     /// Controller profile, overriding the config file's.
     #[arg(long)]
     profile: Option<String>,
+    /// Fail unless the new commands equal the log's recorded ones, bit for
+    /// bit (turns a field log into a regression test).
+    #[arg(long)]
+    check: bool,
 }
 
 fn load_config(
@@ -94,7 +126,10 @@ fn main() -> Result<()> {
         Cmd::Replay(a) => {
             let cfg = load_config(a.config.as_ref(), a.profile.as_deref())?;
             let t = std::time::Instant::now();
-            let s = daemon::replay::replay(&cfg, &a.log, &a.out, |_| {})?;
+            let mut new = Vec::new();
+            let s = daemon::replay::replay(&cfg, &a.log, &a.out, |step| {
+                new.push(step.cmd.velocity.map(f64::to_bits))
+            })?;
             let secs = t.elapsed().as_secs_f64();
             eprintln!(
                 "replayed {} events, {} steps in {:.3} s ({:.0} steps/s), {} inputs rejected -> {}",
@@ -105,8 +140,58 @@ fn main() -> Result<()> {
                 s.rejected,
                 a.out.display()
             );
+            if a.check {
+                use lcm::Message as _;
+                let recorded: Vec<[u64; 4]> = lcm::EventLog::open(&a.log, lcm::Mode::Read)?
+                    .filter(|e| e.channel == cfg.channels.wheel_cmd)
+                    .filter_map(|e| truetrack_msgs::truetrack::WheelCmdT::decode(&e.data).ok())
+                    .map(|c| c.velocity.map(f64::to_bits))
+                    .collect();
+                // The recording may end with the daemon's shutdown zero.
+                let same = recorded.len() >= new.len() && recorded[..new.len()] == new[..];
+                let first = recorded.iter().zip(&new).position(|(a, b)| a != b);
+                anyhow::ensure!(
+                    same && !new.is_empty(),
+                    "check failed: {} recorded commands, {} replayed, first difference at step {}",
+                    recorded.len(),
+                    new.len(),
+                    first.unwrap_or(recorded.len().min(new.len()))
+                );
+                eprintln!(
+                    "check: all {} commands equal the recorded ones, bit for bit",
+                    new.len()
+                );
+            }
             Ok(())
         }
         Cmd::Simnode(a) => daemon::simnode::run(a),
+        Cmd::Plot(a) => {
+            let (files, skipped) = plot_log::plot(&a.log, &a.out, a.compare.as_deref())?;
+            for f in files {
+                println!("wrote {}", f.display());
+            }
+            for s in skipped {
+                println!("skipped {s}: no data in the log");
+            }
+            Ok(())
+        }
+        Cmd::Export(a) => {
+            let (dir, format) = match (a.csv, a.json) {
+                (Some(d), None) => (d, export::Format::Csv),
+                (None, Some(d)) => (d, export::Format::Json),
+                _ => anyhow::bail!("give exactly one of --csv DIR or --json DIR"),
+            };
+            let s = export::export(&a.log, &dir, format)?;
+            for (ch, n) in &s.per_channel {
+                println!("{ch}: {n} messages");
+            }
+            for f in &s.files {
+                println!("wrote {}", f.display());
+            }
+            if s.skipped > 0 {
+                println!("skipped {} messages of unknown types", s.skipped);
+            }
+            Ok(())
+        }
     }
 }
