@@ -154,6 +154,17 @@ impl<'a> Parser<'a> {
         }
     }
 
+    /// After one name of a declaration list: `,` means another follows
+    /// (true), `;` ends the list (false); both are consumed.
+    fn list_continues(&mut self) -> Result<bool, GenError> {
+        if self.at_sym(',')? {
+            self.bump()?;
+            return Ok(true);
+        }
+        self.sym(';')?;
+        Ok(false)
+    }
+
     fn at_sym(&mut self, c: char) -> Result<bool, GenError> {
         Ok(matches!(self.peek()?, Some((Tok::Sym(s), _, _)) if *s == c))
     }
@@ -237,12 +248,9 @@ fn parse_struct(p: &mut Parser<'_>, package: &str, doc: String) -> Result<Struct
                     value,
                     doc: doc.clone(),
                 });
-                if p.at_sym(',')? {
-                    p.bump()?;
-                    continue;
+                if !p.list_continues()? {
+                    break;
                 }
-                p.sym(';')?;
-                break;
             }
             continue;
         }
@@ -301,12 +309,9 @@ fn parse_struct(p: &mut Parser<'_>, package: &str, doc: String) -> Result<Struct
                 dims,
                 doc: doc.clone(),
             });
-            if p.at_sym(',')? {
-                p.bump()?;
-                continue;
+            if !p.list_continues()? {
+                break;
             }
-            p.sym(';')?;
-            break;
         }
     }
     Ok(s)

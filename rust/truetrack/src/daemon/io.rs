@@ -93,10 +93,13 @@ pub fn run(cfg: DaemonConfig) -> Result<()> {
         Source::Imu,
         Input::Imu,
     )?;
-    // Set by the IMU subscriber: a step is coming.
+    // Set on each IMU message, only when the I/O thread is to spin-wait for
+    // the step it triggers.
     let imu_seen = Arc::new(AtomicBool::new(false));
-    let seen = imu_seen.clone();
-    lcm.subscribe_raw(&c.imu, 16, move |_| seen.store(true, Ordering::Relaxed))?;
+    if cfg.rt.io_spin_us > 0 {
+        let seen = imu_seen.clone();
+        lcm.subscribe_raw(&c.imu, 16, move |_| seen.store(true, Ordering::Relaxed))?;
+    }
     subscribe::<RockerT>(
         &mut lcm,
         &c.rocker,
