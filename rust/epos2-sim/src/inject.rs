@@ -1,0 +1,121 @@
+//! Fault injection: what a test can do to the emulated drives, from the
+//! command line (`--inject 2.5:3:fault:0x2310`) or as a line on the control
+//! FIFO (`3 fault 0x2310`).
+
+use thiserror::Error;
+
+/// One injected fault or repair.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Action {
+    /// Raise an EMCY with this code and go to Fault.
+    Fault(u16),
+    /// Stop or restart the heartbeat producer.
+    HeartbeatStop,
+    HeartbeatStart,
+    /// Stop or restart answering SDOs.
+    SdoMute,
+    SdoUnmute,
+    /// Leave the bus entirely (a dead drive).
+    Silent,
+    /// Undo `HeartbeatStop`, `SdoMute` and `Silent`.
+    Recover,
+    /// Power-cycle: boot-up again with power-on values.
+    Reboot,
+    /// Flood the bus with high-priority frames for this many seconds.
+    Flood(f64),
+    /// Put an error frame on the bus: controller error-passive.
+    ErrorPassive,
+    /// Put an error frame on the bus: bus-off.
+    BusOff,
+}
+
+/// An action for a node (0: every node, or the bus).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Injection {
+    pub node: u8,
+    pub action: Action,
+}
+
+#[derive(Debug, Error, PartialEq)]
+pub enum InjectError {
+    #[error("unknown fault kind {0:?} (fault CODE, heartbeat-stop, heartbeat-start, sdo-mute, sdo-unmute, silent, recover, reboot, flood SECONDS, error-passive, bus-off)")]
+    Kind(String),
+    #[error("bad number {0:?}")]
+    Number(String),
+    #[error("expected NODE KIND [ARG], got {0:?}")]
+    Shape(String),
+}
+
+fn number(s: &str) -> Result<u32, InjectError> {
+    let r = match s.strip_prefix("0x").or_else(|| s.strip_prefix("0X")) {
+        Some(h) => u32::from_str_radix(h, 16),
+        None => s.parse(),
+    };
+    r.map_err(|_| InjectError::Number(s.into()))
+}
+
+/// Parse `NODE KIND [ARG]` (words separated by spaces or colons).
+pub fn parse(line: &str) -> Result<Injection, InjectError> {
+    let w: Vec<&str> = line.split([' ', ':']).filter(|s| !s.is_empty()).collect();
+    if w.len() < 2 || w.len() > 3 {
+        return Err(InjectError::Shape(line.into()));
+    }
+    let node = u8::try_from(number(w[0])?).map_err(|_| InjectError::Number(w[0].into()))?;
+    let arg = w.get(2).copied();
+    let action = match (w[1], arg) {
+        ("fault", Some(c)) => {
+            Action::Fault(u16::try_from(number(c)?).map_err(|_| InjectError::Number(c.into()))?)
+        }
+        ("heartbeat-stop", None) => Action::HeartbeatStop,
+        ("heartbeat-start", None) => Action::HeartbeatStart,
+        ("sdo-mute", None) => Action::SdoMute,
+        ("sdo-unmute", None) => Action::SdoUnmute,
+        ("silent", None) => Action::Silent,
+        ("recover", None) => Action::Recover,
+        ("reboot", None) => Action::Reboot,
+        ("flood", Some(s)) => Action::Flood(s.parse().map_err(|_| InjectError::Number(s.into()))?),
+        ("error-passive", None) => Action::ErrorPassive,
+        ("bus-off", None) => Action::BusOff,
+        (k, _) => return Err(InjectError::Kind(k.into())),
+    };
+    Ok(Injection { node, action })
+}
+
+/// Parse a timed injection `SECONDS:NODE:KIND[:ARG]`.
+pub fn parse_timed(s: &str) -> Result<(f64, Injection), InjectError> {
+    let (t, rest) = s
+        .split_once(':')
+        .ok_or_else(|| InjectError::Shape(s.into()))?;
+    let t: f64 = t.parse().map_err(|_| InjectError::Number(t.into()))?;
+    Ok((t, parse(rest)?))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_lines_and_timed_specs() {
+        assert_eq!(
+            parse("3 fault 0x2310").unwrap(),
+            Injection {
+                node: 3,
+                action: Action::Fault(0x2310)
+            }
+        );
+        assert_eq!(
+            parse_timed("2.5:1:silent").unwrap(),
+            (
+                2.5,
+                Injection {
+                    node: 1,
+                    action: Action::Silent
+                }
+            )
+        );
+        assert_eq!(parse("0 flood 1.5").unwrap().action, Action::Flood(1.5));
+        assert!(matches!(parse("1 explode"), Err(InjectError::Kind(_))));
+        assert!(matches!(parse("1 fault"), Err(InjectError::Kind(_))));
+        assert!(matches!(parse("300 reboot"), Err(InjectError::Number(_))));
+    }
+}
