@@ -1,0 +1,656 @@
+#include "bridge.hpp"
+
+#include <poll.h>
+#include <sys/signalfd.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <vector>
+
+#include "truetrack/drive_status_t.hpp"
+#include "truetrack/fault_reset_t.hpp"
+#include "truetrack/wheel_cmd_t.hpp"
+#include "truetrack/wheel_state_t.hpp"
+#include "units.hpp"
+
+namespace tt {
+
+using canopen::DriveState;
+using canopen::Frame;
+using canopen::NmtCommand;
+using canopen::NmtState;
+namespace cw = canopen::controlword;
+
+namespace {
+
+const char* const kWheelName[kWheels] = {"FL", "FR", "RL", "RR"};
+
+char hex_buf[32];
+const char* hex(uint32_t v, int digits) {
+  std::snprintf(hex_buf, sizeof hex_buf, "0x%0*X", digits, v);
+  return hex_buf;
+}
+
+/// The controlword that moves a drive one step toward Operation Enabled
+/// (CiA 402 transitions 2, 3, 4 and 16).
+uint16_t toward_enabled(DriveState s) {
+  switch (s) {
+    case DriveState::kSwitchOnDisabled: return cw::kShutdown;
+    case DriveState::kReadyToSwitchOn: return cw::kSwitchOn;
+    default: return cw::kEnableOperation;
+  }
+}
+
+bool is_fault(DriveState s) {
+  return s == DriveState::kFault || s == DriveState::kFaultReactionActive;
+}
+
+/// Faults that the bridge's own silence causes on the drives (its
+/// heartbeat missing, bus trouble): cleared when the bridge recovers.
+bool communication_fault(uint16_t code) {
+  return code == 0x8130 || code == 0x8120 || code == 0x81FD || code == 0x8110 || code == 0x8111;
+}
+
+}  // namespace
+
+Bridge::Bridge(const Config& c, CanSocket& can, LcmNode& lcm, Channels ch)
+    : c_(c), can_(can), lcm_(lcm), ch_(std::move(ch)), backoff_(c.reinit_backoff_min_s) {
+  lcm_.subscribe(ch_.wheel_cmd, 1000, [this](const void* d, uint32_t n, int64_t t) {
+    on_wheel_cmd(d, n, t);
+  });
+  lcm_.subscribe(ch_.fault_reset, 100, [this](const void* d, uint32_t n, int64_t) {
+    on_fault_reset(d, n);
+  });
+}
+
+double Bridge::now() const {
+  timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return static_cast<double>(ts.tv_sec) + static_cast<double>(ts.tv_nsec) * 1e-9;
+}
+
+std::string Bridge::who(int i) const {
+  return std::string("node ") + std::to_string(c_.node_id[i]) + " (" + kWheelName[i] + ")";
+}
+
+bool Bridge::tx(const Frame& f) {
+  if (mode_ == Mode::kBusOff) return false;  // a bus-off controller cannot send
+  if (can_.send(f)) {
+    ++tx_frames_;
+    last_tx_at_ = now();
+    return true;
+  }
+  ++tx_dropped_;
+  return false;
+}
+
+// ------------------------------------------------------------------ frames
+
+void Bridge::on_frame(const Frame& f, double t) {
+  ++rx_frames_;
+  const uint8_t node = f.id & 0x7F;
+  int i = -1;
+  for (int k = 0; k < kWheels; ++k)
+    if (c_.node_id[k] == node) i = k;
+  if (i < 0) return;
+  Wheel& w = w_[i];
+  const uint16_t fn = f.id & 0x780;
+  if (fn == canopen::cob::kHeartbeat) {
+    if (auto s = canopen::parse_heartbeat(f)) {
+      w.heartbeat_at = t;
+      if (*s == NmtState::kBootUp) w.booted = true;
+      if (w.nmt != *s) status_dirty_ = true;
+      w.nmt = *s;
+      w.lost = false;
+    }
+  } else if (fn == canopen::cob::kEmcy) {
+    if (auto e = canopen::parse_emcy(f)) {
+      w.emcy = e->code;
+      w.error_register = e->error_register;
+      status_dirty_ = true;
+      if (e->code != 0 && mode_ != Mode::kStarting) {
+        char why[160];
+        std::snprintf(why, sizeof why, "EMCY 0x%04X (%s), error register 0x%02X", e->code,
+                      canopen::emcy_text(e->code), e->error_register);
+        enter_fault(i, why);
+      }
+    }
+  } else if (fn == canopen::cob::kTpdo1) {
+    if (auto p = canopen::parse_tpdo1(f)) {
+      const DriveState s = canopen::decode_statusword(p->statusword);
+      if (s != w.state) status_dirty_ = true;
+      w.statusword = p->statusword;
+      w.state = s;
+      w.rpm = p->velocity_rpm;
+      w.current_ma = p->current_ma;
+      w.fresh = true;
+      if (is_fault(s) && mode_ != Mode::kStarting && !w.faulted)
+        enter_fault(i, std::string("statusword 0x") + hex(p->statusword, 4) + " shows " +
+                           canopen::state_name(s));
+    }
+  } else if (fn == canopen::cob::kTpdo2) {
+    if (auto p = canopen::parse_tpdo2(f)) w.position = *p;
+  } else if (fn == canopen::cob::kSdoTx && sdo_wheel_ == i) {
+    if (auto r = canopen::parse_sdo_response(f, node)) {
+      sdo_resp_ = *r;
+      sdo_done_ = true;
+    }
+  }
+}
+
+void Bridge::on_error(const CanError& e, double t) {
+  ++error_frames_;
+  last_error_at_ = t;
+  status_dirty_ = true;
+  if (e.bus_off()) {
+    if (mode_ != Mode::kBusOff) {
+      std::fprintf(stderr, "bridge: CAN bus-off on %s: transmission stopped; the drives stop "
+                   "on their heartbeat consumer; re-initialising in %.1f s\n",
+                   can_.iface().c_str(), backoff_);
+      mode_ = Mode::kBusOff;
+      fault_ = "CAN bus-off on " + can_.iface();
+      next_reinit_ = t + backoff_;
+    }
+    bus_state_ = truetrack::drive_status_t::BUS_OFF;
+  } else if (e.passive()) {
+    if (bus_state_ != truetrack::drive_status_t::BUS_ERROR_PASSIVE)
+      std::fprintf(stderr, "bridge: CAN controller error-passive on %s\n", can_.iface().c_str());
+    if (bus_state_ != truetrack::drive_status_t::BUS_OFF)
+      bus_state_ = truetrack::drive_status_t::BUS_ERROR_PASSIVE;
+  } else if (e.restarted() && mode_ != Mode::kBusOff) {
+    bus_state_ = truetrack::drive_status_t::BUS_ERROR_ACTIVE;
+  }
+}
+
+// ------------------------------------------------------------------ LCM in
+
+void Bridge::on_wheel_cmd(const void* data, uint32_t size, int64_t recv_utime) {
+  truetrack::wheel_cmd_t m{};
+  if (m.decode(data, 0, static_cast<int>(size)) != static_cast<int>(size)) {
+    if (bad_messages_++ % 100 == 0)
+      std::fprintf(stderr, "bridge: %s: a message of %u bytes does not decode as "
+                   "truetrack.wheel_cmd_t (wrong fingerprint or length); ignored (%lld so far)\n",
+                   ch_.wheel_cmd.c_str(), size, static_cast<long long>(bad_messages_));
+    return;
+  }
+  for (double v : m.velocity) {
+    if (!std::isfinite(v)) {
+      if (cmds_rejected_++ % 100 == 0)
+        std::fprintf(stderr, "bridge: %s: a non-finite wheel speed; command ignored, "
+                     "the command timeout still runs (%lld so far)\n",
+                     ch_.wheel_cmd.c_str(), static_cast<long long>(cmds_rejected_));
+      return;
+    }
+  }
+  if (mode_ != Mode::kRunning && mode_ != Mode::kStopped) {
+    ++cmds_ignored_;
+    return;
+  }
+  ++cmds_;
+  for (int i = 0; i < kWheels; ++i) {
+    bool clamped = false;
+    w_[i].target_rpm = wheel_to_rpm(c_, i, m.velocity[i], &clamped);
+    cmds_clamped_ += clamped;
+  }
+  const double t = now();
+  last_cmd_at_ = t;
+  if (mode_ == Mode::kStopped) {
+    std::fprintf(stderr, "bridge: wheel commands are back: resuming\n");
+    mode_ = Mode::kRunning;
+    fault_.clear();
+    status_dirty_ = true;
+  }
+  send_rpdos(false);
+  // LCM's receive time to the last frame written.
+  timespec rt;
+  clock_gettime(CLOCK_REALTIME, &rt);
+  const int64_t now_us = static_cast<int64_t>(rt.tv_sec) * 1000000 + rt.tv_nsec / 1000;
+  lat_us_[lat_n_++ % kLat] = static_cast<int32_t>(std::clamp<int64_t>(now_us - recv_utime, 0, 1 << 30));
+}
+
+void Bridge::on_fault_reset(const void* data, uint32_t size) {
+  truetrack::fault_reset_t m{};
+  if (m.decode(data, 0, static_cast<int>(size)) != static_cast<int>(size)) {
+    ++bad_messages_;
+    std::fprintf(stderr, "bridge: %s: a message does not decode as truetrack.fault_reset_t; ignored\n",
+                 ch_.fault_reset.c_str());
+    return;
+  }
+  const int mask = m.wheel_mask & 0x0F;
+  std::fprintf(stderr, "bridge: fault reset requested (wheel mask 0x%X)\n", mask);
+  ++resets_;
+  reinitialise(mask, "fault reset");
+}
+
+// ------------------------------------------------------------------ running
+
+void Bridge::send_rpdos(bool quick_stop) {
+  for (int i = 0; i < kWheels; ++i) {
+    Wheel& w = w_[i];
+    if (w.lost) continue;
+    uint16_t word;
+    int32_t target = 0;
+    if (quick_stop || w.faulted || is_fault(w.state)) {
+      word = w.state == DriveState::kOperationEnabled || w.state == DriveState::kQuickStopActive
+                 ? cw::kQuickStop
+                 : cw::kShutdown;
+      if (is_fault(w.state)) word = cw::kDisableVoltage;
+    } else {
+      word = toward_enabled(w.state);
+      if (w.state == DriveState::kOperationEnabled) target = w.target_rpm;
+    }
+    tx(canopen::rpdo1(c_.node_id[i], word, target));
+  }
+  if (c_.sync) tx(canopen::sync());
+}
+
+void Bridge::enter_fault(int i, const std::string& why) {
+  Wheel& w = w_[i];
+  w.faulted = true;
+  const std::string text = who(i) + ": " + why;
+  std::fprintf(stderr, "bridge: FAULT %s; quick-stopping the others\n", text.c_str());
+  if (mode_ != Mode::kFaulted) fault_ = text;
+  if (mode_ != Mode::kBusOff) mode_ = Mode::kFaulted;
+  status_dirty_ = true;
+  send_rpdos(true);
+}
+
+void Bridge::heartbeat_tick(double t) {
+  if (t >= next_heartbeat_) {
+    tx(canopen::heartbeat(c_.master_node_id, NmtState::kOperational));
+    next_heartbeat_ = t + c_.heartbeat_ms / 1000.0;
+  }
+}
+
+void Bridge::housekeeping(double t) {
+  heartbeat_tick(t);
+  // Heartbeats of the drives.
+  if (mode_ == Mode::kRunning || mode_ == Mode::kStopped || mode_ == Mode::kFaulted) {
+    for (int i = 0; i < kWheels; ++i) {
+      Wheel& w = w_[i];
+      if (!w.lost && w.heartbeat_at > 0 && t - w.heartbeat_at > c_.drive_lost_ms / 1000.0) {
+        w.lost = true;
+        char why[96];
+        std::snprintf(why, sizeof why, "heartbeat lost (none for %.0f ms)",
+                      (t - w.heartbeat_at) * 1000.0);
+        enter_fault(i, why);
+      }
+    }
+  }
+  // No wheel command: quick stop.
+  if (mode_ == Mode::kRunning && t - last_cmd_at_ > c_.command_s) {
+    char why[96];
+    std::snprintf(why, sizeof why, "no wheel command on %s for %.2f s: quick stop",
+                  ch_.wheel_cmd.c_str(), c_.command_s);
+    std::fprintf(stderr, "bridge: %s\n", why);
+    fault_ = why;
+    mode_ = Mode::kStopped;
+    status_dirty_ = true;
+    send_rpdos(true);
+  }
+  // Cycle: keep the stopped drives stopped and the feedback flowing.
+  if (t >= next_cycle_) {
+    next_cycle_ = t + c_.cycle_ms / 1000.0;
+    if (mode_ == Mode::kStopped || mode_ == Mode::kFaulted) {
+      send_rpdos(true);
+    } else if (mode_ == Mode::kRunning && c_.sync && t - last_tx_at_ > 0.5 * c_.cycle_ms / 1000.0) {
+      tx(canopen::sync());
+    }
+    bool any = false;
+    for (auto& w : w_) any |= w.fresh;
+    if (any) publish_wheel_state(t);
+  }
+  // Bus state: back to error-active after 2 s without error frames.
+  if (bus_state_ == truetrack::drive_status_t::BUS_ERROR_PASSIVE && t - last_error_at_ > 2.0) {
+    bus_state_ = truetrack::drive_status_t::BUS_ERROR_ACTIVE;
+    status_dirty_ = true;
+  }
+  // Bus-off: re-initialise with backoff.
+  if (mode_ == Mode::kBusOff && t >= next_reinit_) {
+    int mask = 0;
+    for (int i = 0; i < kWheels; ++i)
+      if (communication_fault(w_[i].emcy) || w_[i].lost) mask |= 1 << i;
+    mode_ = Mode::kFaulted;  // transmitting again
+    bus_state_ = truetrack::drive_status_t::BUS_ERROR_ACTIVE;
+    reinitialise(mask, "bus-off recovery");
+    if (mode_ != Mode::kRunning) {
+      backoff_ = std::min(2 * backoff_, c_.reinit_backoff_max_s);
+      mode_ = Mode::kBusOff;
+      next_reinit_ = now() + backoff_;
+      std::fprintf(stderr, "bridge: re-initialisation failed; next try in %.1f s\n", backoff_);
+    } else {
+      backoff_ = c_.reinit_backoff_min_s;
+    }
+  }
+  if (status_dirty_ || t >= next_status_) publish_status(t);
+}
+
+void Bridge::reinitialise(int reset_mask, const char* why) {
+  ++reinits_;
+  try {
+    start(reset_mask);
+    std::fprintf(stderr, "bridge: %s: all drives enabled again\n", why);
+  } catch (const StartupError& e) {
+    mode_ = Mode::kFaulted;
+    fault_ = std::string(why) + " failed: " + e.what();
+    std::fprintf(stderr, "bridge: %s\n", fault_.c_str());
+    status_dirty_ = true;
+  }
+}
+
+void Bridge::publish_wheel_state(double) {
+  truetrack::wheel_state_t m;
+  timespec rt;
+  clock_gettime(CLOCK_REALTIME, &rt);
+  m.utime = static_cast<int64_t>(rt.tv_sec) * 1000000 + rt.tv_nsec / 1000;
+  for (int i = 0; i < kWheels; ++i) {
+    m.velocity[i] = rpm_to_wheel(c_, i, w_[i].rpm);
+    m.current[i] = w_[i].current_ma / 1000.0;
+    m.position[i] = w_[i].position * c_.direction[i];
+    m.statusword[i] = static_cast<int16_t>(w_[i].statusword);
+    w_[i].fresh = false;
+  }
+  lcm_.publish(ch_.wheel_state, m);
+}
+
+void Bridge::publish_status(double t) {
+  truetrack::drive_status_t m;
+  timespec rt;
+  clock_gettime(CLOCK_REALTIME, &rt);
+  m.utime = static_cast<int64_t>(rt.tv_sec) * 1000000 + rt.tv_nsec / 1000;
+  for (int i = 0; i < kWheels; ++i) {
+    const Wheel& w = w_[i];
+    m.node_id[i] = static_cast<int8_t>(c_.node_id[i]);
+    m.state[i] = static_cast<int8_t>(w.lost ? DriveState::kUnknown : w.state);
+    m.emcy_code[i] = static_cast<int16_t>(w.emcy);
+    m.error_register[i] = static_cast<int8_t>(w.error_register);
+    m.heartbeat_age[i] = w.heartbeat_at > 0 ? static_cast<float>(t - w.heartbeat_at) : -1.0f;
+  }
+  m.bus_state = bus_state_;
+  m.tx_frames = tx_frames_;
+  m.rx_frames = rx_frames_;
+  m.error_frames = error_frames_;
+  m.fault = fault_;
+  lcm_.publish(ch_.drive_status, m);
+  status_dirty_ = false;
+  next_status_ = t + 1.0 / c_.status_hz;
+}
+
+void Bridge::run(int signal_fd) {
+  pollfd fds[3] = {{can_.fd(), POLLIN, 0}, {lcm_.fd(), POLLIN, 0}, {signal_fd, POLLIN, 0}};
+  Frame f;
+  CanError e;
+  for (;;) {
+    const int n = ::poll(fds, 3, 1);
+    if (n < 0 && errno != EINTR) throw std::runtime_error("poll failed");
+    const double t = now();
+    if (fds[2].revents & POLLIN) {
+      signalfd_siginfo si;
+      if (::read(signal_fd, &si, sizeof si) == sizeof si)
+        std::fprintf(stderr, "bridge: signal %u: stopping the drives\n", si.ssi_signo);
+      return;
+    }
+    for (int k = 0; k < 256; ++k) {
+      const auto got = can_.receive(&f, &e);
+      if (got == CanSocket::Got::kNothing) break;
+      if (got == CanSocket::Got::kFrame) on_frame(f, t);
+      else on_error(e, t);
+    }
+    if (fds[1].revents & POLLIN) lcm_.drain();
+    if (mode_ == Mode::kRunning && c_.sync) {
+      bool all = true;
+      for (auto& w : w_) all &= w.fresh || w.lost;
+      if (all) publish_wheel_state(t);
+    }
+    housekeeping(now());
+  }
+}
+
+// ------------------------------------------------------------------ start-up
+
+void Bridge::pump(double until) {
+  Frame f;
+  CanError e;
+  pollfd p{can_.fd(), POLLIN, 0};
+  for (;;) {
+    const double t = now();
+    heartbeat_tick(t);
+    for (;;) {
+      const auto got = can_.receive(&f, &e);
+      if (got == CanSocket::Got::kNothing) break;
+      if (got == CanSocket::Got::kFrame) on_frame(f, t);
+      else on_error(e, t);
+    }
+    if (sdo_done_ || t >= until) return;
+    const int ms = static_cast<int>(std::ceil(std::min(until - t, 0.01) * 1000));
+    ::poll(&p, 1, std::max(ms, 1));
+  }
+}
+
+uint32_t Bridge::sdo_read(int i, uint16_t index, uint8_t sub) {
+  for (int attempt = 0; attempt <= c_.sdo_retries; ++attempt) {
+    sdo_wheel_ = i;
+    sdo_done_ = false;
+    tx(canopen::sdo_upload(c_.node_id[i], index, sub));
+    pump(now() + c_.sdo_ms / 1000.0);
+    sdo_wheel_ = -1;
+    if (!sdo_done_) continue;
+    if (sdo_resp_.index != index || sdo_resp_.sub != sub) continue;
+    if (sdo_resp_.kind == canopen::SdoResponse::Kind::kAborted) {
+      char b[200];
+      std::snprintf(b, sizeof b, "%s: SDO read of 0x%04X:%u aborted: 0x%08X %s", who(i).c_str(),
+                    index, sub, sdo_resp_.value, canopen::abort_text(sdo_resp_.value));
+      throw StartupError(b);
+    }
+    if (sdo_resp_.kind == canopen::SdoResponse::Kind::kUploaded) return sdo_resp_.value;
+  }
+  char b[200];
+  std::snprintf(b, sizeof b, "%s: no SDO answer reading 0x%04X:%u (%d tries of %d ms)",
+                who(i).c_str(), index, sub, c_.sdo_retries + 1, c_.sdo_ms);
+  throw StartupError(b);
+}
+
+void Bridge::sdo_write(int i, uint16_t index, uint8_t sub, uint32_t value, uint8_t len) {
+  for (int attempt = 0; attempt <= c_.sdo_retries; ++attempt) {
+    sdo_wheel_ = i;
+    sdo_done_ = false;
+    tx(canopen::sdo_download(c_.node_id[i], index, sub, value, len));
+    pump(now() + c_.sdo_ms / 1000.0);
+    sdo_wheel_ = -1;
+    if (!sdo_done_ || sdo_resp_.index != index || sdo_resp_.sub != sub) continue;
+    if (sdo_resp_.kind == canopen::SdoResponse::Kind::kAborted) {
+      char b[200];
+      std::snprintf(b, sizeof b, "%s: SDO write of 0x%04X:%u = %u aborted: 0x%08X %s",
+                    who(i).c_str(), index, sub, value, sdo_resp_.value,
+                    canopen::abort_text(sdo_resp_.value));
+      throw StartupError(b);
+    }
+    if (sdo_resp_.kind == canopen::SdoResponse::Kind::kDownloaded) return;
+  }
+  char b[200];
+  std::snprintf(b, sizeof b, "%s: no SDO answer writing 0x%04X:%u (%d tries of %d ms)",
+                who(i).c_str(), index, sub, c_.sdo_retries + 1, c_.sdo_ms);
+  throw StartupError(b);
+}
+
+void Bridge::expect_state(int i, DriveState want, uint16_t word) {
+  sdo_write(i, 0x6040, 0, word, 2);
+  const double until = now() + c_.state_ms / 1000.0;
+  DriveState s = DriveState::kUnknown;
+  uint32_t sw = 0;
+  while (now() < until) {
+    sw = sdo_read(i, 0x6041, 0);
+    s = canopen::decode_statusword(static_cast<uint16_t>(sw));
+    if (s == want) {
+      w_[i].state = s;
+      w_[i].statusword = static_cast<uint16_t>(sw);
+      return;
+    }
+    pump(now() + 0.005);
+  }
+  char b[240];
+  std::snprintf(b, sizeof b, "%s: controlword 0x%04X did not reach \"%s\" within %d ms "
+                "(statusword 0x%04X: %s)", who(i).c_str(), word, canopen::state_name(want),
+                c_.state_ms, sw, canopen::state_name(s));
+  throw StartupError(b);
+}
+
+void Bridge::init_node(int i, bool reset_fault) {
+  const uint8_t id = c_.node_id[i];
+  Wheel& w = w_[i];
+  // 1. Reset communication, wait for the boot-up message.
+  w.booted = false;
+  tx(canopen::nmt(NmtCommand::kResetCommunication, id));
+  const double until = now() + c_.bootup_ms / 1000.0;
+  while (!w.booted && now() < until) pump(std::min(until, now() + 0.01));
+  if (!w.booted)
+    throw StartupError(who(i) + ": no boot-up message (" + hex(0x700u + id, 3) + ") within " +
+                       std::to_string(c_.bootup_ms) + " ms of NMT reset communication: is it " +
+                       "powered, on this bus, at this node ID and bit rate?");
+  // 2. Identity and error state.
+  const uint32_t type = sdo_read(i, 0x1000, 0);
+  if ((type & 0xFFFF) != 402)
+    throw StartupError(who(i) + ": device type " + hex(type, 8) + " is not a CiA 402 drive");
+  const uint32_t vendor = sdo_read(i, 0x1018, 1);
+  if (vendor != c_.vendor_id)
+    throw StartupError(who(i) + ": vendor ID " + hex(vendor, 8) + ", expected " +
+                       hex(c_.vendor_id, 8) + " (drive.vendor_id)");
+  const uint32_t product = sdo_read(i, 0x1018, 2);
+  const uint32_t reg = sdo_read(i, 0x1001, 0);
+  w.error_register = static_cast<uint8_t>(reg);
+  uint32_t sw = sdo_read(i, 0x6041, 0);
+  DriveState s = canopen::decode_statusword(static_cast<uint16_t>(sw));
+  if (is_fault(s)) {
+    const uint32_t last = sdo_read(i, 0x1003, 0) > 0 ? sdo_read(i, 0x1003, 1) : 0;
+    char b[260];
+    std::snprintf(b, sizeof b, "%s is in Fault: error register 0x%02X, last error 0x%04X (%s)",
+                  who(i).c_str(), reg, last & 0xFFFF, canopen::emcy_text(last & 0xFFFF));
+    if (!reset_fault)
+      throw StartupError(std::string(b) + "; publish truetrack.fault_reset_t on " +
+                         ch_.fault_reset + " to clear it");
+    std::fprintf(stderr, "bridge: %s: resetting\n", b);
+    pump(now() + 0.02);  // let a fault reaction finish
+    sdo_write(i, 0x6040, 0, 0, 2);
+    expect_state(i, DriveState::kSwitchOnDisabled, cw::kFaultReset);
+  }
+  // 3. PDOs: disable, map, read the mapping back, enable (CiA 301 §7.5.2.36).
+  const uint32_t sync_type = c_.sync ? 1 : 255;
+  const uint32_t event_ms = c_.sync ? 0 : static_cast<uint32_t>(c_.cycle_ms);
+  struct Map {
+    uint16_t comm, map;
+    uint32_t cob;
+    std::vector<uint32_t> entries;
+    bool rx;
+  };
+  const Map maps[] = {
+      {0x1400, 0x1600, static_cast<uint32_t>(canopen::cob::kRpdo1 + id), {0x60400010, 0x60FF0020}, true},
+      {0x1800, 0x1A00, static_cast<uint32_t>(canopen::cob::kTpdo1 + id), {0x60410010, 0x606C0020, 0x60780010}, false},
+      {0x1801, 0x1A01, static_cast<uint32_t>(canopen::cob::kTpdo2 + id), {0x60640020}, false},
+  };
+  for (const Map& m : maps) {
+    sdo_write(i, m.comm, 1, m.cob | 0x80000000u, 4);
+    sdo_write(i, m.map, 0, 0, 1);
+    for (size_t k = 0; k < m.entries.size(); ++k)
+      sdo_write(i, m.map, static_cast<uint8_t>(k + 1), m.entries[k], 4);
+    sdo_write(i, m.map, 0, static_cast<uint32_t>(m.entries.size()), 1);
+    sdo_write(i, m.comm, 2, sync_type, 1);
+    if (!m.rx) sdo_write(i, m.comm, 5, event_ms, 2);
+    const uint32_t count = sdo_read(i, m.map, 0);
+    bool ok = count == m.entries.size();
+    for (size_t k = 0; ok && k < m.entries.size(); ++k)
+      ok = sdo_read(i, m.map, static_cast<uint8_t>(k + 1)) == m.entries[k];
+    if (!ok)
+      throw StartupError(who(i) + ": PDO mapping " + hex(m.map, 4) +
+                         " does not read back as written");
+    sdo_write(i, m.comm, 1, m.cob, 4);
+  }
+  // 4. Profile Velocity Mode and its limits.
+  sdo_write(i, 0x6060, 0, 3, 1);
+  const uint32_t mode = sdo_read(i, 0x6061, 0);
+  if (mode != 3)
+    throw StartupError(who(i) + ": modes of operation display is " + std::to_string(mode) +
+                       ", not 3 (profile velocity)");
+  sdo_write(i, 0x607F, 0, static_cast<uint32_t>(std::ceil(max_rpm(c_))), 4);
+  sdo_write(i, 0x6083, 0, c_.profile_acceleration_rpm_s, 4);
+  sdo_write(i, 0x6084, 0, c_.profile_deceleration_rpm_s, 4);
+  sdo_write(i, 0x6085, 0, c_.quickstop_deceleration_rpm_s, 4);
+  sdo_write(i, 0x60FF, 0, 0, 4);
+  // 5. Heartbeats: the drive's own, and its watch on the bridge's.
+  sdo_write(i, 0x1017, 0, static_cast<uint32_t>(c_.drive_heartbeat_ms), 2);
+  sdo_write(i, 0x1016, 1,
+            static_cast<uint32_t>(c_.master_node_id) << 16 |
+                static_cast<uint32_t>(c_.consumer_heartbeat_ms),
+            4);
+  w = Wheel{};
+  w.heartbeat_at = now();
+  std::fprintf(stderr, "bridge: %s configured (vendor %s, product 0x%08X)\n", who(i).c_str(),
+               hex(vendor, 8), product);
+  (void)sw;
+  (void)s;
+}
+
+void Bridge::start(int reset_mask) {
+  mode_ = Mode::kStarting;
+  fault_.clear();
+  for (int i = 0; i < kWheels; ++i) init_node(i, (reset_mask >> i) & 1);
+  // NMT start, then the CiA 402 enable sequence with the statusword checked
+  // at each step.
+  for (int i = 0; i < kWheels; ++i) tx(canopen::nmt(NmtCommand::kStart, c_.node_id[i]));
+  pump(now() + 0.01);
+  for (int i = 0; i < kWheels; ++i) {
+    expect_state(i, DriveState::kReadyToSwitchOn, cw::kShutdown);
+    expect_state(i, DriveState::kSwitchedOn, cw::kSwitchOn);
+    expect_state(i, DriveState::kOperationEnabled, cw::kEnableOperation);
+    w_[i].target_rpm = 0;
+  }
+  mode_ = Mode::kRunning;
+  last_cmd_at_ = now();
+  status_dirty_ = true;
+  std::fprintf(stderr, "bridge: all four drives in Operation Enabled, profile velocity mode\n");
+}
+
+void Bridge::stop() {
+  if (mode_ == Mode::kBusOff) return;
+  // Zero velocity with the profile deceleration, then disable, then NMT stop.
+  for (auto& w : w_) w.target_rpm = 0;
+  const double until = now() + c_.stop_s;
+  while (now() < until) {
+    send_rpdos(false);
+    pump(now() + c_.cycle_ms / 1000.0);
+    bool still = false;
+    for (const auto& w : w_) still |= !w.lost && std::abs(w.rpm) > 1;
+    if (!still) break;
+  }
+  for (int i = 0; i < kWheels; ++i) tx(canopen::rpdo1(c_.node_id[i], cw::kDisableVoltage, 0));
+  if (c_.sync) tx(canopen::sync());
+  pump(now() + 0.01);
+  for (int i = 0; i < kWheels; ++i) tx(canopen::nmt(NmtCommand::kStop, c_.node_id[i]));
+  std::fprintf(stderr, "bridge: drives at zero velocity, disabled, NMT stopped\n");
+}
+
+void Bridge::report() const {
+  std::fprintf(stderr,
+               "bridge: %lld commands (%lld rejected, %lld clamped, %lld while not running), "
+               "%lld undecodable messages, %lld frames sent (%lld dropped), %lld received, "
+               "%lld error frames, %lld fault resets, %lld re-initialisations\n",
+               static_cast<long long>(cmds_), static_cast<long long>(cmds_rejected_),
+               static_cast<long long>(cmds_clamped_), static_cast<long long>(cmds_ignored_),
+               static_cast<long long>(bad_messages_), static_cast<long long>(tx_frames_),
+               static_cast<long long>(tx_dropped_), static_cast<long long>(rx_frames_),
+               static_cast<long long>(error_frames_), static_cast<long long>(resets_),
+               static_cast<long long>(reinits_));
+  const int n = static_cast<int>(std::min<int64_t>(lat_n_, kLat));
+  if (n > 0) {
+    std::vector<int32_t> v(lat_us_.begin(), lat_us_.begin() + n);
+    std::sort(v.begin(), v.end());
+    std::fprintf(stderr,
+                 "bridge: LCM receive to last CAN frame written: n=%d median %d us, p99 %d us, "
+                 "max %d us\n",
+                 n, v[n / 2], v[std::min(n - 1, n * 99 / 100)], v[n - 1]);
+  }
+}
+
+}  // namespace tt
