@@ -38,9 +38,12 @@ const char* hex(uint32_t v, int digits) {
 /// (CiA 402 transitions 2, 3, 4 and 16).
 uint16_t toward_enabled(DriveState s) {
   switch (s) {
-    case DriveState::kSwitchOnDisabled: return cw::kShutdown;
-    case DriveState::kReadyToSwitchOn: return cw::kSwitchOn;
-    default: return cw::kEnableOperation;
+    case DriveState::kSwitchOnDisabled:
+      return cw::kShutdown;
+    case DriveState::kReadyToSwitchOn:
+      return cw::kSwitchOn;
+    default:
+      return cw::kEnableOperation;
   }
 }
 
@@ -58,12 +61,10 @@ bool communication_fault(uint16_t code) {
 
 Bridge::Bridge(const Config& c, CanSocket& can, LcmNode& lcm, Channels ch)
     : c_(c), can_(can), lcm_(lcm), ch_(std::move(ch)), backoff_(c.reinit_backoff_min_s) {
-  lcm_.subscribe(ch_.wheel_cmd, 1000, [this](const void* d, uint32_t n, int64_t t) {
-    on_wheel_cmd(d, n, t);
-  });
-  lcm_.subscribe(ch_.fault_reset, 100, [this](const void* d, uint32_t n, int64_t) {
-    on_fault_reset(d, n);
-  });
+  lcm_.subscribe(ch_.wheel_cmd, 1000,
+                 [this](const void* d, uint32_t n, int64_t t) { on_wheel_cmd(d, n, t); });
+  lcm_.subscribe(ch_.fault_reset, 100,
+                 [this](const void* d, uint32_t n, int64_t) { on_fault_reset(d, n); });
 }
 
 double Bridge::now() const {
@@ -127,6 +128,7 @@ void Bridge::on_frame(const Frame& f, double t) {
       w.rpm = p->velocity_rpm;
       w.current_ma = p->current_ma;
       w.fresh = true;
+      w.tpdo_at = t;
       if (is_fault(s) && mode_ != Mode::kStarting && !w.faulted)
         enter_fault(i, std::string("statusword 0x") + hex(p->statusword, 4) + " shows " +
                            canopen::state_name(s));
@@ -147,7 +149,8 @@ void Bridge::on_error(const CanError& e, double t) {
   status_dirty_ = true;
   if (e.bus_off()) {
     if (mode_ != Mode::kBusOff) {
-      std::fprintf(stderr, "bridge: CAN bus-off on %s: transmission stopped; the drives stop "
+      std::fprintf(stderr,
+                   "bridge: CAN bus-off on %s: transmission stopped; the drives stop "
                    "on their heartbeat consumer; re-initialising in %.1f s\n",
                    can_.iface().c_str(), backoff_);
       mode_ = Mode::kBusOff;
@@ -171,7 +174,8 @@ void Bridge::on_wheel_cmd(const void* data, uint32_t size, int64_t recv_utime) {
   truetrack::wheel_cmd_t m{};
   if (m.decode(data, 0, static_cast<int>(size)) != static_cast<int>(size)) {
     if (bad_messages_++ % 100 == 0)
-      std::fprintf(stderr, "bridge: %s: a message of %u bytes does not decode as "
+      std::fprintf(stderr,
+                   "bridge: %s: a message of %u bytes does not decode as "
                    "truetrack.wheel_cmd_t (wrong fingerprint or length); ignored (%lld so far)\n",
                    ch_.wheel_cmd.c_str(), size, static_cast<long long>(bad_messages_));
     return;
@@ -179,7 +183,8 @@ void Bridge::on_wheel_cmd(const void* data, uint32_t size, int64_t recv_utime) {
   for (double v : m.velocity) {
     if (!std::isfinite(v)) {
       if (cmds_rejected_++ % 100 == 0)
-        std::fprintf(stderr, "bridge: %s: a non-finite wheel speed; command ignored, "
+        std::fprintf(stderr,
+                     "bridge: %s: a non-finite wheel speed; command ignored, "
                      "the command timeout still runs (%lld so far)\n",
                      ch_.wheel_cmd.c_str(), static_cast<long long>(cmds_rejected_));
       return;
@@ -208,14 +213,16 @@ void Bridge::on_wheel_cmd(const void* data, uint32_t size, int64_t recv_utime) {
   timespec rt;
   clock_gettime(CLOCK_REALTIME, &rt);
   const int64_t now_us = static_cast<int64_t>(rt.tv_sec) * 1000000 + rt.tv_nsec / 1000;
-  lat_us_[lat_n_++ % kLat] = static_cast<int32_t>(std::clamp<int64_t>(now_us - recv_utime, 0, 1 << 30));
+  lat_us_[lat_n_++ % kLat] =
+      static_cast<int32_t>(std::clamp<int64_t>(now_us - recv_utime, 0, 1 << 30));
 }
 
 void Bridge::on_fault_reset(const void* data, uint32_t size) {
   truetrack::fault_reset_t m{};
   if (m.decode(data, 0, static_cast<int>(size)) != static_cast<int>(size)) {
     ++bad_messages_;
-    std::fprintf(stderr, "bridge: %s: a message does not decode as truetrack.fault_reset_t; ignored\n",
+    std::fprintf(stderr,
+                 "bridge: %s: a message does not decode as truetrack.fault_reset_t; ignored\n",
                  ch_.fault_reset.c_str());
     return;
   }
@@ -348,7 +355,7 @@ void Bridge::publish_wheel_state(double) {
   m.utime = static_cast<int64_t>(rt.tv_sec) * 1000000 + rt.tv_nsec / 1000;
   for (int i = 0; i < kWheels; ++i) {
     m.velocity[i] = rpm_to_wheel(c_, i, w_[i].rpm);
-    m.current[i] = w_[i].current_ma / 1000.0;
+    m.current[i] = w_[i].current_ma / 1000.0 * c_.direction[i];
     m.position[i] = w_[i].position * c_.direction[i];
     m.statusword[i] = static_cast<int16_t>(w_[i].statusword);
     w_[i].fresh = false;
@@ -364,7 +371,10 @@ void Bridge::publish_status(double t) {
   for (int i = 0; i < kWheels; ++i) {
     const Wheel& w = w_[i];
     m.node_id[i] = static_cast<int8_t>(c_.node_id[i]);
-    m.state[i] = static_cast<int8_t>(w.lost ? DriveState::kUnknown : w.state);
+    // A state the drive has not confirmed for three cycles is not reported
+    // as if it were current.
+    const bool stale = t - w.tpdo_at > std::max(3 * c_.cycle_ms / 1000.0, 0.1);
+    m.state[i] = static_cast<int8_t>(w.lost || stale ? DriveState::kUnknown : w.state);
     m.emcy_code[i] = static_cast<int16_t>(w.emcy);
     m.error_register[i] = static_cast<int8_t>(w.error_register);
     m.heartbeat_age[i] = w.heartbeat_at > 0 ? static_cast<float>(t - w.heartbeat_at) : -1.0f;
@@ -396,8 +406,10 @@ void Bridge::run(int signal_fd) {
     for (int k = 0; k < 256; ++k) {
       const auto got = can_.receive(&f, &e);
       if (got == CanSocket::Got::kNothing) break;
-      if (got == CanSocket::Got::kFrame) on_frame(f, t);
-      else on_error(e, t);
+      if (got == CanSocket::Got::kFrame)
+        on_frame(f, t);
+      else
+        on_error(e, t);
     }
     if (fds[1].revents & POLLIN) lcm_.drain();
     if (mode_ == Mode::kRunning && c_.sync) {
@@ -421,8 +433,10 @@ void Bridge::pump(double until) {
     for (;;) {
       const auto got = can_.receive(&f, &e);
       if (got == CanSocket::Got::kNothing) break;
-      if (got == CanSocket::Got::kFrame) on_frame(f, t);
-      else on_error(e, t);
+      if (got == CanSocket::Got::kFrame)
+        on_frame(f, t);
+      else
+        on_error(e, t);
     }
     if (sdo_done_ || t >= until) return;
     const int ms = static_cast<int>(std::ceil(std::min(until - t, 0.01) * 1000));
@@ -486,15 +500,18 @@ void Bridge::expect_state(int i, DriveState want, uint16_t word) {
     s = canopen::decode_statusword(static_cast<uint16_t>(sw));
     if (s == want) {
       w_[i].state = s;
+      w_[i].tpdo_at = now();
       w_[i].statusword = static_cast<uint16_t>(sw);
       return;
     }
     pump(now() + 0.005);
   }
   char b[240];
-  std::snprintf(b, sizeof b, "%s: controlword 0x%04X did not reach \"%s\" within %d ms "
-                "(statusword 0x%04X: %s)", who(i).c_str(), word, canopen::state_name(want),
-                c_.state_ms, sw, canopen::state_name(s));
+  std::snprintf(b, sizeof b,
+                "%s: controlword 0x%04X did not reach \"%s\" within %d ms "
+                "(statusword 0x%04X: %s)",
+                who(i).c_str(), word, canopen::state_name(want), c_.state_ms, sw,
+                canopen::state_name(s));
   throw StartupError(b);
 }
 
@@ -546,8 +563,16 @@ void Bridge::init_node(int i, bool reset_fault) {
     bool rx;
   };
   const Map maps[] = {
-      {0x1400, 0x1600, static_cast<uint32_t>(canopen::cob::kRpdo1 + id), {0x60400010, 0x60FF0020}, true},
-      {0x1800, 0x1A00, static_cast<uint32_t>(canopen::cob::kTpdo1 + id), {0x60410010, 0x606C0020, 0x60780010}, false},
+      {0x1400,
+       0x1600,
+       static_cast<uint32_t>(canopen::cob::kRpdo1 + id),
+       {0x60400010, 0x60FF0020},
+       true},
+      {0x1800,
+       0x1A00,
+       static_cast<uint32_t>(canopen::cob::kTpdo1 + id),
+       {0x60410010, 0x606C0020, 0x60780010},
+       false},
       {0x1801, 0x1A01, static_cast<uint32_t>(canopen::cob::kTpdo2 + id), {0x60640020}, false},
   };
   for (const Map& m : maps) {
@@ -601,6 +626,9 @@ void Bridge::start(int reset_mask) {
   for (int i = 0; i < kWheels; ++i) tx(canopen::nmt(NmtCommand::kStart, c_.node_id[i]));
   pump(now() + 0.01);
   for (int i = 0; i < kWheels; ++i) {
+    // From wherever it is (quick stop active, say), first to Switch On
+    // Disabled: Shutdown is not a valid transition from every state.
+    expect_state(i, DriveState::kSwitchOnDisabled, cw::kDisableVoltage);
     expect_state(i, DriveState::kReadyToSwitchOn, cw::kShutdown);
     expect_state(i, DriveState::kSwitchedOn, cw::kSwitchOn);
     expect_state(i, DriveState::kOperationEnabled, cw::kEnableOperation);
@@ -614,12 +642,19 @@ void Bridge::start(int reset_mask) {
 
 void Bridge::stop() {
   if (mode_ == Mode::kBusOff) return;
-  // Zero velocity with the profile deceleration, then disable, then NMT stop.
+  // Zero velocity with the profile deceleration (drives that are enabled
+  // stay enabled while they ramp down; no other drive is enabled), then
+  // disable, then NMT stop.
   for (auto& w : w_) w.target_rpm = 0;
   const double until = now() + c_.stop_s;
   while (now() < until) {
-    send_rpdos(false);
+    for (int i = 0; i < kWheels; ++i) {
+      const bool on = w_[i].state == DriveState::kOperationEnabled;
+      tx(canopen::rpdo1(c_.node_id[i], on ? cw::kEnableOperation : cw::kDisableVoltage, 0));
+    }
+    if (c_.sync) tx(canopen::sync());
     pump(now() + c_.cycle_ms / 1000.0);
+    publish_wheel_state(now());
     bool still = false;
     for (const auto& w : w_) still |= !w.lost && std::abs(w.rpm) > 1;
     if (!still) break;

@@ -55,6 +55,8 @@ class Bridge {
     int16_t current_ma = 0;
     int32_t position = 0;
     double heartbeat_at = -1;
+    /// When the drive last reported its statusword (TPDO1 or SDO), s.
+    double tpdo_at = -1;
     canopen::NmtState nmt = canopen::NmtState::kBootUp;
     bool booted = false;
     uint16_t emcy = 0;

@@ -37,8 +37,8 @@ int main(int argc, char** argv) {
     std::printf("  total %d bits nominal, %d worst-case stuffed: %.1f..%.1f us on the bus\n",
                 nominal, worst, us_nom, us_worst);
     // Background load per second: heartbeats of the bridge and the drives.
-    const double hb = frame_bits(1).worst * (1000.0 / c.heartbeat_ms +
-                                             tt::kWheels * 1000.0 / c.drive_heartbeat_ms);
+    const double hb = frame_bits(1).worst *
+                      (1000.0 / c.heartbeat_ms + tt::kWheels * 1000.0 / c.drive_heartbeat_ms);
     const double per_s = c.bitrate - hb;
     for (double hz : {20.0, 50.0, 100.0, 200.0, 500.0, 1000.0})
       std::printf("  at %6.0f Hz: %5.1f %% bus load (worst case, heartbeats included)\n", hz,

@@ -15,15 +15,21 @@
 
 namespace tt {
 
-bool CanError::bus_off() const { return (class_bits & CAN_ERR_BUSOFF) != 0; }
+bool CanError::bus_off() const {
+  return (class_bits & CAN_ERR_BUSOFF) != 0;
+}
 bool CanError::passive() const {
   return (class_bits & CAN_ERR_CRTL) != 0 &&
          (controller & (CAN_ERR_CRTL_RX_PASSIVE | CAN_ERR_CRTL_TX_PASSIVE)) != 0;
 }
-bool CanError::restarted() const { return (class_bits & CAN_ERR_RESTARTED) != 0; }
+bool CanError::restarted() const {
+  return (class_bits & CAN_ERR_RESTARTED) != 0;
+}
 
 CanSocket::CanSocket(const std::string& iface) : iface_(iface) {
-  if (iface.size() >= IFNAMSIZ) throw std::system_error(EINVAL, std::generic_category(), "CAN interface name too long: " + iface);
+  if (iface.size() >= IFNAMSIZ)
+    throw std::system_error(EINVAL, std::generic_category(),
+                            "CAN interface name too long: " + iface);
   fd_ = ::socket(PF_CAN, SOCK_RAW | SOCK_NONBLOCK | SOCK_CLOEXEC, CAN_RAW);
   if (fd_ < 0)
     throw std::system_error(errno, std::generic_category(),

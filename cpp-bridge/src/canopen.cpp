@@ -10,8 +10,12 @@ Frame make(uint16_t id, std::initializer_list<uint8_t> bytes) {
   return f;
 }
 
-uint8_t lo(uint32_t v) { return static_cast<uint8_t>(v & 0xFF); }
-uint8_t byte(uint32_t v, int i) { return static_cast<uint8_t>((v >> (8 * i)) & 0xFF); }
+uint8_t lo(uint32_t v) {
+  return static_cast<uint8_t>(v & 0xFF);
+}
+uint8_t byte(uint32_t v, int i) {
+  return static_cast<uint8_t>((v >> (8 * i)) & 0xFF);
+}
 uint16_t u16(const Frame& f, int at) {
   return static_cast<uint16_t>(f.data[at] | (f.data[at + 1] << 8));
 }
@@ -22,9 +26,13 @@ uint32_t u32(const Frame& f, int at) {
 
 }  // namespace
 
-Frame nmt(NmtCommand c, uint8_t node) { return make(cob::kNmt, {static_cast<uint8_t>(c), node}); }
+Frame nmt(NmtCommand c, uint8_t node) {
+  return make(cob::kNmt, {static_cast<uint8_t>(c), node});
+}
 
-Frame sync() { return make(cob::kSync, {}); }
+Frame sync() {
+  return make(cob::kSync, {});
+}
 
 Frame heartbeat(uint8_t node, NmtState s) {
   return make(static_cast<uint16_t>(cob::kHeartbeat + node), {static_cast<uint8_t>(s)});
@@ -130,92 +138,165 @@ DriveState decode_statusword(uint16_t sw) {
 
 const char* state_name(DriveState s) {
   switch (s) {
-    case DriveState::kUnknown: return "unknown";
-    case DriveState::kNotReady: return "not ready to switch on";
-    case DriveState::kSwitchOnDisabled: return "switch on disabled";
-    case DriveState::kReadyToSwitchOn: return "ready to switch on";
-    case DriveState::kSwitchedOn: return "switched on";
-    case DriveState::kOperationEnabled: return "operation enabled";
-    case DriveState::kQuickStopActive: return "quick stop active";
-    case DriveState::kFaultReactionActive: return "fault reaction active";
-    case DriveState::kFault: return "fault";
+    case DriveState::kUnknown:
+      return "unknown";
+    case DriveState::kNotReady:
+      return "not ready to switch on";
+    case DriveState::kSwitchOnDisabled:
+      return "switch on disabled";
+    case DriveState::kReadyToSwitchOn:
+      return "ready to switch on";
+    case DriveState::kSwitchedOn:
+      return "switched on";
+    case DriveState::kOperationEnabled:
+      return "operation enabled";
+    case DriveState::kQuickStopActive:
+      return "quick stop active";
+    case DriveState::kFaultReactionActive:
+      return "fault reaction active";
+    case DriveState::kFault:
+      return "fault";
   }
   return "unknown";
 }
 
 const char* abort_text(uint32_t code) {
   switch (code) {
-    case 0x05030000: return "toggle bit not alternated";
-    case 0x05040000: return "SDO protocol timed out";
-    case 0x05040001: return "command specifier not valid or unknown";
-    case 0x05040005: return "out of memory";
-    case 0x06010000: return "unsupported access to an object";
-    case 0x06010001: return "attempt to read a write-only object";
-    case 0x06010002: return "attempt to write a read-only object";
-    case 0x06020000: return "object does not exist in the object dictionary";
-    case 0x06040041: return "object cannot be mapped to the PDO";
-    case 0x06040042: return "number and length of mapped objects exceed the PDO length";
-    case 0x06040043: return "general parameter incompatibility";
-    case 0x06040047: return "general internal incompatibility in the device";
-    case 0x06060000: return "access failed due to a hardware error";
-    case 0x06070010: return "data type does not match, length of service parameter does not match";
-    case 0x06070012: return "data type does not match, length too high";
-    case 0x06070013: return "data type does not match, length too low";
-    case 0x06090011: return "subindex does not exist";
-    case 0x06090030: return "value range of parameter exceeded";
-    case 0x06090031: return "value of parameter written too high";
-    case 0x06090032: return "value of parameter written too low";
-    case 0x08000000: return "general error";
-    case 0x08000020: return "data cannot be transferred or stored";
-    case 0x08000021: return "data cannot be transferred because of local control";
-    case 0x08000022: return "data cannot be transferred because of the present device state";
-    default: return "unknown abort code";
+    case 0x05030000:
+      return "toggle bit not alternated";
+    case 0x05040000:
+      return "SDO protocol timed out";
+    case 0x05040001:
+      return "command specifier not valid or unknown";
+    case 0x05040005:
+      return "out of memory";
+    case 0x06010000:
+      return "unsupported access to an object";
+    case 0x06010001:
+      return "attempt to read a write-only object";
+    case 0x06010002:
+      return "attempt to write a read-only object";
+    case 0x06020000:
+      return "object does not exist in the object dictionary";
+    case 0x06040041:
+      return "object cannot be mapped to the PDO";
+    case 0x06040042:
+      return "number and length of mapped objects exceed the PDO length";
+    case 0x06040043:
+      return "general parameter incompatibility";
+    case 0x06040047:
+      return "general internal incompatibility in the device";
+    case 0x06060000:
+      return "access failed due to a hardware error";
+    case 0x06070010:
+      return "data type does not match, length of service parameter does not match";
+    case 0x06070012:
+      return "data type does not match, length too high";
+    case 0x06070013:
+      return "data type does not match, length too low";
+    case 0x06090011:
+      return "subindex does not exist";
+    case 0x06090030:
+      return "value range of parameter exceeded";
+    case 0x06090031:
+      return "value of parameter written too high";
+    case 0x06090032:
+      return "value of parameter written too low";
+    case 0x08000000:
+      return "general error";
+    case 0x08000020:
+      return "data cannot be transferred or stored";
+    case 0x08000021:
+      return "data cannot be transferred because of local control";
+    case 0x08000022:
+      return "data cannot be transferred because of the present device state";
+    default:
+      return "unknown abort code";
   }
 }
 
 const char* emcy_text(uint16_t code) {
   switch (code) {
-    case 0x0000: return "no error (error reset)";
-    case 0x1000: return "generic error";
-    case 0x2310: return "over current";
-    case 0x3210: return "over voltage";
-    case 0x3220: return "under voltage";
-    case 0x4210: return "over temperature";
-    case 0x5113: return "supply voltage (+5 V) too low";
-    case 0x5114: return "supply voltage output stage too low";
-    case 0x6100: return "internal software error";
-    case 0x6320: return "software parameter error";
-    case 0x7320: return "position sensor error";
-    case 0x8110: return "CAN overrun (objects lost)";
-    case 0x8111: return "CAN overrun";
-    case 0x8120: return "CAN passive mode";
-    case 0x8130: return "CAN heartbeat error (life guard)";
-    case 0x8150: return "CAN transmit COB-ID collision";
-    case 0x81FD: return "CAN bus off";
-    case 0x81FE: return "CAN Rx queue overrun";
-    case 0x81FF: return "CAN Tx queue overrun";
-    case 0x8210: return "CAN PDO length error";
-    case 0x8611: return "following error";
-    case 0xFF01: return "hall sensor error";
-    case 0xFF02: return "index processing error";
-    case 0xFF03: return "encoder resolution error";
-    case 0xFF04: return "hall sensor not found";
-    case 0xFF06: return "negative limit switch";
-    case 0xFF07: return "positive limit switch";
-    case 0xFF08: return "hall angle detection error";
-    case 0xFF09: return "software position limit";
-    case 0xFF0A: return "position sensor breach";
-    case 0xFF0B: return "system overloaded";
-    default: break;
+    case 0x0000:
+      return "no error (error reset)";
+    case 0x1000:
+      return "generic error";
+    case 0x2310:
+      return "over current";
+    case 0x3210:
+      return "over voltage";
+    case 0x3220:
+      return "under voltage";
+    case 0x4210:
+      return "over temperature";
+    case 0x5113:
+      return "supply voltage (+5 V) too low";
+    case 0x5114:
+      return "supply voltage output stage too low";
+    case 0x6100:
+      return "internal software error";
+    case 0x6320:
+      return "software parameter error";
+    case 0x7320:
+      return "position sensor error";
+    case 0x8110:
+      return "CAN overrun (objects lost)";
+    case 0x8111:
+      return "CAN overrun";
+    case 0x8120:
+      return "CAN passive mode";
+    case 0x8130:
+      return "CAN heartbeat error (life guard)";
+    case 0x8150:
+      return "CAN transmit COB-ID collision";
+    case 0x81FD:
+      return "CAN bus off";
+    case 0x81FE:
+      return "CAN Rx queue overrun";
+    case 0x81FF:
+      return "CAN Tx queue overrun";
+    case 0x8210:
+      return "CAN PDO length error";
+    case 0x8611:
+      return "following error";
+    case 0xFF01:
+      return "hall sensor error";
+    case 0xFF02:
+      return "index processing error";
+    case 0xFF03:
+      return "encoder resolution error";
+    case 0xFF04:
+      return "hall sensor not found";
+    case 0xFF06:
+      return "negative limit switch";
+    case 0xFF07:
+      return "positive limit switch";
+    case 0xFF08:
+      return "hall angle detection error";
+    case 0xFF09:
+      return "software position limit";
+    case 0xFF0A:
+      return "position sensor breach";
+    case 0xFF0B:
+      return "system overloaded";
+    default:
+      break;
   }
   switch (code >> 12) {
-    case 0x2: return "current (unlisted code)";
-    case 0x3: return "voltage (unlisted code)";
-    case 0x4: return "temperature (unlisted code)";
-    case 0x5: return "device hardware (unlisted code)";
-    case 0x6: return "device software (unlisted code)";
-    case 0x8: return "monitoring or communication (unlisted code)";
-    default: return "unlisted error code";
+    case 0x2:
+      return "current (unlisted code)";
+    case 0x3:
+      return "voltage (unlisted code)";
+    case 0x4:
+      return "temperature (unlisted code)";
+    case 0x5:
+      return "device hardware (unlisted code)";
+    case 0x6:
+      return "device software (unlisted code)";
+    case 0x8:
+      return "monitoring or communication (unlisted code)";
+    default:
+      return "unlisted error code";
   }
 }
 

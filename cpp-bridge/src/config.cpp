@@ -68,9 +68,7 @@ Config Config::parse(const std::string& text, const std::string& origin) {
     };
   };
   auto real = [](double* field) {
-    return [field](const std::string& v, const std::string& where) {
-      *field = number(v, where);
-    };
+    return [field](const std::string& v, const std::string& where) { *field = number(v, where); };
   };
   auto boolean = [](bool* field) {
     return [field](const std::string& v, const std::string& where) {
@@ -155,8 +153,7 @@ Config Config::parse(const std::string& text, const std::string& origin) {
       throw ConfigError(where + ": " + key + " is out of range");
     }
   }
-  if (master < 1 || master > 127)
-    throw ConfigError(origin + ": bus.master_node_id must be 1..127");
+  if (master < 1 || master > 127) throw ConfigError(origin + ": bus.master_node_id must be 1..127");
   c.master_node_id = static_cast<uint8_t>(master);
   c.validate();
   return c;

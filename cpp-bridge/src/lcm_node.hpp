@@ -4,9 +4,8 @@
 // generic message.
 #pragma once
 
-#include <lcm/lcm-cpp.hpp>
-
 #include <functional>
+#include <lcm/lcm-cpp.hpp>
 #include <memory>
 #include <string>
 
@@ -37,7 +36,9 @@ class LcmNode {
  private:
   struct Sink {
     Handler h;
-    void on(const lcm::ReceiveBuffer* rb, const std::string&) { h(rb->data, rb->data_size, rb->recv_utime); }
+    void on(const lcm::ReceiveBuffer* rb, const std::string&) {
+      h(rb->data, rb->data_size, rb->recv_utime);
+    }
   };
   std::unique_ptr<lcm::LCM> lcm_;
   std::vector<std::unique_ptr<Sink>> sinks_;

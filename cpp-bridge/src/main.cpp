@@ -42,10 +42,14 @@ int main(int argc, char** argv) {
       }
       *out = argv[++i];
     };
-    if (a == "--can") value(&iface);
-    else if (a == "--config") value(&config_path);
-    else if (a == "--lcm-url") value(&url);
-    else if (a == "--check-config") check_only = true;
+    if (a == "--can")
+      value(&iface);
+    else if (a == "--config")
+      value(&config_path);
+    else if (a == "--lcm-url")
+      value(&url);
+    else if (a == "--check-config")
+      check_only = true;
     else if (a == "-h" || a == "--help") {
       usage();
       return 0;

@@ -5,10 +5,14 @@
 namespace tt {
 namespace {
 constexpr double kPi = 3.14159265358979323846;
-double rpm_per_mps(const Config& c) { return c.gear_ratio * 60.0 / (2.0 * kPi * c.wheel_radius_m); }
+double rpm_per_mps(const Config& c) {
+  return c.gear_ratio * 60.0 / (2.0 * kPi * c.wheel_radius_m);
+}
 }  // namespace
 
-double max_rpm(const Config& c) { return c.max_velocity_mps * rpm_per_mps(c); }
+double max_rpm(const Config& c) {
+  return c.max_velocity_mps * rpm_per_mps(c);
+}
 
 int32_t wheel_to_rpm(const Config& c, int i, double v_mps, bool* clamped) {
   double v = v_mps;

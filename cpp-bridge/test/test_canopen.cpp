@@ -1,9 +1,8 @@
 // Frame-level tests of the bridge's CANopen encoding and decoding, against
 // byte layouts from CiA 301 / CiA 402 written out by hand.
-#include "canopen.hpp"
-
 #include <cstring>
 
+#include "canopen.hpp"
 #include "check.hpp"
 #include "units.hpp"
 
@@ -90,7 +89,8 @@ int main() {
   bool cl = true;
   CHECK(tt::wheel_to_rpm(c, 0, 0.13, &cl) == 776 && !cl);
   CHECK(tt::wheel_to_rpm(c, 1, 0.13, &cl) == -776);
-  CHECK(tt::wheel_to_rpm(c, 0, 5.0, &cl) == tt::wheel_to_rpm(c, 0, c.max_velocity_mps, nullptr) && cl);
+  CHECK(tt::wheel_to_rpm(c, 0, 5.0, &cl) == tt::wheel_to_rpm(c, 0, c.max_velocity_mps, nullptr) &&
+        cl);
   CHECK(tt::rpm_to_wheel(c, 1, -776) > 0.1299 && tt::rpm_to_wheel(c, 1, -776) < 0.1301);
 
   if (g_failures == 0) std::printf("test_canopen: all checks passed\n");

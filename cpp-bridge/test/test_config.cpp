@@ -1,10 +1,9 @@
 // The configuration parser: the shipped file loads, and every kind of bad
 // input is an error that names the key or line.
-#include "config.hpp"
-
 #include <string>
 
 #include "check.hpp"
+#include "config.hpp"
 
 static std::string error_of(const std::string& text) {
   try {
@@ -15,7 +14,9 @@ static std::string error_of(const std::string& text) {
   return "";
 }
 
-static bool has(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
+static bool has(const std::string& s, const std::string& part) {
+  return s.find(part) != std::string::npos;
+}
 
 int main() {
   const tt::Config c = tt::Config::load(CONFIG_DIR "/oryx2.toml");

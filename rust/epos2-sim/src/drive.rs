@@ -310,12 +310,18 @@ impl Drive {
                     .filter(|(k, _)| k.0 >= 0x2000)
                     .map(|(k, v)| (*k, *v))
                     .collect();
-                let err = self.get(0x1001, 0);
+                // The error register and history describe the drive, not
+                // its communication: they stay too.
+                let err: Vec<_> = (0..=5).map(|s| self.get(0x1003, s)).collect();
+                let reg = self.get(0x1001, 0);
                 self.reset_od();
                 for (k, v) in keep {
                     self.od.insert(k, v);
                 }
-                self.set(0x1001, 0, err);
+                self.set(0x1001, 0, reg);
+                for (s, v) in err.into_iter().enumerate() {
+                    self.set(0x1003, s as u8, v);
+                }
                 self.nmt = NmtState::BootUp;
                 self.master_hb_seen = None;
                 self.last_hb_sent = f64::NEG_INFINITY;

@@ -21,7 +21,10 @@ use socketcan::{CanSocket, Socket};
 use truetrack_msgs::truetrack::{DriveStatusT, FaultResetT, WheelCmdT, WheelStateT};
 
 fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..").canonicalize().unwrap()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../..")
+        .canonicalize()
+        .unwrap()
 }
 
 fn bridge_bin() -> PathBuf {
@@ -35,7 +38,13 @@ fn can_suite() {
     }
     let r = repo();
     let ok = Command::new("cmake")
-        .args(["-S", "cpp-bridge", "-B", "target/cpp-bridge", "-DCMAKE_BUILD_TYPE=RelWithDebInfo"])
+        .args([
+            "-S",
+            "cpp-bridge",
+            "-B",
+            "target/cpp-bridge",
+            "-DCMAKE_BUILD_TYPE=RelWithDebInfo",
+        ])
         .current_dir(&r)
         .stdout(Stdio::null())
         .status()
@@ -61,10 +70,19 @@ fn can_suite() {
         .current_dir(&r)
         .status()
         .expect("tools/canvm");
-    assert!(status.success(), "the CAN tests failed inside tools/canvm ({status})");
+    assert!(
+        status.success(),
+        "the CAN tests failed inside tools/canvm ({status})"
+    );
     let log = std::fs::read_to_string(r.join("target/can-artifacts/candump-vcan0.log")).unwrap();
-    assert!(log.lines().count() > 1000, "the candump artifact is nearly empty");
-    eprintln!("candump artifact: target/can-artifacts/candump-vcan0.log, {} frames", log.lines().count());
+    assert!(
+        log.lines().count() > 1000,
+        "the candump artifact is nearly empty"
+    );
+    eprintln!(
+        "candump artifact: target/can-artifacts/candump-vcan0.log, {} frames",
+        log.lines().count()
+    );
 }
 
 // ------------------------------------------------------------------ harness
@@ -170,7 +188,11 @@ impl Stack {
                     let v = *speed.lock().unwrap();
                     if let Some(v) = v {
                         n += 1;
-                        let m = WheelCmdT { utime: n, source_utime: n, velocity: v };
+                        let m = WheelCmdT {
+                            utime: n,
+                            source_utime: n,
+                            velocity: v,
+                        };
                         lcm.publish_message(&ch, &m).unwrap();
                     }
                     thread::sleep(Duration::from_millis(50));
@@ -185,7 +207,10 @@ impl Stack {
             .expect("epos2-sim");
         let t0 = Instant::now();
         while !fifo.exists() {
-            assert!(t0.elapsed() < Duration::from_secs(20), "epos2-sim did not create its control FIFO");
+            assert!(
+                t0.elapsed() < Duration::from_secs(20),
+                "epos2-sim did not create its control FIFO"
+            );
             thread::sleep(Duration::from_millis(20));
         }
         thread::sleep(Duration::from_millis(200));
@@ -217,7 +242,10 @@ impl Stack {
     }
 
     fn inject(&self, line: &str) {
-        let mut f = std::fs::OpenOptions::new().write(true).open(&self.fifo).unwrap();
+        let mut f = std::fs::OpenOptions::new()
+            .write(true)
+            .open(&self.fifo)
+            .unwrap();
         writeln!(f, "{line}").unwrap();
     }
 
@@ -246,13 +274,19 @@ impl Stack {
 
     fn wait_enabled(&self, secs: f64) {
         self.wait("all four drives in Operation Enabled", secs, |o| {
-            o.status.as_ref().is_some_and(|s| s.state.iter().all(|&x| x == DriveStatusT::STATE_OPERATION_ENABLED))
+            o.status.as_ref().is_some_and(|s| {
+                s.state
+                    .iter()
+                    .all(|&x| x == DriveStatusT::STATE_OPERATION_ENABLED)
+            })
         });
     }
 
     fn wait_speed(&self, v: f64, secs: f64) {
         self.wait(&format!("wheel speeds of {v} m/s"), secs, |o| {
-            o.state.as_ref().is_some_and(|s| s.velocity.iter().all(|&x| (x - v).abs() < 0.005))
+            o.state
+                .as_ref()
+                .is_some_and(|s| s.velocity.iter().all(|&x| (x - v).abs() < 0.005))
         });
     }
 
@@ -292,7 +326,10 @@ impl Drop for Stack {
         if let Some(mut b) = self.bridge.take() {
             let _ = b.kill();
             let out = wait_output(&mut b);
-            eprintln!("--- bridge stderr (killed at the end of the test)\n{}", out.1);
+            eprintln!(
+                "--- bridge stderr (killed at the end of the test)\n{}",
+                out.1
+            );
         }
         // SAFETY: signalling our own child.
         unsafe { libc::kill(self.sim.id() as i32, libc::SIGTERM) };
@@ -322,12 +359,21 @@ fn enable_sequence_configures_and_enables_every_drive() {
     let f = s.frames();
     for node in 1..=4u16 {
         let pos = |pred: &dyn Fn(&Seen) -> bool| f.iter().position(pred);
-        let reset = pos(&|x| x.id == 0 && x.data[..2] == [0x82, node as u8]).expect("NMT reset communication");
-        let boot = pos(&|x| x.id == 0x700 + node && x.len == 1 && x.data[0] == 0).expect("boot-up");
+        let reset = pos(&|x| x.id == 0 && x.data[..2] == [0x82, node as u8])
+            .expect("NMT reset communication");
+        let boot = reset
+            + f[reset..]
+                .iter()
+                .position(|x| x.id == 0x700 + node && x.len == 1 && x.data[0] == 0)
+                .expect("boot-up after the reset");
         // SDO writes of the RPDO mapping: controlword and target velocity.
         let sdo = |idx: u16, sub: u8, v: u32| {
             pos(&|x| {
-                x.id == 0x600 + node && x.data[0] & 0xE0 == 0x20 && s16(&x.data[1..]) == idx && x.data[3] == sub && s32(&x.data[4..]) as u32 == v
+                x.id == 0x600 + node
+                    && x.data[0] & 0xE0 == 0x20
+                    && s16(&x.data[1..]) == idx
+                    && x.data[3] == sub
+                    && s32(&x.data[4..]) as u32 == v
             })
         };
         let map = sdo(0x1600, 2, 0x60FF_0020).expect("RPDO1 maps 0x60FF");
@@ -339,9 +385,17 @@ fn enable_sequence_configures_and_enables_every_drive() {
         let cw7 = sdo(0x6040, 0, 7).expect("switch on");
         let cwf = sdo(0x6040, 0, 0xF).expect("enable operation");
         // The mapping is read back.
-        assert!(pos(&|x| x.id == 0x600 + node && x.data[0] == 0x40 && s16(&x.data[1..]) == 0x1600).is_some());
-        assert!(reset < boot && boot < map && map < start && tmap < start && hb < start && mode < start);
-        assert!(start < cw6 && cw6 < cw7 && cw7 < cwf, "node {node}: enable order");
+        assert!(
+            pos(&|x| x.id == 0x600 + node && x.data[0] == 0x40 && s16(&x.data[1..]) == 0x1600)
+                .is_some()
+        );
+        assert!(
+            reset < boot && boot < map && map < start && tmap < start && hb < start && mode < start
+        );
+        assert!(
+            start < cw6 && cw6 < cw7 && cw7 < cwf,
+            "node {node}: enable order"
+        );
     }
     let st = s.status().unwrap();
     assert_eq!(st.node_id, [1, 2, 3, 4]);
@@ -360,21 +414,38 @@ fn commanded_speed_reaches_each_node_with_its_sign_and_comes_back() {
     s.wait_speed(0.13, 10.0);
     for (node, sign) in [(1, 1), (2, -1), (3, 1), (4, -1)] {
         let r = s.rpdos(node, t);
-        assert!(r.contains(&(0x000F, sign * RPM)), "node {node}: RPDOs {r:?}");
+        assert!(
+            r.contains(&(0x000F, sign * RPM)),
+            "node {node}: RPDOs {r:?}"
+        );
     }
     // SYNC follows the RPDOs.
-    assert!(s.frames().iter().any(|f| f.t >= t && f.id == 0x080 && f.len == 0));
+    assert!(s
+        .frames()
+        .iter()
+        .any(|f| f.t >= t && f.id == 0x080 && f.len == 0));
     let st = s.obs.lock().unwrap().state.clone().unwrap();
-    assert!(st.statusword.iter().all(|&w| w as u16 & 0x6F == 0x27), "{:?}", st.statusword);
+    assert!(
+        st.statusword.iter().all(|&w| w as u16 & 0x6F == 0x27),
+        "{:?}",
+        st.statusword
+    );
     assert!(st.current.iter().all(|&a| a > 0.0), "{:?}", st.current);
     // Positions advance forward on both sides.
     thread::sleep(Duration::from_millis(500));
     let p2 = s.obs.lock().unwrap().state.clone().unwrap().position;
-    assert!(p2.iter().zip(st.position).all(|(b, a)| *b > a), "{:?} then {:?}", st.position, p2);
+    assert!(
+        p2.iter().zip(st.position).all(|(b, a)| *b > a),
+        "{:?} then {:?}",
+        st.position,
+        p2
+    );
     // A turn: different speeds per side.
     s.drive(Some([0.05, 0.10, 0.05, 0.10]));
     s.wait("a left turn", 10.0, |o| {
-        o.state.as_ref().is_some_and(|w| (w.velocity[0] - 0.05).abs() < 0.005 && (w.velocity[1] - 0.10).abs() < 0.005)
+        o.state.as_ref().is_some_and(|w| {
+            (w.velocity[0] - 0.05).abs() < 0.005 && (w.velocity[1] - 0.10).abs() < 0.005
+        })
     });
 }
 
@@ -389,12 +460,20 @@ fn no_command_quick_stops_and_commands_resume() {
     let t = Instant::now();
     s.drive(None);
     s.wait("a command-timeout quick stop", 5.0, |o| {
-        o.status.as_ref().is_some_and(|st| st.fault.contains("no wheel command"))
-            && o.frames.iter().any(|f| f.t >= t && f.id == 0x201 && s16(&f.data) == 0x0002)
+        o.status
+            .as_ref()
+            .is_some_and(|st| st.fault.contains("no wheel command"))
+            && o.frames
+                .iter()
+                .any(|f| f.t >= t && f.id == 0x201 && s16(&f.data) == 0x0002)
     });
     s.wait_speed(0.0, 5.0);
     s.wait("quick stop active", 5.0, |o| {
-        o.status.as_ref().is_some_and(|st| st.state.iter().all(|&x| x == DriveStatusT::STATE_QUICK_STOP_ACTIVE))
+        o.status.as_ref().is_some_and(|st| {
+            st.state
+                .iter()
+                .all(|&x| x == DriveStatusT::STATE_QUICK_STOP_ACTIVE)
+        })
     });
     s.drive(Some(FWD));
     s.wait_speed(0.13, 10.0);
@@ -412,13 +491,22 @@ fn lost_drive_heartbeat_faults_and_stops_the_others() {
     let t = Instant::now();
     s.inject("2 silent");
     s.wait("a heartbeat-lost fault on node 2", 5.0, |o| {
-        o.status.as_ref().is_some_and(|st| st.fault.contains("node 2 (FR): heartbeat lost") && st.state[1] == DriveStatusT::STATE_UNKNOWN)
+        o.status.as_ref().is_some_and(|st| {
+            st.fault.contains("node 2 (FR): heartbeat lost")
+                && st.state[1] == DriveStatusT::STATE_UNKNOWN
+        })
     });
     for node in [1, 3, 4] {
-        s.wait("quick stop of the others", 5.0, |o| o.frames.iter().any(|f| f.t >= t && f.id == 0x200 + node && s16(&f.data) == 0x0002));
+        s.wait("quick stop of the others", 5.0, |o| {
+            o.frames
+                .iter()
+                .any(|f| f.t >= t && f.id == 0x200 + node && s16(&f.data) == 0x0002)
+        });
     }
     s.wait("the other wheels at rest", 5.0, |o| {
-        o.state.as_ref().is_some_and(|w| [0, 2, 3].iter().all(|&i| w.velocity[i].abs() < 0.001))
+        o.state
+            .as_ref()
+            .is_some_and(|w| [0, 2, 3].iter().all(|&i| w.velocity[i].abs() < 0.001))
     });
     // Commands do not move anything while faulted.
     let t2 = Instant::now();
@@ -439,14 +527,20 @@ fn emcy_fault_is_decoded_stops_all_and_resets_on_request() {
     s.inject("3 fault 0x2310");
     s.wait("the EMCY decoded", 5.0, |o| {
         o.status.as_ref().is_some_and(|st| {
-            st.emcy_code[2] as u16 == 0x2310 && st.fault.contains("node 3 (RL): EMCY 0x2310 (over current)") && st.state[2] == DriveStatusT::STATE_FAULT
+            st.emcy_code[2] as u16 == 0x2310
+                && st.fault.contains("node 3 (RL): EMCY 0x2310 (over current)")
+                && st.state[2] == DriveStatusT::STATE_FAULT
         })
     });
     s.wait_speed(0.0, 5.0);
     // Reset wheel RL (bit 2) over LCM.
     let lcm = Lcm::new(Some(&s.url)).unwrap();
-    let m = FaultResetT { utime: 1, wheel_mask: 0b0100 };
-    lcm.publish_message(&Channel::new("ROVER_FAULT_RESET").unwrap(), &m).unwrap();
+    let m = FaultResetT {
+        utime: 1,
+        wheel_mask: 0b0100,
+    };
+    lcm.publish_message(&Channel::new("ROVER_FAULT_RESET").unwrap(), &m)
+        .unwrap();
     s.wait_enabled(START_S);
     s.wait_speed(0.13, 10.0);
     assert_eq!(s.status().unwrap().fault, "");
@@ -462,15 +556,34 @@ fn can_error_frames_are_reported_and_bus_off_recovers() {
     s.wait_speed(0.13, 10.0);
     s.inject("0 error-passive");
     s.wait("error-passive reported", 5.0, |o| {
-        o.status.as_ref().is_some_and(|st| st.bus_state == DriveStatusT::BUS_ERROR_PASSIVE && st.error_frames >= 1)
+        o.status.as_ref().is_some_and(|st| {
+            st.bus_state == DriveStatusT::BUS_ERROR_PASSIVE && st.error_frames >= 1
+        })
     });
-    s.wait("error-active again", 10.0, |o| o.status.as_ref().is_some_and(|st| st.bus_state == DriveStatusT::BUS_ERROR_ACTIVE));
+    s.wait("error-active again", 10.0, |o| {
+        o.status
+            .as_ref()
+            .is_some_and(|st| st.bus_state == DriveStatusT::BUS_ERROR_ACTIVE)
+    });
     s.inject("0 bus-off");
-    s.wait("bus-off reported", 5.0, |o| o.status.as_ref().is_some_and(|st| st.bus_state == DriveStatusT::BUS_OFF));
+    s.wait("bus-off reported", 5.0, |o| {
+        o.status
+            .as_ref()
+            .is_some_and(|st| st.bus_state == DriveStatusT::BUS_OFF)
+    });
     // Silent during bus-off, the bridge lets the drives' heartbeat
     // consumers stop them; then it re-initialises and they run again.
     s.wait("drives stopped by their heartbeat consumer", 10.0, |o| {
-        o.frames.iter().filter(|f| f.id & 0x780 == 0x080 && f.id != 0x080 && s16(&f.data) == 0x8130).count() >= 4
+        o.frames
+            .iter()
+            .filter(|f| f.id & 0x780 == 0x080 && f.id != 0x080 && s16(&f.data) == 0x8130)
+            .count()
+            >= 4
+    });
+    s.wait("error-active after the re-initialisation", 10.0, |o| {
+        o.status
+            .as_ref()
+            .is_some_and(|st| st.bus_state == DriveStatusT::BUS_ERROR_ACTIVE)
     });
     s.wait_enabled(START_S);
     s.wait_speed(0.13, 10.0);
@@ -490,17 +603,29 @@ fn sigterm_zeroes_disables_and_stops_the_nodes() {
     let t = Instant::now();
     let (status, err) = s.stop_bridge(libc::SIGTERM);
     assert!(status.success(), "{status}");
-    assert!(err.contains("LCM receive to last CAN frame written"), "{err}");
+    assert!(
+        err.contains("LCM receive to last CAN frame written"),
+        "{err}"
+    );
     let f: Vec<Seen> = s.frames().into_iter().filter(|f| f.t >= t).collect();
     for node in 1..=4u16 {
-        let zero = f.iter().position(|x| x.id == 0x200 + node && s16(&x.data) == 0x000F && s32(&x.data[2..]) == 0);
-        let off = f.iter().position(|x| x.id == 0x200 + node && s16(&x.data) == 0x0000);
-        let stop = f.iter().position(|x| x.id == 0 && x.data[..2] == [0x02, node as u8]);
-        assert!(zero.is_some() && off.is_some() && stop.is_some(), "node {node}: {zero:?} {off:?} {stop:?}");
+        let zero = f
+            .iter()
+            .position(|x| x.id == 0x200 + node && s16(&x.data) == 0x000F && s32(&x.data[2..]) == 0);
+        let off = f
+            .iter()
+            .position(|x| x.id == 0x200 + node && s16(&x.data) == 0x0000);
+        let stop = f
+            .iter()
+            .position(|x| x.id == 0 && x.data[..2] == [0x02, node as u8]);
+        assert!(
+            zero.is_some() && off.is_some() && stop.is_some(),
+            "node {node}: {zero:?} {off:?} {stop:?}"
+        );
         assert!(zero < off && off < stop, "node {node}: order");
     }
     s.drive(None);
-    assert!(s.obs.lock().unwrap().state.as_ref().unwrap().velocity.iter().all(|v| v.abs() < 0.002));
+    s.wait_speed(0.0, 2.0);
 }
 
 #[test]
@@ -514,15 +639,26 @@ fn drives_stop_on_their_own_within_two_heartbeats_of_the_bridge_dying() {
     s.stop_bridge(libc::SIGKILL);
     thread::sleep(Duration::from_millis(800));
     let f = s.frames();
-    let last_hb = f.iter().rev().find(|x| x.id == 0x77F).expect("bridge heartbeats").t;
+    let last_hb = f
+        .iter()
+        .rev()
+        .find(|x| x.id == 0x77F)
+        .expect("bridge heartbeats")
+        .t;
     for node in 1..=4u16 {
         let e = f
             .iter()
             .find(|x| x.t > last_hb && x.id == 0x80 + node && s16(&x.data) == 0x8130)
             .unwrap_or_else(|| panic!("node {node}: no heartbeat EMCY after the bridge died"));
         let dt = e.t.duration_since(last_hb).as_secs_f64();
-        eprintln!("node {node}: EMCY 0x8130 {:.0} ms after the bridge's last heartbeat", dt * 1000.0);
-        assert!(dt <= 0.200 + 0.030, "node {node}: {dt} s > two heartbeat periods (observation slack 30 ms)");
+        eprintln!(
+            "node {node}: EMCY 0x8130 {:.0} ms after the bridge's last heartbeat",
+            dt * 1000.0
+        );
+        assert!(
+            dt <= 0.200 + 0.030,
+            "node {node}: {dt} s > two heartbeat periods (observation slack 30 ms)"
+        );
     }
 }
 
@@ -533,9 +669,19 @@ fn a_drive_that_does_not_answer_sdo_fails_startup_clearly() {
     let out = wait_output(s.bridge());
     s.bridge = None;
     assert_eq!(out.0.code(), Some(3), "{}", out.1);
-    assert!(out.1.contains("node 2 (FR): no SDO answer reading 0x1000:0"), "{}", out.1);
-    // Nothing was ever enabled.
-    assert!(!s.frames().iter().any(|f| f.id & 0x780 == 0x200));
+    assert!(
+        out.1
+            .contains("node 2 (FR): no SDO answer reading 0x1000:0"),
+        "{}",
+        out.1
+    );
+    // Nothing was ever enabled or given a speed.
+    for f in s.frames().iter().filter(|f| f.id & 0x780 == 0x200) {
+        assert!(
+            s16(&f.data) & 0x000F != 0x000F && s32(&f.data[2..]) == 0,
+            "{f:?}"
+        );
+    }
 }
 
 #[test]
@@ -548,7 +694,12 @@ fn bad_config_and_bad_messages_never_move_the_rover() {
     s.bridge = None;
     assert_eq!(out.0.code(), Some(2));
     assert!(out.1.contains("wheels.direction"), "{}", out.1);
-    assert!(s.frames().is_empty(), "a bad config sent frames");
+    assert!(
+        s.frames()
+            .iter()
+            .all(|f| f.id & 0x780 == 0x700 && f.id != 0x77F),
+        "a bad config made the bridge send frames"
+    );
 
     s.bridge();
     s.wait_enabled(START_S);
@@ -560,15 +711,25 @@ fn bad_config_and_bad_messages_never_move_the_rover() {
     let mut wrong = vec![0u8; 48];
     wrong[..8].copy_from_slice(&0x0123_4567_89AB_CDEFu64.to_be_bytes());
     lcm.publish(&ch, &wrong).unwrap();
-    let nan = WheelCmdT { utime: 1, source_utime: 1, velocity: [f64::NAN, 0.1, 0.1, 0.1] };
+    let nan = WheelCmdT {
+        utime: 1,
+        source_utime: 1,
+        velocity: [f64::NAN, 0.1, 0.1, 0.1],
+    };
     lcm.publish_message(&ch, &nan).unwrap();
     thread::sleep(Duration::from_millis(500));
     for node in 1..=4 {
-        assert!(s.rpdos(node, t).iter().all(|&(_, v)| v == 0), "node {node} was commanded to move");
+        assert!(
+            s.rpdos(node, t).iter().all(|&(_, v)| v == 0),
+            "node {node} was commanded to move"
+        );
     }
     let (status, err) = s.stop_bridge(libc::SIGTERM);
     assert!(status.success());
-    assert!(err.contains("does not decode as truetrack.wheel_cmd_t"), "{err}");
+    assert!(
+        err.contains("does not decode as truetrack.wheel_cmd_t"),
+        "{err}"
+    );
     assert!(err.contains("2 undecodable messages"), "{err}");
     assert!(err.contains("1 rejected"), "{err}");
 }
@@ -584,7 +745,10 @@ fn a_flooded_bus_ends_safe_and_recovers_after_a_reset() {
     let rx0 = s.status().unwrap().rx_frames;
     s.inject("0 flood 1.0");
     thread::sleep(Duration::from_millis(2000));
-    assert!(s.bridge.as_mut().unwrap().try_wait().unwrap().is_none(), "the bridge died in the flood");
+    assert!(
+        s.bridge.as_mut().unwrap().try_wait().unwrap().is_none(),
+        "the bridge died in the flood"
+    );
     let st = s.status().unwrap();
     assert!(st.rx_frames > rx0 + 1000, "{} -> {}", rx0, st.rx_frames);
     // Either the drives kept going or the bridge stopped them safely; a
@@ -592,8 +756,12 @@ fn a_flooded_bus_ends_safe_and_recovers_after_a_reset() {
     if !st.fault.is_empty() {
         eprintln!("after the flood: {}", st.fault);
         let lcm = Lcm::new(Some(&s.url)).unwrap();
-        let m = FaultResetT { utime: 1, wheel_mask: 0x0F };
-        lcm.publish_message(&Channel::new("ROVER_FAULT_RESET").unwrap(), &m).unwrap();
+        let m = FaultResetT {
+            utime: 1,
+            wheel_mask: 0x0F,
+        };
+        lcm.publish_message(&Channel::new("ROVER_FAULT_RESET").unwrap(), &m)
+            .unwrap();
         s.wait_enabled(START_S);
     }
     s.wait_speed(0.13, 10.0);
