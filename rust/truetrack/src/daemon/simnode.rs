@@ -48,6 +48,10 @@ pub struct SimNodeArgs {
     /// Print the figures as JSON.
     #[arg(long)]
     pub json: bool,
+    /// Be the "controller off" baseline as well: publish v_d to every wheel
+    /// on ROVER_WHEEL_CMD at each step (run without `truetrack run`).
+    #[arg(long)]
+    pub off: bool,
 }
 
 pub fn run(a: SimNodeArgs) -> Result<()> {
@@ -87,6 +91,7 @@ pub fn run(a: SimNodeArgs) -> Result<()> {
     let epoch_us = 1_000_000;
     let mut deadline = monotonic_ns() + (a.lead_in * 1e9) as i64;
     // Before the lead-in ends, let subscribers see the operator's command.
+    let cmd_ch = Channel::new(channels::WHEEL_CMD)?;
     let drive = |utime: i64| DriveCmdT {
         utime,
         forward_velocity: sc.forward_mps,
@@ -102,6 +107,14 @@ pub fn run(a: SimNodeArgs) -> Result<()> {
         let utime = epoch_us + s.utime;
         if !a.no_drive {
             lcm.publish_message(&drive_ch, &drive(utime))?;
+        }
+        if a.off {
+            let c = WheelCmdT {
+                utime,
+                source_utime: utime,
+                velocity: [sc.forward_mps; 4],
+            };
+            lcm.publish_message(&cmd_ch, &c)?;
         }
         if !a.wheel_state {
             let state = WheelStateT {
