@@ -661,7 +661,8 @@ void Bridge::stop() {
   }
   for (int i = 0; i < kWheels; ++i) tx(canopen::rpdo1(c_.node_id[i], cw::kDisableVoltage, 0));
   if (c_.sync) tx(canopen::sync());
-  pump(now() + 0.01);
+  pump(now() + 2 * c_.cycle_ms / 1000.0);
+  publish_wheel_state(now());  // the last measured speeds, after the ramp
   for (int i = 0; i < kWheels; ++i) tx(canopen::nmt(NmtCommand::kStop, c_.node_id[i]));
   std::fprintf(stderr, "bridge: drives at zero velocity, disabled, NMT stopped\n");
 }
