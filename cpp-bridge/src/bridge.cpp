@@ -438,7 +438,8 @@ void Bridge::pump(double until) {
       else
         on_error(e, t);
     }
-    if (sdo_done_ || t >= until) return;
+    // Early only for the answer to an SDO in flight.
+    if ((sdo_wheel_ >= 0 && sdo_done_) || t >= until) return;
     const int ms = static_cast<int>(std::ceil(std::min(until - t, 0.01) * 1000));
     ::poll(&p, 1, std::max(ms, 1));
   }

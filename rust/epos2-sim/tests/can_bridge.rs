@@ -624,6 +624,10 @@ fn sigterm_zeroes_disables_and_stops_the_nodes() {
         );
         assert!(zero < off && off < stop, "node {node}: order");
     }
+    // One RPDO per drive per 20 ms cycle while ramping, not a flood:
+    // stop_s = 1 s allows at most 50 cycles.
+    let n = f.iter().filter(|x| x.id == 0x201).count();
+    assert!(n <= 55, "{n} RPDOs to node 1 while stopping");
     s.drive(None);
     s.wait_speed(0.0, 2.0);
 }
