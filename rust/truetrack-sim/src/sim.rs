@@ -258,6 +258,21 @@ impl Sim {
         }
     }
 
+    /// The command an observer who knows the terrain would send now, m/s:
+    /// each wheel's base speed plus its side's fore-aft swing rate,
+    /// stretched by the true slope under the wheel. No estimator can do
+    /// better from the same actuators; `examples/oracle.rs` uses it to
+    /// measure how much of a scenario's yaw feedforward can remove at all.
+    pub fn oracle_command(&self, base: [f64; WHEELS]) -> [f64; WHEELS] {
+        let cy = self.yaw.cos();
+        let mut v = [0.0; WHEELS];
+        for i in 0..WHEELS {
+            let s = self.paths[i % 2].at(self.wheel_x[i]).1 * cy;
+            v[i] = (base[i] + self.side_x_rate[i % 2]) * (1.0 + s * s).sqrt();
+        }
+        v
+    }
+
     /// Heading error from the commanded path (yaw − yaw_rate·t), rad.
     pub fn yaw_error(&self) -> f64 {
         self.yaw - self.scenario.yaw_rate * self.t_us as f64 * 1e-6
