@@ -115,7 +115,7 @@ impl Default for PredictionConfig {
     fn default() -> Self {
         Self {
             enabled: true,
-            steps: 1.0,
+            steps: 1.4,
         }
     }
 }
@@ -135,6 +135,16 @@ pub struct PreviewConfig {
     /// transport delay, so that the command meets the ground it was meant
     /// for.
     pub lead_s: f64,
+    /// Anchor the leading wheel's height to the recorded profile under the
+    /// trailing wheel: the leading wheel's height is that ground height plus
+    /// the (exact, kinematic) height difference between the two, so the
+    /// ground-plane estimator's common-mode error, which no estimator can
+    /// avoid on ground with no plane, drops out once the trailing wheel is
+    /// on recorded ground.
+    pub anchor: bool,
+    /// Time constant of the smoothing of the anchor's correction, s (0:
+    /// none).
+    pub anchor_tau_s: f64,
 }
 
 impl Default for PreviewConfig {
@@ -142,8 +152,10 @@ impl Default for PreviewConfig {
         Self {
             enabled: true,
             cell_m: 0.005,
-            baseline_m: 0.03,
+            baseline_m: 0.035,
             lead_s: 0.05,
+            anchor: true,
+            anchor_tau_s: 0.12,
         }
     }
 }
@@ -347,6 +359,7 @@ impl ControllerConfig {
         positive("preview.cell_m", p.cell_m, 1.0)?;
         positive("preview.baseline_m", p.baseline_m, 1.0)?;
         non_negative("preview.lead_s", p.lead_s, 2.0)?;
+        non_negative("preview.anchor_tau_s", p.anchor_tau_s, 10.0)?;
         if p.enabled && p.cell_m * crate::preview::CELLS as f64 <= 1.5 * self.geometry.wheelbase_m()
         {
             return Err(ConfigError::invalid(

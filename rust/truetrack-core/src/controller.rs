@@ -105,6 +105,9 @@ pub struct Controller {
     /// Tracked heights (0..4) and along-track offsets (4..8).
     derivative: Derivative<8>,
     memory: [TerrainMemory; 2],
+    /// The estimator's common error in vertical velocity, m/s, as the
+    /// trailing wheels on recorded ground show it (smoothed).
+    anchor_err: f64,
     odometry_m: [f64; 2],
     /// Last pivot speed of each side, m/s (warm start).
     progress: [Option<f64>; 2],
@@ -153,6 +156,7 @@ impl Controller {
                 TerrainMemory::new(cfg.preview.cell_m),
             ],
             odometry_m: [0.0; 2],
+            anchor_err: 0.0,
             progress: [None; 2],
             epoch: None,
             prev_utime: 0,
@@ -190,6 +194,7 @@ impl Controller {
         self.epoch = None;
         self.prev_slope = None;
         self.progress = [None; 2];
+        self.anchor_err = 0.0;
     }
 
     /// Give the measured wheel surface speeds (m/s) for the next step; they
@@ -313,6 +318,9 @@ impl Controller {
                 axr[i] = slope.rate[WHEELS + i];
             }
         }
+        if cfg.preview.enabled && cfg.preview.anchor {
+            self.anchor(dt, ax, &axr, &base, &mut vz);
+        }
         out.vertical_velocity = vz;
         // Slope of each wheel's path, dz/dx, from its vertical velocity and
         // its ground speed along x; and each side's pivot speed.
@@ -353,8 +361,34 @@ impl Controller {
                 }
                 let (lead, trail) = if dir > 0.0 { (f, r) } else { (r, f) };
                 let odo = self.odometry_m[side];
-                // The leading wheel's height, where it is now.
-                self.memory[side].write(odo + ax[lead], track[lead]);
+                // The leading wheel's height, where it is now: anchored to
+                // the recorded ground under the trailing wheel when known.
+                // Anchored: the recorded ground under the trailing wheel
+                // plus the exact height difference of the two wheels. The
+                // memory starts with the ground between the two wheels as
+                // the plane they stand on (the estimator's own assumption),
+                // so anchoring holds from the first step, also for a rover
+                // that starts on a ramp.
+                if cfg.preview.anchor && self.memory[side].is_empty() {
+                    // The plane from a little behind the trailing wheel (so
+                    // that its first reads and slope fits find ground) to
+                    // the leading wheel.
+                    let (xt, xl) = (odo + ax[trail], odo + ax[lead]);
+                    let span = xl - xt;
+                    if span.abs() > 1e-6 {
+                        let back = (cfg.preview.baseline_m + 3.0 * cfg.preview.cell_m) / span.abs();
+                        let zt = track[trail] - back * (track[lead] - track[trail]);
+                        self.memory[side].write_line((xt - back * span, zt), (xl, track[lead]));
+                    }
+                }
+                let z = if cfg.preview.anchor {
+                    self.memory[side]
+                        .read(odo + ax[trail])
+                        .map_or(track[lead], |m| m + track[lead] - track[trail])
+                } else {
+                    track[lead]
+                };
+                self.memory[side].write(odo + ax[lead], z);
                 // The slope under the trailing wheel over the next step,
                 // after the drives' lead time: a centred fit over the
                 // baseline (or the step, if longer).
@@ -394,6 +428,61 @@ impl Controller {
         }
         out.slope = used;
         self.prev_slope = Some(s);
+    }
+
+    /// Correct the leading wheels' vertical velocities with the trailing
+    /// wheels' recorded ground. A trailing wheel's true vertical velocity
+    /// is M'(x_trail) ẋ_trail (M: the profile its leading wheel recorded);
+    /// the estimator's differs from it by the estimator's common error,
+    /// which is then taken off the leading wheels too. Equivalently, the
+    /// leading wheel's height is M(x_trail) plus the exact kinematic height
+    /// difference of the two wheels.
+    fn anchor(
+        &mut self,
+        dt: f64,
+        ax: &[f64; WHEELS],
+        axr: &[f64; WHEELS],
+        base: &[f64; WHEELS],
+        vz: &mut [f64; WHEELS],
+    ) {
+        let mut err = [0.0; 2];
+        let mut n = 0.0;
+        let mut leads = [usize::MAX; 2];
+        for side in 0..2 {
+            let (f, r) = SIDES[side];
+            let dir = base[f].signum();
+            if dir == 0.0 {
+                continue;
+            }
+            let (lead, trail) = if dir > 0.0 { (f, r) } else { (r, f) };
+            let x_trail = self.odometry_m[side] + ax[trail];
+            let half = 0.5 * self.cfg.preview.baseline_m;
+            if let Some(m) = self.memory[side].slope(x_trail, half) {
+                let v_trail = self.progress[side].unwrap_or(base[trail]) + axr[trail];
+                err[side] = vz[trail] - m * v_trail;
+                leads[side] = lead;
+                n += 1.0;
+            }
+        }
+        if n == 0.0 {
+            return;
+        }
+        // The estimator's error is one vertical velocity shared by all
+        // wheels (its ground-plane offset rate): average the sides, then
+        // smooth it, since each side's reading carries the IMU's noise twice.
+        let tau = self.cfg.preview.anchor_tau_s;
+        let alpha = if tau > 0.0 {
+            1.0 - (-dt / tau).exp()
+        } else {
+            1.0
+        };
+        let common = (err[0] + err[1]) / n;
+        self.anchor_err += alpha * (common - self.anchor_err);
+        for lead in leads {
+            if lead != usize::MAX {
+                vz[lead] -= self.anchor_err;
+            }
+        }
     }
 
     /// A side's pivot speed along x, m/s (signed), and its wheels' path

@@ -35,6 +35,11 @@ impl TerrainMemory {
         }
     }
 
+    /// Nothing written since the start or the last `clear`.
+    pub fn is_empty(&self) -> bool {
+        self.last.is_none()
+    }
+
     /// Forget everything.
     pub fn clear(&mut self) {
         self.id = [i64::MIN; CELLS];
@@ -70,6 +75,22 @@ impl TerrainMemory {
             }
         }
         self.last = Some((x_m, value));
+    }
+
+    /// Record a straight profile from `a` to `b` ((x m, height m)), of any
+    /// length the memory holds, ending with `b` as the last point written.
+    pub fn write_line(&mut self, a: (f64, f64), b: (f64, f64)) {
+        let span = (b.0 - a.0).abs();
+        if span > 0.45 * CELLS as f64 * self.cell_m {
+            return;
+        }
+        // Pieces shorter than `write`'s limit of a quarter of the memory.
+        let pieces = (span / (0.2 * CELLS as f64 * self.cell_m)).ceil().max(1.0) as usize;
+        self.last = None;
+        for k in 0..=pieces {
+            let f = k as f64 / pieces as f64;
+            self.write(a.0 + f * (b.0 - a.0), a.1 + f * (b.1 - a.1));
+        }
     }
 
     fn set(&mut self, c: i64, value: f64) {

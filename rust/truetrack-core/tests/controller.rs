@@ -102,14 +102,18 @@ fn first_step_commands_base_speed() {
 
 #[test]
 fn flat_ground_constant_attitude_gives_vd() {
+    // Ground level along the track (tilted sideways only): every wheel at
+    // one height along x. (With pitch or a rocker angle the wheels stand at
+    // different heights; the anchored preview then reads that as terrain
+    // they will climb, see `a_uniform_incline_gives_every_wheel_the_slope_speed`.)
     for cfg in [ControllerConfig::paper(), ControllerConfig::truetrack()] {
         let mut c = Controller::new(cfg).unwrap();
         for k in 0..200 {
             let s = Sample {
                 utime: k * DT_US,
                 roll: 0.05,
-                pitch: -0.03,
-                rocker: 0.02,
+                pitch: 0.0,
+                rocker: 0.0,
                 forward: 0.13,
                 yaw_rate: 0.0,
             };

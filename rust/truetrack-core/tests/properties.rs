@@ -85,11 +85,15 @@ proptest! {
     }
 
     #[test]
-    fn constant_attitude_gives_base_speed(
+    fn constant_attitude_gives_base_speed_without_the_anchor(
         roll in -0.7f64..0.7, pitch in -0.7f64..0.7, rocker in -0.7f64..0.7,
         forward in -1.0f64..1.0, n in 20usize..60,
     ) {
-        for cfg in profiles() {
+        // Without the anchored preview, nothing but wheel motion makes a
+        // slope: constant readings are level ground.
+        let mut unanchored = Profile::Truetrack.config();
+        unanchored.preview.anchor = false;
+        for cfg in [Profile::Paper.config(), unanchored] {
             let steps: Vec<Step> = (0..n)
                 .map(|_| Step { dt_us: 50_000, roll, pitch, rocker, forward, yaw_rate: 0.0 })
                 .collect();
@@ -98,6 +102,32 @@ proptest! {
             // (within the speed limit).
             let vmax = cfg.compensation.max_speed_mps;
             prop_assert_eq!(out[n - 1], [forward.clamp(-vmax, vmax); 4]);
+        }
+    }
+
+    #[test]
+    fn a_uniform_incline_gives_every_wheel_the_slope_speed(
+        roll in -0.5f64..0.5, pitch in -0.6f64..0.6,
+        forward in prop_oneof![-0.3f64..-0.02, 0.02f64..0.3], n in 100usize..140,
+    ) {
+        // Constant roll and pitch with the rocker level: all four wheels
+        // stand on one plane, and driving along it each climbs (or
+        // descends) it. With the anchored preview the truetrack profile
+        // reads the plane's slope from the start and keeps the horizontal
+        // progress at v_d on every wheel, v_d / cos(pitch), once settled
+        // (100 steps, 5 s).
+        let steps: Vec<Step> = (0..n)
+            .map(|_| Step { dt_us: 50_000, roll, pitch, rocker: 0.0, forward, yaw_rate: 0.0 })
+            .collect();
+        let out = run(Profile::Truetrack.config(), &steps, false);
+        // The exact speed, to 0.1 %, and the two sides alike: no yaw.
+        let want = forward / pitch.cos();
+        let v = out[n - 1];
+        for x in v {
+            prop_assert!((x - want).abs() <= 1e-3 * want.abs(), "{:?} vs {}", v, want);
+        }
+        for (l, r) in [(0, 1), (2, 3)] {
+            prop_assert!((v[l] - v[r]).abs() <= 1e-6 * want.abs(), "left/right {:?}", v);
         }
     }
 

@@ -9,9 +9,14 @@ use truetrack_sim::{run, ControllerChoice, RunOptions, Scenario, Sim};
 
 fn oracle(sc: &Scenario, seed: u64, every_physics_step: bool) -> f64 {
     let mut sim = Sim::new(sc, Geometry::ORYX2, seed).unwrap();
-    let base = truetrack_core::compensation::base_speeds(&Geometry::ORYX2, sc.forward_mps, sc.yaw_rate);
+    let base =
+        truetrack_core::compensation::base_speeds(&Geometry::ORYX2, sc.forward_mps, sc.yaw_rate);
     let physics = 1000u32;
-    let every = if every_physics_step { 1 } else { physics / sc.control_hz };
+    let every = if every_physics_step {
+        1
+    } else {
+        physics / sc.control_hz
+    };
     let dt = 1.0 / f64::from(physics);
     let total = (sc.duration_s * f64::from(physics)).round() as u64;
     for k in 0..total {
@@ -25,12 +30,36 @@ fn oracle(sc: &Scenario, seed: u64, every_physics_step: bool) -> f64 {
 }
 
 fn main() {
-    println!("{:<28} {:>8} {:>10} {:>14} {:>14}", "scenario (mean |end yaw|)", "off", "truetrack", "oracle 20 Hz", "oracle 1 kHz");
-    for (name, seeds) in [("paper-trapezoid", 1u64), ("paper-trapezoid-realistic", 10), ("pit", 1), ("bumps", 1), ("step", 1), ("rough", 10), ("turning-trapezoid", 1)] {
+    println!(
+        "{:<28} {:>8} {:>10} {:>14} {:>14}",
+        "scenario (mean |end yaw|)", "off", "truetrack", "oracle 20 Hz", "oracle 1 kHz"
+    );
+    for (name, seeds) in [
+        ("paper-trapezoid", 1u64),
+        ("paper-trapezoid-realistic", 10),
+        ("pit", 1),
+        ("bumps", 1),
+        ("step", 1),
+        ("rough", 10),
+        ("turning-trapezoid", 1),
+    ] {
         let sc = Scenario::builtin(name).unwrap();
         let mean = |f: &dyn Fn(u64) -> f64| (0..seeds).map(f).sum::<f64>() / seeds as f64;
         let by = |c: ControllerChoice| {
-            mean(&|seed| run(&sc, c, RunOptions { seed, ..Default::default() }).unwrap().metrics.end_yaw_deg.abs())
+            mean(&|seed| {
+                run(
+                    &sc,
+                    c,
+                    RunOptions {
+                        seed,
+                        ..Default::default()
+                    },
+                )
+                .unwrap()
+                .metrics
+                .end_yaw_deg
+                .abs()
+            })
         };
         let off = by(ControllerChoice::Off);
         let tt = by(ControllerChoice::Profile(Profile::Truetrack));

@@ -36,9 +36,12 @@ impl Rig {
     fn rocker(&mut self) {
         self.sup.input(&Input::Rocker(
             self.t,
+            // Level ground (with a rocker angle the wheels would stand at
+            // different heights, which the anchored preview reads as
+            // terrain to climb; these tests are about the supervisor).
             RockerT {
                 utime: self.utime,
-                angle: 0.01,
+                angle: 0.0,
             },
         ));
     }

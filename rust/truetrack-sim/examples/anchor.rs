@@ -1,0 +1,61 @@
+//! The truetrack profile with and without the anchored preview, per
+//! estimator, on the demo's figures:
+//! `cargo run --release -p truetrack-sim --example anchor`.
+
+use truetrack_core::{ControllerConfig, EstimatorKind};
+use truetrack_sim::{run, ControllerChoice, RunOptions, Scenario};
+
+fn mean(name: &str, c: ControllerChoice, seeds: u64) -> f64 {
+    let sc = Scenario::builtin(name).unwrap();
+    (0..seeds)
+        .map(|seed| {
+            run(
+                &sc,
+                c,
+                RunOptions {
+                    seed,
+                    ..Default::default()
+                },
+            )
+            .unwrap()
+            .metrics
+            .end_yaw_deg
+            .abs()
+        })
+        .sum::<f64>()
+        / seeds as f64
+}
+
+fn main() {
+    let suite = ["pit", "bumps", "step", "turning-trapezoid"];
+    let off: Vec<f64> = suite
+        .iter()
+        .map(|n| mean(n, ControllerChoice::Off, 1))
+        .collect();
+    let rough_off = mean("rough", ControllerChoice::Off, 10);
+    println!("ideal  realistic  suite-worst  rough/off  setting");
+    for kind in EstimatorKind::ALL {
+        for anchor in [false, true] {
+            for window in [3usize, 4, 5] {
+                let mut c = ControllerConfig::truetrack();
+                c.estimator.kind = kind;
+                c.preview.anchor = anchor;
+                c.derivative.window = window;
+                let ch = ControllerChoice::Custom("anchor", c);
+                let worst = suite
+                    .iter()
+                    .zip(&off)
+                    .map(|(n, o)| mean(n, ch, 1) / o)
+                    .fold(0.0, f64::max);
+                println!(
+                    "{:5.3} {:9.3} {:11.1}% {:9.1}%  {} anchor {anchor} window {window}",
+                    mean("paper-trapezoid", ch, 1),
+                    mean("paper-trapezoid-realistic", ch, 10),
+                    100.0 * worst,
+                    100.0 * mean("rough", ch, 10) / rough_off,
+                    kind.name()
+                );
+            }
+        }
+    }
+}
