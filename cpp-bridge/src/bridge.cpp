@@ -28,10 +28,10 @@ namespace {
 
 const char* const kWheelName[kWheels] = {"FL", "FR", "RL", "RR"};
 
-char hex_buf[32];
-const char* hex(uint32_t v, int digits) {
-  std::snprintf(hex_buf, sizeof hex_buf, "0x%0*X", digits, v);
-  return hex_buf;
+std::string hex(uint32_t v, int digits) {
+  char b[16];
+  std::snprintf(b, sizeof b, "0x%0*X", digits, v);
+  return b;
 }
 
 /// The controlword that moves a drive one step toward Operation Enabled
@@ -130,8 +130,7 @@ void Bridge::on_frame(const Frame& f, double t) {
       w.fresh = true;
       w.tpdo_at = t;
       if (is_fault(s) && mode_ != Mode::kStarting && !w.faulted)
-        enter_fault(i, std::string("statusword 0x") + hex(p->statusword, 4) + " shows " +
-                           canopen::state_name(s));
+        enter_fault(i, "statusword " + hex(p->statusword, 4) + " shows " + canopen::state_name(s));
     }
   } else if (fn == canopen::cob::kTpdo2) {
     if (auto p = canopen::parse_tpdo2(f)) w.position = *p;
@@ -445,50 +444,43 @@ void Bridge::pump(double until) {
   }
 }
 
-uint32_t Bridge::sdo_read(int i, uint16_t index, uint8_t sub) {
+canopen::SdoResponse Bridge::sdo_exchange(int i, const Frame& request, bool write, uint32_t value) {
+  const uint16_t index = static_cast<uint16_t>(request.data[1] | request.data[2] << 8);
+  const uint8_t sub = request.data[3];
+  const auto want =
+      write ? canopen::SdoResponse::Kind::kDownloaded : canopen::SdoResponse::Kind::kUploaded;
   for (int attempt = 0; attempt <= c_.sdo_retries; ++attempt) {
     sdo_wheel_ = i;
     sdo_done_ = false;
-    tx(canopen::sdo_upload(c_.node_id[i], index, sub));
-    pump(now() + c_.sdo_ms / 1000.0);
-    sdo_wheel_ = -1;
-    if (!sdo_done_) continue;
-    if (sdo_resp_.index != index || sdo_resp_.sub != sub) continue;
-    if (sdo_resp_.kind == canopen::SdoResponse::Kind::kAborted) {
-      char b[200];
-      std::snprintf(b, sizeof b, "%s: SDO read of 0x%04X:%u aborted: 0x%08X %s", who(i).c_str(),
-                    index, sub, sdo_resp_.value, canopen::abort_text(sdo_resp_.value));
-      throw StartupError(b);
-    }
-    if (sdo_resp_.kind == canopen::SdoResponse::Kind::kUploaded) return sdo_resp_.value;
-  }
-  char b[200];
-  std::snprintf(b, sizeof b, "%s: no SDO answer reading 0x%04X:%u (%d tries of %d ms)",
-                who(i).c_str(), index, sub, c_.sdo_retries + 1, c_.sdo_ms);
-  throw StartupError(b);
-}
-
-void Bridge::sdo_write(int i, uint16_t index, uint8_t sub, uint32_t value, uint8_t len) {
-  for (int attempt = 0; attempt <= c_.sdo_retries; ++attempt) {
-    sdo_wheel_ = i;
-    sdo_done_ = false;
-    tx(canopen::sdo_download(c_.node_id[i], index, sub, value, len));
+    tx(request);
     pump(now() + c_.sdo_ms / 1000.0);
     sdo_wheel_ = -1;
     if (!sdo_done_ || sdo_resp_.index != index || sdo_resp_.sub != sub) continue;
     if (sdo_resp_.kind == canopen::SdoResponse::Kind::kAborted) {
+      char what[40];
+      if (write)
+        std::snprintf(what, sizeof what, "write of 0x%04X:%u = %u", index, sub, value);
+      else
+        std::snprintf(what, sizeof what, "read of 0x%04X:%u", index, sub);
       char b[200];
-      std::snprintf(b, sizeof b, "%s: SDO write of 0x%04X:%u = %u aborted: 0x%08X %s",
-                    who(i).c_str(), index, sub, value, sdo_resp_.value,
-                    canopen::abort_text(sdo_resp_.value));
+      std::snprintf(b, sizeof b, "%s: SDO %s aborted: 0x%08X %s", who(i).c_str(), what,
+                    sdo_resp_.value, canopen::abort_text(sdo_resp_.value));
       throw StartupError(b);
     }
-    if (sdo_resp_.kind == canopen::SdoResponse::Kind::kDownloaded) return;
+    if (sdo_resp_.kind == want) return sdo_resp_;
   }
   char b[200];
-  std::snprintf(b, sizeof b, "%s: no SDO answer writing 0x%04X:%u (%d tries of %d ms)",
-                who(i).c_str(), index, sub, c_.sdo_retries + 1, c_.sdo_ms);
+  std::snprintf(b, sizeof b, "%s: no SDO answer %s 0x%04X:%u (%d tries of %d ms)", who(i).c_str(),
+                write ? "writing" : "reading", index, sub, c_.sdo_retries + 1, c_.sdo_ms);
   throw StartupError(b);
+}
+
+uint32_t Bridge::sdo_read(int i, uint16_t index, uint8_t sub) {
+  return sdo_exchange(i, canopen::sdo_upload(c_.node_id[i], index, sub), false, 0).value;
+}
+
+void Bridge::sdo_write(int i, uint16_t index, uint8_t sub, uint32_t value, uint8_t len) {
+  sdo_exchange(i, canopen::sdo_download(c_.node_id[i], index, sub, value, len), true, value);
 }
 
 void Bridge::expect_state(int i, DriveState want, uint16_t word) {
@@ -539,9 +531,8 @@ void Bridge::init_node(int i, bool reset_fault) {
   const uint32_t product = sdo_read(i, 0x1018, 2);
   const uint32_t reg = sdo_read(i, 0x1001, 0);
   w.error_register = static_cast<uint8_t>(reg);
-  uint32_t sw = sdo_read(i, 0x6041, 0);
-  DriveState s = canopen::decode_statusword(static_cast<uint16_t>(sw));
-  if (is_fault(s)) {
+  const auto sw = static_cast<uint16_t>(sdo_read(i, 0x6041, 0));
+  if (is_fault(canopen::decode_statusword(sw))) {
     const uint32_t last = sdo_read(i, 0x1003, 0) > 0 ? sdo_read(i, 0x1003, 1) : 0;
     char b[260];
     std::snprintf(b, sizeof b, "%s is in Fault: error register 0x%02X, last error 0x%04X (%s)",
@@ -613,9 +604,7 @@ void Bridge::init_node(int i, bool reset_fault) {
   w = Wheel{};
   w.heartbeat_at = now();
   std::fprintf(stderr, "bridge: %s configured (vendor %s, product 0x%08X)\n", who(i).c_str(),
-               hex(vendor, 8), product);
-  (void)sw;
-  (void)s;
+               hex(vendor, 8).c_str(), product);
 }
 
 void Bridge::start(int reset_mask) {

@@ -85,6 +85,10 @@ class Bridge {
 
   // Start-up helpers (blocking, with the CAN socket still served).
   void pump(double until);
+  /// One expedited SDO request with retries; throws StartupError on an
+  /// abort (decoded) or no answer.
+  canopen::SdoResponse sdo_exchange(int wheel, const canopen::Frame& request, bool write,
+                                    uint32_t value);
   uint32_t sdo_read(int wheel, uint16_t index, uint8_t sub);
   void sdo_write(int wheel, uint16_t index, uint8_t sub, uint32_t value, uint8_t len);
   void init_node(int wheel, bool reset_fault);

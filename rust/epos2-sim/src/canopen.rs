@@ -174,54 +174,54 @@ pub fn sdo_request(m: &Msg) -> Option<SdoRequest> {
     })
 }
 
+/// An SDO frame: command byte, index, subindex, 4 data bytes.
+fn sdo_frame(cob_id: u16, cmd: u8, index: u16, sub: u8, data: u32) -> Msg {
+    let i = index.to_le_bytes();
+    let v = data.to_le_bytes();
+    Msg::new(cob_id, &[cmd, i[0], i[1], sub, v[0], v[1], v[2], v[3]])
+}
+
+/// The command byte of an expedited transfer of `len` (1..=4) bytes:
+/// `base` with e = s = 1 and n = 4 - len unused bytes.
+fn expedited(base: u8, len: u8) -> u8 {
+    base | 0x03 | ((4 - len.clamp(1, 4)) << 2)
+}
+
 /// A client's expedited upload request.
 pub fn sdo_upload_request(node: u8, index: u16, sub: u8) -> Msg {
-    let i = index.to_le_bytes();
-    Msg::new(
-        cob::SDO_RX + node as u16,
-        &[0x40, i[0], i[1], sub, 0, 0, 0, 0],
-    )
+    sdo_frame(cob::SDO_RX + node as u16, 0x40, index, sub, 0)
 }
 
 /// A client's expedited download request of `len` (1..=4) bytes.
 pub fn sdo_download_request(node: u8, index: u16, sub: u8, value: u32, len: u8) -> Msg {
-    let i = index.to_le_bytes();
-    let v = value.to_le_bytes();
-    let cmd = 0x23 | ((4 - len.clamp(1, 4)) << 2);
-    Msg::new(
+    sdo_frame(
         cob::SDO_RX + node as u16,
-        &[cmd, i[0], i[1], sub, v[0], v[1], v[2], v[3]],
+        expedited(0x20, len),
+        index,
+        sub,
+        value,
     )
 }
 
 /// The server's expedited upload response with `len` (1..=4) bytes.
 pub fn sdo_upload_response(node: u8, index: u16, sub: u8, value: u32, len: u8) -> Msg {
-    let i = index.to_le_bytes();
-    let v = value.to_le_bytes();
-    let cmd = 0x43 | ((4 - len.clamp(1, 4)) << 2);
-    Msg::new(
+    sdo_frame(
         cob::SDO_TX + node as u16,
-        &[cmd, i[0], i[1], sub, v[0], v[1], v[2], v[3]],
+        expedited(0x40, len),
+        index,
+        sub,
+        value,
     )
 }
 
 /// The server's download confirmation.
 pub fn sdo_download_response(node: u8, index: u16, sub: u8) -> Msg {
-    let i = index.to_le_bytes();
-    Msg::new(
-        cob::SDO_TX + node as u16,
-        &[0x60, i[0], i[1], sub, 0, 0, 0, 0],
-    )
+    sdo_frame(cob::SDO_TX + node as u16, 0x60, index, sub, 0)
 }
 
 /// An SDO abort from the server.
 pub fn sdo_abort(node: u8, index: u16, sub: u8, code: u32) -> Msg {
-    let i = index.to_le_bytes();
-    let c = code.to_le_bytes();
-    Msg::new(
-        cob::SDO_TX + node as u16,
-        &[0x80, i[0], i[1], sub, c[0], c[1], c[2], c[3]],
-    )
+    sdo_frame(cob::SDO_TX + node as u16, 0x80, index, sub, code)
 }
 
 /// A mapping entry of 0x1600.. / 0x1A00..: object, subindex, bit length.

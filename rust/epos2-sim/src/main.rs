@@ -93,6 +93,7 @@ fn main() -> Result<()> {
     timed.sort_by(|x, y| x.0.total_cmp(&y.0));
     let sock =
         CanSocket::open(&a.can).with_context(|| format!("opening CAN interface {}", a.can))?;
+    // The loop waits for frames at most this long before advancing time.
     sock.set_read_timeout(Duration::from_micros(500))?;
     let mut control = a.control.as_ref().map(open_control).transpose()?;
     // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
@@ -174,16 +175,10 @@ fn main() -> Result<()> {
                 }
             }
         }
-        // Frames in.
-        let mut first = true;
-        loop {
-            let r = if first {
-                sock.read_raw_frame()
-            } else {
-                read_nonblocking(&sock)
-            };
-            first = false;
-            match r {
+        // Frames in: until the bus is quiet for the read timeout, and at
+        // most a burst's worth, so that time still advances in a flood.
+        for _ in 0..256 {
+            match sock.read_raw_frame() {
                 Ok(f) => {
                     if f.can_id & (libc::CAN_ERR_FLAG | libc::CAN_RTR_FLAG | libc::CAN_EFF_FLAG)
                         != 0
@@ -249,28 +244,6 @@ fn main() -> Result<()> {
         eprintln!("epos2-sim: {flood_sent} flood frames sent");
     }
     Ok(())
-}
-
-fn read_nonblocking(sock: &CanSocket) -> std::io::Result<libc::can_frame> {
-    let mut f: libc::can_frame = unsafe_zeroed();
-    // SAFETY: `f` is a plain C struct the kernel fills; the length passed is its size.
-    let n = unsafe {
-        libc::recv(
-            std::os::fd::AsRawFd::as_raw_fd(sock),
-            &mut f as *mut libc::can_frame as *mut libc::c_void,
-            std::mem::size_of::<libc::can_frame>(),
-            libc::MSG_DONTWAIT,
-        )
-    };
-    if n < 0 {
-        return Err(std::io::Error::last_os_error());
-    }
-    Ok(f)
-}
-
-fn unsafe_zeroed() -> libc::can_frame {
-    // SAFETY: can_frame is plain old data; all-zero is a valid value.
-    unsafe { std::mem::zeroed() }
 }
 
 fn send(sock: &CanSocket, out: &mut Vec<Msg>) -> Result<()> {

@@ -226,6 +226,28 @@ impl Stack {
         }
     }
 
+    /// Emulator and bridge up, all four drives enabled and the wheels
+    /// turning at 0.13 m/s.
+    fn driving() -> Stack {
+        let mut s = Stack::new(&[]);
+        s.bridge();
+        s.wait_enabled(START_S);
+        s.drive(Some(FWD));
+        s.wait_speed(0.13, 10.0);
+        s
+    }
+
+    /// Ask the bridge to reset the drives of `mask` (bit i: wheel i).
+    fn fault_reset(&self, mask: i8) {
+        let lcm = Lcm::new(Some(&self.url)).unwrap();
+        let m = FaultResetT {
+            utime: 1,
+            wheel_mask: mask,
+        };
+        lcm.publish_message(&Channel::new("ROVER_FAULT_RESET").unwrap(), &m)
+            .unwrap();
+    }
+
     fn start_bridge(&mut self, config: &Path) -> &mut Child {
         let c = Command::new(bridge_bin())
             .args(["--can", "vcan0", "--lcm-url", &self.url, "--config"])
@@ -452,11 +474,7 @@ fn commanded_speed_reaches_each_node_with_its_sign_and_comes_back() {
 #[test]
 #[ignore = "run by can_suite inside tools/canvm"]
 fn no_command_quick_stops_and_commands_resume() {
-    let mut s = Stack::new(&[]);
-    s.bridge();
-    s.wait_enabled(START_S);
-    s.drive(Some(FWD));
-    s.wait_speed(0.13, 10.0);
+    let s = Stack::driving();
     let t = Instant::now();
     s.drive(None);
     s.wait("a command-timeout quick stop", 5.0, |o| {
@@ -483,11 +501,7 @@ fn no_command_quick_stops_and_commands_resume() {
 #[test]
 #[ignore = "run by can_suite inside tools/canvm"]
 fn lost_drive_heartbeat_faults_and_stops_the_others() {
-    let mut s = Stack::new(&[]);
-    s.bridge();
-    s.wait_enabled(START_S);
-    s.drive(Some(FWD));
-    s.wait_speed(0.13, 10.0);
+    let s = Stack::driving();
     let t = Instant::now();
     s.inject("2 silent");
     s.wait("a heartbeat-lost fault on node 2", 5.0, |o| {
@@ -519,11 +533,7 @@ fn lost_drive_heartbeat_faults_and_stops_the_others() {
 #[test]
 #[ignore = "run by can_suite inside tools/canvm"]
 fn emcy_fault_is_decoded_stops_all_and_resets_on_request() {
-    let mut s = Stack::new(&[]);
-    s.bridge();
-    s.wait_enabled(START_S);
-    s.drive(Some(FWD));
-    s.wait_speed(0.13, 10.0);
+    let s = Stack::driving();
     s.inject("3 fault 0x2310");
     s.wait("the EMCY decoded", 5.0, |o| {
         o.status.as_ref().is_some_and(|st| {
@@ -534,13 +544,7 @@ fn emcy_fault_is_decoded_stops_all_and_resets_on_request() {
     });
     s.wait_speed(0.0, 5.0);
     // Reset wheel RL (bit 2) over LCM.
-    let lcm = Lcm::new(Some(&s.url)).unwrap();
-    let m = FaultResetT {
-        utime: 1,
-        wheel_mask: 0b0100,
-    };
-    lcm.publish_message(&Channel::new("ROVER_FAULT_RESET").unwrap(), &m)
-        .unwrap();
+    s.fault_reset(0b0100);
     s.wait_enabled(START_S);
     s.wait_speed(0.13, 10.0);
     assert_eq!(s.status().unwrap().fault, "");
@@ -549,11 +553,7 @@ fn emcy_fault_is_decoded_stops_all_and_resets_on_request() {
 #[test]
 #[ignore = "run by can_suite inside tools/canvm"]
 fn can_error_frames_are_reported_and_bus_off_recovers() {
-    let mut s = Stack::new(&[]);
-    s.bridge();
-    s.wait_enabled(START_S);
-    s.drive(Some(FWD));
-    s.wait_speed(0.13, 10.0);
+    let s = Stack::driving();
     s.inject("0 error-passive");
     s.wait("error-passive reported", 5.0, |o| {
         o.status.as_ref().is_some_and(|st| {
@@ -595,11 +595,7 @@ fn can_error_frames_are_reported_and_bus_off_recovers() {
 #[test]
 #[ignore = "run by can_suite inside tools/canvm"]
 fn sigterm_zeroes_disables_and_stops_the_nodes() {
-    let mut s = Stack::new(&[]);
-    s.bridge();
-    s.wait_enabled(START_S);
-    s.drive(Some(FWD));
-    s.wait_speed(0.13, 10.0);
+    let mut s = Stack::driving();
     let t = Instant::now();
     let (status, err) = s.stop_bridge(libc::SIGTERM);
     assert!(status.success(), "{status}");
@@ -635,11 +631,7 @@ fn sigterm_zeroes_disables_and_stops_the_nodes() {
 #[test]
 #[ignore = "run by can_suite inside tools/canvm"]
 fn drives_stop_on_their_own_within_two_heartbeats_of_the_bridge_dying() {
-    let mut s = Stack::new(&[]);
-    s.bridge();
-    s.wait_enabled(START_S);
-    s.drive(Some(FWD));
-    s.wait_speed(0.13, 10.0);
+    let mut s = Stack::driving();
     s.stop_bridge(libc::SIGKILL);
     thread::sleep(Duration::from_millis(800));
     let f = s.frames();
@@ -741,11 +733,7 @@ fn bad_config_and_bad_messages_never_move_the_rover() {
 #[test]
 #[ignore = "run by can_suite inside tools/canvm"]
 fn a_flooded_bus_ends_safe_and_recovers_after_a_reset() {
-    let mut s = Stack::new(&[]);
-    s.bridge();
-    s.wait_enabled(START_S);
-    s.drive(Some(FWD));
-    s.wait_speed(0.13, 10.0);
+    let mut s = Stack::driving();
     let rx0 = s.status().unwrap().rx_frames;
     s.inject("0 flood 1.0");
     thread::sleep(Duration::from_millis(2000));
@@ -759,13 +747,7 @@ fn a_flooded_bus_ends_safe_and_recovers_after_a_reset() {
     // reset brings everything back either way.
     if !st.fault.is_empty() {
         eprintln!("after the flood: {}", st.fault);
-        let lcm = Lcm::new(Some(&s.url)).unwrap();
-        let m = FaultResetT {
-            utime: 1,
-            wheel_mask: 0x0F,
-        };
-        lcm.publish_message(&Channel::new("ROVER_FAULT_RESET").unwrap(), &m)
-            .unwrap();
+        s.fault_reset(0x0F);
         s.wait_enabled(START_S);
     }
     s.wait_speed(0.13, 10.0);

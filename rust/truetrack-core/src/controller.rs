@@ -94,6 +94,17 @@ pub enum StepError {
 /// Front and rear wheel index of each side: left, right.
 const SIDES: [(usize, usize); 2] = [(0, 2), (1, 3)];
 
+/// A side's leading and trailing wheel for the direction of travel (the
+/// rear wheel leads in reverse); None at standstill.
+fn lead_trail(side: usize, base: &[f64; WHEELS]) -> Option<(usize, usize)> {
+    let (f, r) = SIDES[side];
+    match base[f] {
+        v if v > 0.0 => Some((f, r)),
+        v if v < 0.0 => Some((r, f)),
+        _ => None,
+    }
+}
+
 /// The controller.
 #[derive(Debug, Clone)]
 pub struct Controller {
@@ -354,12 +365,9 @@ impl Controller {
         let mut previewed = [false; WHEELS];
         if cfg.preview.enabled {
             for side in 0..2 {
-                let (f, r) = SIDES[side];
-                let dir = base[f].signum();
-                if dir == 0.0 {
+                let Some((lead, trail)) = lead_trail(side, &base) else {
                     continue;
-                }
-                let (lead, trail) = if dir > 0.0 { (f, r) } else { (r, f) };
+                };
                 let odo = self.odometry_m[side];
                 // The leading wheel's height, where it is now: anchored to
                 // the recorded ground under the trailing wheel when known.
@@ -447,20 +455,17 @@ impl Controller {
     ) {
         let mut err = [0.0; 2];
         let mut n = 0.0;
-        let mut leads = [usize::MAX; 2];
+        let mut leads = [None; 2];
         for side in 0..2 {
-            let (f, r) = SIDES[side];
-            let dir = base[f].signum();
-            if dir == 0.0 {
+            let Some((lead, trail)) = lead_trail(side, base) else {
                 continue;
-            }
-            let (lead, trail) = if dir > 0.0 { (f, r) } else { (r, f) };
+            };
             let x_trail = self.odometry_m[side] + ax[trail];
             let half = 0.5 * self.cfg.preview.baseline_m;
             if let Some(m) = self.memory[side].slope(x_trail, half) {
                 let v_trail = self.progress[side].unwrap_or(base[trail]) + axr[trail];
                 err[side] = vz[trail] - m * v_trail;
-                leads[side] = lead;
+                leads[side] = Some(lead);
                 n += 1.0;
             }
         }
@@ -478,10 +483,8 @@ impl Controller {
         };
         let common = (err[0] + err[1]) / n;
         self.anchor_err += alpha * (common - self.anchor_err);
-        for lead in leads {
-            if lead != usize::MAX {
-                vz[lead] -= self.anchor_err;
-            }
+        for lead in leads.into_iter().flatten() {
+            vz[lead] -= self.anchor_err;
         }
     }
 

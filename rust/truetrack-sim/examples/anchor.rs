@@ -3,27 +3,10 @@
 //! `cargo run --release -p truetrack-sim --example anchor`.
 
 use truetrack_core::{ControllerConfig, EstimatorKind};
-use truetrack_sim::{run, ControllerChoice, RunOptions, Scenario};
+use truetrack_sim::{mean_abs_end_yaw, ControllerChoice, Scenario};
 
 fn mean(name: &str, c: ControllerChoice, seeds: u64) -> f64 {
-    let sc = Scenario::builtin(name).unwrap();
-    (0..seeds)
-        .map(|seed| {
-            run(
-                &sc,
-                c,
-                RunOptions {
-                    seed,
-                    ..Default::default()
-                },
-            )
-            .unwrap()
-            .metrics
-            .end_yaw_deg
-            .abs()
-        })
-        .sum::<f64>()
-        / seeds as f64
+    mean_abs_end_yaw(&Scenario::builtin(name).unwrap(), c, 0..seeds).unwrap()
 }
 
 fn main() {

@@ -5,7 +5,7 @@
 
 use truetrack_core::geometry::Geometry;
 use truetrack_core::Profile;
-use truetrack_sim::{run, ControllerChoice, RunOptions, Scenario, Sim};
+use truetrack_sim::{mean_abs_end_yaw, ControllerChoice, Scenario, Sim};
 
 fn oracle(sc: &Scenario, seed: u64, every_physics_step: bool) -> f64 {
     let mut sim = Sim::new(sc, Geometry::ORYX2, seed).unwrap();
@@ -45,22 +45,7 @@ fn main() {
     ] {
         let sc = Scenario::builtin(name).unwrap();
         let mean = |f: &dyn Fn(u64) -> f64| (0..seeds).map(f).sum::<f64>() / seeds as f64;
-        let by = |c: ControllerChoice| {
-            mean(&|seed| {
-                run(
-                    &sc,
-                    c,
-                    RunOptions {
-                        seed,
-                        ..Default::default()
-                    },
-                )
-                .unwrap()
-                .metrics
-                .end_yaw_deg
-                .abs()
-            })
-        };
+        let by = |c: ControllerChoice| mean_abs_end_yaw(&sc, c, 0..seeds).unwrap();
         let off = by(ControllerChoice::Off);
         let tt = by(ControllerChoice::Profile(Profile::Truetrack));
         let o20 = mean(&|s| oracle(&sc, s, false));

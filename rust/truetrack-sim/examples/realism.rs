@@ -3,7 +3,7 @@
 //! anchored preview: `cargo run --release -p truetrack-sim --example realism`.
 
 use truetrack_core::ControllerConfig;
-use truetrack_sim::{run, ControllerChoice, RunOptions, Scenario};
+use truetrack_sim::{mean_abs_end_yaw, ControllerChoice, Scenario};
 
 fn main() {
     let full = Scenario::builtin("paper-trapezoid-realistic").unwrap();
@@ -37,23 +37,7 @@ fn main() {
         let m = |anchor: bool| {
             let mut c = ControllerConfig::truetrack();
             c.preview.anchor = anchor;
-            (0..10)
-                .map(|seed| {
-                    run(
-                        &sc,
-                        ControllerChoice::Custom("x", c),
-                        RunOptions {
-                            seed,
-                            ..Default::default()
-                        },
-                    )
-                    .unwrap()
-                    .metrics
-                    .end_yaw_deg
-                    .abs()
-                })
-                .sum::<f64>()
-                / 10.0
+            mean_abs_end_yaw(&sc, ControllerChoice::Custom("x", c), 0..10).unwrap()
         };
         println!("{name:<10} {:8.3}° {:8.3}°", m(false), m(true));
     }

@@ -4,27 +4,11 @@
 //! the profile's defaults were chosen; expect no setting to win everywhere.
 
 use truetrack_core::{ControllerConfig, EstimatorKind};
-use truetrack_sim::{run, ControllerChoice, RunOptions, Scenario};
+use truetrack_sim::{ControllerChoice, Scenario};
 
 fn mean_abs_end_yaw(name: &str, c: ControllerChoice, seeds: u64) -> f64 {
-    let sc = Scenario::builtin(name).expect("built-in");
-    (0..seeds)
-        .map(|seed| {
-            run(
-                &sc,
-                c,
-                RunOptions {
-                    seed,
-                    ..Default::default()
-                },
-            )
-            .unwrap()
-            .metrics
-            .end_yaw_deg
-            .abs()
-        })
-        .sum::<f64>()
-        / seeds as f64
+    truetrack_sim::mean_abs_end_yaw(&Scenario::builtin(name).expect("built-in"), c, 0..seeds)
+        .unwrap()
 }
 
 fn main() {

@@ -16,7 +16,8 @@ pub mod terrain;
 
 pub use scenario::{Realism, Scenario};
 pub use sim::{
-    run, run_sim, ControllerChoice, Metrics, RunOptions, RunResult, SensorSample, Sim, TraceRow,
+    mean_abs_end_yaw, run, run_sim, ControllerChoice, Metrics, RunOptions, RunResult, SensorSample,
+    Sim, TraceRow,
 };
 
 /// Why a scenario cannot run.

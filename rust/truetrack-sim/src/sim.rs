@@ -443,6 +443,25 @@ pub fn run(
     run_sim(sim, choice, opts)
 }
 
+/// Mean |end yaw|, degrees, of `scenario` under `choice` over `seeds`: the
+/// figure the demo and the parameter sweeps compare.
+pub fn mean_abs_end_yaw(
+    scenario: &Scenario,
+    choice: ControllerChoice,
+    seeds: std::ops::Range<u64>,
+) -> Result<f64, SimError> {
+    let n = seeds.end.saturating_sub(seeds.start).max(1) as f64;
+    let mut sum = 0.0;
+    for seed in seeds {
+        let opts = RunOptions {
+            seed,
+            ..Default::default()
+        };
+        sum += run(scenario, choice, opts)?.metrics.end_yaw_deg.abs();
+    }
+    Ok(sum / n)
+}
+
 /// Run a world built with [`Sim::new`] to the end of its scenario (a clone
 /// of one world can be run many times, as parameter sweeps do).
 pub fn run_sim(

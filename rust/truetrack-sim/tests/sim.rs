@@ -21,7 +21,7 @@ fn end_yaw(name: &str, c: ControllerChoice, seed: u64) -> f64 {
 }
 
 fn mean_abs(name: &str, c: ControllerChoice) -> f64 {
-    (0..10).map(|s| end_yaw(name, c, s).abs()).sum::<f64>() / 10.0
+    mean_abs_end_yaw(&Scenario::builtin(name).unwrap(), c, 0..10).unwrap()
 }
 
 const OFF: ControllerChoice = ControllerChoice::Off;
