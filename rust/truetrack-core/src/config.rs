@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use crate::derivative::MAX_WINDOW;
 use crate::estimator::{EstimatorConfig, EstimatorKind};
 use crate::geometry::Geometry;
 use crate::kinematics::KinematicModel;
@@ -49,8 +50,13 @@ pub enum CompensationMode {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DerivativeConfig {
-    /// Samples in the least-squares window; 2 is the paper's difference.
+    /// Samples in the least-squares window (the most, when `window_s` is
+    /// set); 2 with `window_s = 0` is the paper's difference.
     pub window: usize,
+    /// Time span of the window, s (0: `window` samples, whatever their
+    /// span). A span keeps the filter's lag and noise the same at any
+    /// control rate.
+    pub window_s: f64,
     /// Subtract the noise's expected contribution to `vz²` (see
     /// [`crate::compensation`]).
     pub noise_bias_correction: bool,
@@ -62,7 +68,8 @@ pub struct DerivativeConfig {
 impl Default for DerivativeConfig {
     fn default() -> Self {
         Self {
-            window: 5,
+            window: MAX_WINDOW,
+            window_s: 0.2,
             noise_bias_correction: true,
             angle_noise_deg: 0.1,
         }
@@ -101,21 +108,26 @@ impl Default for CompensationConfig {
     }
 }
 
-/// One-step prediction of the slope, against the paper's one-step delay.
+/// Prediction of the slope, against the paper's one-step delay and the
+/// derivative's lag: the slope is extrapolated along its rate of change.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PredictionConfig {
     /// On or off.
     pub enabled: bool,
-    /// How far ahead, in steps of the measured rate of change (1 = one step).
-    pub steps: f64,
+    /// How far ahead, s (0.07 s is 1.4 steps at 20 Hz).
+    pub horizon_s: f64,
+    /// Shortest span the slope's rate of change is measured over, s (one
+    /// step at 20 Hz; several at higher rates).
+    pub rate_span_s: f64,
 }
 
 impl Default for PredictionConfig {
     fn default() -> Self {
         Self {
             enabled: true,
-            steps: 1.4,
+            horizon_s: 0.07,
+            rate_span_s: 0.05,
         }
     }
 }
@@ -293,6 +305,7 @@ impl ControllerConfig {
             },
             derivative: DerivativeConfig {
                 window: 2,
+                window_s: 0.0,
                 noise_bias_correction: false,
                 angle_noise_deg: 0.0,
             },
@@ -305,7 +318,8 @@ impl ControllerConfig {
             },
             prediction: PredictionConfig {
                 enabled: false,
-                steps: 1.0,
+                horizon_s: 0.05,
+                rate_span_s: 0.05,
             },
             preview: PreviewConfig {
                 enabled: false,
@@ -344,6 +358,7 @@ impl ControllerConfig {
                 ),
             ));
         }
+        non_negative("derivative.window_s", d.window_s, 5.0)?;
         non_negative("derivative.angle_noise_deg", d.angle_noise_deg, 10.0)?;
         let c = &self.compensation;
         if !(c.max_slope_deg.is_finite() && c.max_slope_deg > 0.0 && c.max_slope_deg <= 90.0) {
@@ -354,7 +369,8 @@ impl ControllerConfig {
         }
         positive("compensation.max_speed_mps", c.max_speed_mps, 100.0)?;
         non_negative("compensation.max_accel_mps2", c.max_accel_mps2, 1000.0)?;
-        non_negative("prediction.steps", self.prediction.steps, 10.0)?;
+        non_negative("prediction.horizon_s", self.prediction.horizon_s, 2.0)?;
+        non_negative("prediction.rate_span_s", self.prediction.rate_span_s, 1.0)?;
         let p = &self.preview;
         positive("preview.cell_m", p.cell_m, 1.0)?;
         positive("preview.baseline_m", p.baseline_m, 1.0)?;

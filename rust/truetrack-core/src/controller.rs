@@ -9,7 +9,7 @@ use crate::derivative::Derivative;
 use crate::estimator::{Estimator, EstimatorKind};
 use crate::flags;
 use crate::geometry::WHEELS;
-use crate::preview::TerrainMemory;
+use crate::preview::{seed_plane, TerrainMemory};
 
 /// One step's inputs.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -91,6 +91,58 @@ pub enum StepError {
     },
 }
 
+/// Entries of [`SlopeHistory`]: 0.05 s at up to 1.2 kHz.
+const SLOPE_HISTORY: usize = 64;
+
+/// A ring of recent path slopes with their times, s.
+#[derive(Debug, Clone)]
+struct SlopeHistory {
+    t: [f64; SLOPE_HISTORY],
+    s: [[f64; WHEELS]; SLOPE_HISTORY],
+    head: usize,
+    len: usize,
+}
+
+impl Default for SlopeHistory {
+    fn default() -> Self {
+        Self {
+            t: [0.0; SLOPE_HISTORY],
+            s: [[0.0; WHEELS]; SLOPE_HISTORY],
+            head: 0,
+            len: 0,
+        }
+    }
+}
+
+impl SlopeHistory {
+    fn clear(&mut self) {
+        self.len = 0;
+    }
+
+    fn push(&mut self, t: f64, s: [f64; WHEELS]) {
+        self.t[self.head] = t;
+        self.s[self.head] = s;
+        self.head = (self.head + 1) % SLOPE_HISTORY;
+        self.len = (self.len + 1).min(SLOPE_HISTORY);
+    }
+
+    /// The newest entry at least `span` seconds before `t` (the oldest one
+    /// if none is that old), if any is older than `t`.
+    fn at_least(&self, t: f64, span: f64) -> Option<(f64, [f64; WHEELS])> {
+        let mut found = None;
+        for k in 1..=self.len {
+            let i = (self.head + SLOPE_HISTORY - k) % SLOPE_HISTORY;
+            if self.t[i] < t {
+                found = Some((self.t[i], self.s[i]));
+                if t - self.t[i] >= span * (1.0 - 1e-3) {
+                    break;
+                }
+            }
+        }
+        found
+    }
+}
+
 /// Front and rear wheel index of each side: left, right.
 const SIDES: [(usize, usize); 2] = [(0, 2), (1, 3)];
 
@@ -127,6 +179,8 @@ pub struct Controller {
     last_cmd_utime: Option<i64>,
     prev_cmd: [f64; WHEELS],
     prev_slope: Option<[f64; WHEELS]>,
+    /// Recent path slopes and their times (s), for the prediction's rate.
+    slope_history: SlopeHistory,
     history: [[f64; WHEELS]; MAX_DELAY_STEPS + 1],
     history_head: usize,
     wheel_speed: [f64; WHEELS],
@@ -134,6 +188,8 @@ pub struct Controller {
     /// Last (dt, 1 - exp(-dt/τ)) of the drive model, to skip `exp` when the
     /// rate is steady.
     lag_cache: (f64, f64),
+    /// The same for the anchor's smoothing.
+    anchor_cache: (f64, f64),
 }
 
 impl Controller {
@@ -161,7 +217,7 @@ impl Controller {
             },
             height_var,
             estimator: Estimator::new(cfg.estimator),
-            derivative: Derivative::new(d.window),
+            derivative: Derivative::new(d.window, d.window_s),
             memory: [
                 TerrainMemory::new(cfg.preview.cell_m),
                 TerrainMemory::new(cfg.preview.cell_m),
@@ -174,11 +230,13 @@ impl Controller {
             last_cmd_utime: None,
             prev_cmd: [0.0; WHEELS],
             prev_slope: None,
+            slope_history: SlopeHistory::default(),
             history: [[0.0; WHEELS]; MAX_DELAY_STEPS + 1],
             history_head: 0,
             wheel_speed: [0.0; WHEELS],
             measured: None,
             lag_cache: (f64::NAN, 0.0),
+            anchor_cache: (f64::NAN, 0.0),
             cfg,
         })
     }
@@ -204,6 +262,7 @@ impl Controller {
         }
         self.epoch = None;
         self.prev_slope = None;
+        self.slope_history.clear();
         self.progress = [None; 2];
         self.anchor_err = 0.0;
     }
@@ -292,7 +351,7 @@ impl Controller {
         let mut cmd = base;
         match self.derivative.slope() {
             None => out.flags |= flags::FIRST_STEP,
-            Some(slope) => self.compensate(&slope, &est.track, &ax, dt, &mut out, &mut cmd),
+            Some(slope) => self.compensate(&slope, &est.track, &ax, t, dt, &mut out, &mut cmd),
         }
         if self.apply_limits(&mut cmd, s.utime) {
             out.flags |= flags::LIMITED;
@@ -308,6 +367,7 @@ impl Controller {
         slope: &crate::derivative::Slope<8>,
         track: &[f64; WHEELS],
         ax: &[f64; WHEELS],
+        t: f64,
         dt: f64,
         out: &mut Output,
         cmd: &mut [f64; WHEELS],
@@ -356,11 +416,17 @@ impl Controller {
         }
         let mut used = s;
         if cfg.prediction.enabled {
-            if let Some(prev) = self.prev_slope {
+            // The slope's rate of change over at least `rate_span_s`: over
+            // one step at 20 Hz, over several at higher rates, so that the
+            // extrapolation's gain (horizon / span) does not grow with the
+            // rate and amplify the step-to-step jitter of the estimate.
+            if let Some((t0, prev)) = self.slope_history.at_least(t, cfg.prediction.rate_span_s) {
+                let k = cfg.prediction.horizon_s / (t - t0);
                 for i in 0..WHEELS {
-                    used[i] = s[i] + cfg.prediction.steps * (s[i] - prev[i]);
+                    used[i] = s[i] + k * (s[i] - prev[i]);
                 }
             }
+            self.slope_history.push(t, s);
         }
         let mut previewed = [false; WHEELS];
         if cfg.preview.enabled {
@@ -370,24 +436,10 @@ impl Controller {
                 };
                 let odo = self.odometry_m[side];
                 // The leading wheel's height, where it is now: anchored to
-                // the recorded ground under the trailing wheel when known.
-                // Anchored: the recorded ground under the trailing wheel
-                // plus the exact height difference of the two wheels. The
-                // memory starts with the ground between the two wheels as
-                // the plane they stand on (the estimator's own assumption),
-                // so anchoring holds from the first step, also for a rover
-                // that starts on a ramp.
+                // the recorded ground under the trailing wheel (plus the
+                // exact height difference of the two wheels) when known.
                 if cfg.preview.anchor && self.memory[side].is_empty() {
-                    // The plane from a little behind the trailing wheel (so
-                    // that its first reads and slope fits find ground) to
-                    // the leading wheel.
-                    let (xt, xl) = (odo + ax[trail], odo + ax[lead]);
-                    let span = xl - xt;
-                    if span.abs() > 1e-6 {
-                        let back = (cfg.preview.baseline_m + 3.0 * cfg.preview.cell_m) / span.abs();
-                        let zt = track[trail] - back * (track[lead] - track[trail]);
-                        self.memory[side].write_line((xt - back * span, zt), (xl, track[lead]));
-                    }
+                    self.seed_memory(side, lead, trail, ax, track);
                 }
                 let z = if cfg.preview.anchor {
                     self.memory[side]
@@ -438,6 +490,68 @@ impl Controller {
         self.prev_slope = Some(s);
     }
 
+    /// Start a side's memory, so that anchoring holds from the first step
+    /// (also for a rover that starts on a ramp or on an obstacle): the
+    /// ground is the plane [`seed_plane`] finds, from a little behind the
+    /// trailing wheel (so that its first reads and slope fits find ground)
+    /// to the leading wheel. A wheel off that plane stands on an obstacle
+    /// whose shape is unknown; it is written as a ramp to the wheel's
+    /// height over the distance a wheel of radius r rolls to climb a step
+    /// of that height, `sqrt(2 r p)` (on both sides of a trailing wheel,
+    /// which may be on either flank).
+    fn seed_memory(
+        &mut self,
+        side: usize,
+        lead: usize,
+        trail: usize,
+        ax: &[f64; WHEELS],
+        track: &[f64; WHEELS],
+    ) {
+        let cfg = &self.cfg;
+        let odo = self.odometry_m[side];
+        let (xt, xl) = (odo + ax[trail], odo + ax[lead]);
+        let span = xl - xt;
+        if span.abs() < 1e-6 {
+            return;
+        }
+        let plane = seed_plane(ax, track, cfg.geometry.track_m);
+        let dir = span.signum();
+        let grad = (plane[lead] - plane[trail]) / span;
+        let at = |x: f64| (x, plane[trail] + grad * (x - xt));
+        let ramp = |i: usize| {
+            let p = (track[i] - plane[i]).abs();
+            dir * (2.0 * cfg.geometry.wheel_radius_m * p)
+                .sqrt()
+                .clamp(2.0 * cfg.preview.cell_m, 0.3 * span.abs())
+        };
+        let x0 = xt - dir * (cfg.preview.baseline_m + 3.0 * cfg.preview.cell_m);
+        let mut pts = [(0.0, 0.0); 6];
+        let mut n = 0;
+        let mut push = |p: (f64, f64)| {
+            pts[n] = p;
+            n += 1;
+        };
+        if track[trail] == plane[trail] {
+            push(at(x0));
+        } else {
+            let r = ramp(trail);
+            push(at(x0 - r));
+            push(at(xt - r));
+            push((xt, track[trail]));
+            push(at(xt + r));
+        }
+        if track[trail] == plane[trail] {
+            push((xt, track[trail]));
+        }
+        if track[lead] != plane[lead] {
+            push(at(xl - ramp(lead)));
+        }
+        push((xl, track[lead]));
+        for w in pts[..n].windows(2) {
+            self.memory[side].write_line(w[0], w[1]);
+        }
+    }
+
     /// Correct the leading wheels' vertical velocities with the trailing
     /// wheels' recorded ground. A trailing wheel's true vertical velocity
     /// is M'(x_trail) ẋ_trail (M: the profile its leading wheel recorded);
@@ -476,10 +590,14 @@ impl Controller {
         // wheels (its ground-plane offset rate): average the sides, then
         // smooth it, since each side's reading carries the IMU's noise twice.
         let tau = self.cfg.preview.anchor_tau_s;
-        let alpha = if tau > 0.0 {
-            1.0 - (-dt / tau).exp()
-        } else {
+        let alpha = if tau <= 0.0 {
             1.0
+        } else if dt == self.anchor_cache.0 {
+            self.anchor_cache.1
+        } else {
+            let alpha = 1.0 - (-dt / tau).exp();
+            self.anchor_cache = (dt, alpha);
+            alpha
         };
         let common = (err[0] + err[1]) / n;
         self.anchor_err += alpha * (common - self.anchor_err);

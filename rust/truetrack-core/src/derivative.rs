@@ -6,6 +6,13 @@
 //! over the last `N` samples has variance `σ_h² / Σ(t_i - t̄)²`, which falls
 //! as `N⁻³` at a fixed rate, for a lag of `(N-1)/2` steps. With `N = 2` it is
 //! exactly the paper's difference.
+//!
+//! The window can also be a time span (`window_s`): then it holds the
+//! samples of the last `window_s` seconds (at most `window` of them), so that
+//! the filter's lag and noise are the same at any control rate. A fixed
+//! count would shrink the span as the rate rises (5 samples are 0.2 s at
+//! 20 Hz, 20 ms at 200 Hz), and the derivative's noise with it would grow
+//! past what the bias correction can take.
 
 /// Largest window, samples.
 pub const MAX_WINDOW: usize = 32;
@@ -16,6 +23,8 @@ pub const MAX_WINDOW: usize = 32;
 #[derive(Debug, Clone)]
 pub struct Derivative<const N: usize> {
     window: usize,
+    /// Time span, s; 0: the last `window` samples, whatever their span.
+    span_s: f64,
     len: usize,
     t: [f64; MAX_WINDOW],
     y: [[f64; N]; MAX_WINDOW],
@@ -34,10 +43,17 @@ pub struct Slope<const N: usize> {
 }
 
 impl<const N: usize> Derivative<N> {
-    /// A window of `window` samples, clamped to `2..=MAX_WINDOW`.
-    pub fn new(window: usize) -> Self {
+    /// A window of `window` samples, clamped to `2..=MAX_WINDOW`, and, if
+    /// `span_s > 0`, of no more than the last `span_s` seconds (always at
+    /// least two samples).
+    pub fn new(window: usize, span_s: f64) -> Self {
         Self {
             window: window.clamp(2, MAX_WINDOW),
+            span_s: if span_s.is_finite() {
+                span_s.max(0.0)
+            } else {
+                0.0
+            },
             len: 0,
             t: [0.0; MAX_WINDOW],
             y: [[0.0; N]; MAX_WINDOW],
@@ -51,10 +67,20 @@ impl<const N: usize> Derivative<N> {
 
     /// Add a sample at time `t` (s).
     pub fn push(&mut self, t: f64, y: &[f64; N]) {
-        if self.len == self.window {
-            self.t.copy_within(1..self.window, 0);
-            self.y.copy_within(1..self.window, 0);
-            self.len -= 1;
+        // Drop what falls out of the window: beyond the count, or older than
+        // the span (a small tolerance keeps a steady rate's sample count
+        // steady under timestamp jitter).
+        let mut drop = (self.len + 1).saturating_sub(self.window);
+        if self.span_s > 0.0 {
+            let oldest = t - self.span_s * (1.0 + 1e-3) - 1e-6;
+            while drop + 1 < self.len && self.t[drop] < oldest {
+                drop += 1;
+            }
+        }
+        if drop > 0 {
+            self.t.copy_within(drop..self.len, 0);
+            self.y.copy_within(drop..self.len, 0);
+            self.len -= drop;
         }
         self.t[self.len] = t;
         self.y[self.len] = *y;

@@ -10,6 +10,8 @@
 //! It works in reverse as well: then the rear wheel leads. The memory is a
 //! fixed ring of cells.
 
+use crate::geometry::WHEELS;
+
 /// Cells in one side's memory. With the default 5 mm cell, 2.56 m of track.
 pub const CELLS: usize = 512;
 const _: () = assert!(CELLS.is_power_of_two());
@@ -118,22 +120,23 @@ impl TerrainMemory {
         if hi - lo < 1 || hi - lo >= (CELLS / 2) as i64 {
             return None;
         }
-        let (mut n, mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        // Cells are evenly spaced: the sums over their offsets k = 0..n are
+        // closed forms, and only the heights need a pass.
+        let (mut sy, mut sky, mut k) = (0.0, 0.0, 0.0);
         for c in lo..=hi {
-            let k = Self::slot(c);
-            if self.id[k] != c {
+            let i = Self::slot(c);
+            if self.id[i] != c {
                 return None;
             }
-            let x = (c - lo) as f64 * self.cell_m;
-            let y = self.value[k];
-            n += 1.0;
-            sx += x;
+            let y = self.value[i];
             sy += y;
-            sxx += x * x;
-            sxy += x * y;
+            sky += k * y;
+            k += 1.0;
         }
-        let d = n * sxx - sx * sx;
-        Some((n * sxy - sx * sy) / d)
+        let n = k;
+        let sk = 0.5 * n * (n - 1.0);
+        let skk = (n - 1.0) * n * (2.0 * n - 1.0) / 6.0;
+        Some((n * sky - sk * sy) / ((n * skk - sk * sk) * self.cell_m))
     }
 
     /// The value recorded at `x_m`, if that cell was written during the
@@ -153,6 +156,53 @@ impl TerrainMemory {
             (None, None) => None,
         }
     }
+}
+
+/// Off-plane height above which a wheel counts as on an obstacle at the
+/// start, m.
+pub const SEED_OBSTACLE_M: f64 = 0.003;
+
+/// The ground plane at the start, its height (m) at each wheel, from the
+/// wheels' heights `h` (m) and body-x positions `ax` (m). Four wheels on a
+/// plane (level or an incline) give their own heights. If they are not
+/// coplanar, the rocker has turned against the pitch and roll: one wheel is
+/// on an obstacle (or in a hole), but which one the heights cannot say, as
+/// the paper's Algorithm 1 also finds. The most level of the four planes
+/// through three wheels is taken: rough ground is mostly level, with
+/// obstacles on it. On a uniform incline all four planes are the incline.
+pub fn seed_plane(ax: &[f64; WHEELS], h: &[f64; WHEELS], track_m: f64) -> [f64; WHEELS] {
+    let y = [0.5 * track_m, -0.5 * track_m, 0.5 * track_m, -0.5 * track_m];
+    let mut best: Option<(f64, usize, f64)> = None;
+    for k in 0..WHEELS {
+        let idx: [usize; 3] = match k {
+            0 => [1, 2, 3],
+            1 => [0, 2, 3],
+            2 => [0, 1, 3],
+            _ => [0, 1, 2],
+        };
+        // z = a + b x + c y through the three.
+        let [i, j, l] = idx;
+        let (x1, y1, z1) = (ax[j] - ax[i], y[j] - y[i], h[j] - h[i]);
+        let (x2, y2, z2) = (ax[l] - ax[i], y[l] - y[i], h[l] - h[i]);
+        let det = x1 * y2 - x2 * y1;
+        if det.abs() < 1e-9 {
+            continue;
+        }
+        let b = (z1 * y2 - z2 * y1) / det;
+        let c = (x1 * z2 - x2 * z1) / det;
+        let zk = h[i] + b * (ax[k] - ax[i]) + c * (y[k] - y[i]);
+        let tilt = b * b + c * c;
+        if best.is_none_or(|(t, _, _)| tilt < t) {
+            best = Some((tilt, k, zk));
+        }
+    }
+    let mut plane = *h;
+    if let Some((_, k, zk)) = best {
+        if (h[k] - zk).abs() > SEED_OBSTACLE_M {
+            plane[k] = zk;
+        }
+    }
+    plane
 }
 
 /// `x.floor() as i64` without libm's software `floor` (the baseline x86-64

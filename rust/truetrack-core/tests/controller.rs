@@ -410,3 +410,67 @@ fn terrain_memory_fills_between_sparse_writes() {
         assert!((s - 1.0).abs() < 1e-9, "secant {s} at {x0}");
     }
 }
+
+#[test]
+fn the_memory_starts_on_the_most_level_plane() {
+    use truetrack_core::preview::seed_plane;
+    let g = Geometry::ORYX2;
+    let (h, ax) = truetrack_core::KinematicModel::Exact.heights_and_x(&g, 0.0, 0.0, 0.0);
+    // Level ground: the plane is the wheels themselves.
+    assert_eq!(seed_plane(&ax, &h, g.track_m), h);
+    // A uniform incline (any pitch and roll, rocker level): still coplanar,
+    // so the memory starts with the incline, not with an obstacle.
+    let (hi, axi) = truetrack_core::KinematicModel::Exact.heights_and_x(&g, 0.05, -0.12, 0.0);
+    let p = seed_plane(&axi, &hi, g.track_m);
+    for i in 0..4 {
+        assert!((p[i] - hi[i]).abs() < 1e-12, "incline, wheel {i}");
+    }
+    // One wheel on a 4 cm block or in a 3 cm hole, the others level: the
+    // plane through the three is level, and the odd wheel is off it by the
+    // block's height.
+    for (wheel, dz) in [(0, 0.04), (1, -0.03), (2, 0.05), (3, 0.04)] {
+        let mut hb = h;
+        hb[wheel] += dz;
+        let p = seed_plane(&ax, &hb, g.track_m);
+        for i in 0..4 {
+            assert!(
+                (p[i] - h[i]).abs() < 1e-9,
+                "wheel {wheel} up {dz}: plane at {i} is {}",
+                p[i]
+            );
+        }
+    }
+    // Below the threshold, the wheels are taken as they are.
+    let mut hs = h;
+    hs[0] += 0.5 * truetrack_core::preview::SEED_OBSTACLE_M;
+    assert_eq!(seed_plane(&ax, &hs, g.track_m), hs);
+}
+
+#[test]
+fn the_derivative_window_is_a_time_span() {
+    use truetrack_core::derivative::Derivative;
+    // y = 3 t, sampled at 20 and at 100 Hz: the same 0.2 s window (5 and 21
+    // samples), the same lag, the exact rate.
+    for (hz, samples) in [(20.0, 5.0), (100.0, 21.0)] {
+        let mut d = Derivative::<1>::new(32, 0.2);
+        let dt = 1.0 / hz;
+        for k in 0..200 {
+            let t = k as f64 * dt;
+            d.push(t, &[3.0 * t]);
+        }
+        let s = d.slope().unwrap();
+        assert!((s.rate[0] - 3.0).abs() < 1e-9, "{hz} Hz: {}", s.rate[0]);
+        assert!((s.lag_s - 0.1).abs() < 1e-9, "{hz} Hz: lag {}", s.lag_s);
+        // Σ(t - t̄)² of n evenly spaced samples over the span T.
+        let n: f64 = samples;
+        let want = n * (n * n - 1.0) / 12.0 * dt * dt;
+        assert!((s.sxx - want).abs() < 1e-12, "{hz} Hz: {} samples", n);
+    }
+    // No span: a count of samples, whatever the rate (the paper's 2).
+    let mut d = Derivative::<1>::new(2, 0.0);
+    for k in 0..10 {
+        d.push(k as f64 * 0.001, &[(k * k) as f64]);
+    }
+    let r = d.slope().unwrap().rate[0];
+    assert!((r - 17_000.0).abs() < 1e-6, "{r}");
+}

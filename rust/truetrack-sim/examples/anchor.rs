@@ -19,11 +19,11 @@ fn main() {
     println!("ideal  realistic  suite-worst  rough/off  setting");
     for kind in EstimatorKind::ALL {
         for anchor in [false, true] {
-            for window in [3usize, 4, 5] {
+            for window_s in [0.1, 0.15, 0.2] {
                 let mut c = ControllerConfig::truetrack();
                 c.estimator.kind = kind;
                 c.preview.anchor = anchor;
-                c.derivative.window = window;
+                c.derivative.window_s = window_s;
                 let ch = ControllerChoice::Custom("anchor", c);
                 let worst = suite
                     .iter()
@@ -31,7 +31,7 @@ fn main() {
                     .map(|(n, o)| mean(n, ch, 1) / o)
                     .fold(0.0, f64::max);
                 println!(
-                    "{:5.3} {:9.3} {:11.1}% {:9.1}%  {} anchor {anchor} window {window}",
+                    "{:5.3} {:9.3} {:11.1}% {:9.1}%  {} anchor {anchor} window {window_s} s",
                     mean("paper-trapezoid", ch, 1),
                     mean("paper-trapezoid-realistic", ch, 10),
                     100.0 * worst,

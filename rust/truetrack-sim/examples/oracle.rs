@@ -1,6 +1,6 @@
 //! How far can feedforward go? Runs each demo scenario with an oracle that
 //! knows the true slope under every wheel (`Sim::oracle_command`), at the
-//! scenario's control rate and at the physics rate, next to `off` and the
+//! scenario's control rate and at 1 kHz, next to `off` and the
 //! truetrack profile: `cargo run --release -p truetrack-sim --example oracle`.
 
 use truetrack_core::geometry::Geometry;
@@ -11,19 +11,16 @@ fn oracle(sc: &Scenario, seed: u64, every_physics_step: bool) -> f64 {
     let mut sim = Sim::new(sc, Geometry::ORYX2, seed).unwrap();
     let base =
         truetrack_core::compensation::base_speeds(&Geometry::ORYX2, sc.forward_mps, sc.yaw_rate);
-    let physics = 1000u32;
-    let every = if every_physics_step {
-        1
+    let hz = if every_physics_step {
+        1000
     } else {
-        physics / sc.control_hz
+        sc.control_hz
     };
-    let dt = 1.0 / f64::from(physics);
-    let total = (sc.duration_s * f64::from(physics)).round() as u64;
-    for k in 0..total {
-        if k % u64::from(every) == 0 {
-            let c = sim.oracle_command(base);
-            sim.command(c);
-        }
+    let dt = 1.0 / f64::from(hz);
+    let total = (sc.duration_s * f64::from(hz)).round() as u64;
+    for _ in 0..total {
+        let c = sim.oracle_command(base, dt);
+        sim.command(c);
         sim.advance(dt);
     }
     sim.metrics().end_yaw_deg.abs()

@@ -19,15 +19,15 @@ fn main() {
         .collect();
     let mut rows = Vec::new();
     for kind in EstimatorKind::ALL {
-        for window in [3usize, 4, 5] {
-            for pred in [0.0, 0.5, 1.0] {
+        for window_s in [0.1, 0.15, 0.2] {
+            for pred in [0.0, 0.035, 0.07] {
                 for lead in [0.0, 0.05, 0.1] {
                     for baseline in [0.01, 0.03, 0.06] {
                         let mut c = ControllerConfig::truetrack();
                         c.estimator.kind = kind;
-                        c.derivative.window = window;
+                        c.derivative.window_s = window_s;
                         c.prediction.enabled = pred > 0.0;
-                        c.prediction.steps = pred;
+                        c.prediction.horizon_s = pred;
                         c.preview.lead_s = lead;
                         c.preview.baseline_m = baseline;
                         let ch = ControllerChoice::Custom("sweep", c);
@@ -40,7 +40,7 @@ fn main() {
                             .fold(0.0, f64::max);
                         let rough = mean_abs_end_yaw("rough", ch, 10);
                         let name = format!(
-                            "{:<10} window {window} prediction {pred:.1} lead {lead:.2} s baseline {baseline:.2} m",
+                            "{:<10} window {window_s:.2} s prediction {pred:.3} s lead {lead:.2} s baseline {baseline:.2} m",
                             kind.name()
                         );
                         rows.push((real, ideal, worst, rough, name));

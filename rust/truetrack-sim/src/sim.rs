@@ -52,16 +52,16 @@ pub struct Sim {
     t_us: i64,
     max_abs_yaw_err: f64,
     bias: [f64; 2],
-    /// Mean body-x of each side's two wheel centres, m, and its rate, m/s.
-    side_x: [f64; 2],
-    side_x_rate: [f64; 2],
+    /// Rate of each wheel centre's body-frame x over the last step, m/s:
+    /// the rocker's fore-aft swing.
+    wheel_x_rate: [f64; WHEELS],
+    /// Wheel centres' body-frame x and y at the current pose, m.
+    body_x: [f64; WHEELS],
+    body_y: [f64; WHEELS],
 }
 
-/// Mean body-frame x of each side's wheel centres (left, right), m.
-fn side_body_x(g: &Geometry, pose: &Pose) -> [f64; 2] {
-    let (_, ax) = truetrack_core::kinematics::exact_z_x(g, pose.roll, pose.pitch, pose.rocker);
-    [0.5 * (ax[0] + ax[2]), 0.5 * (ax[1] + ax[3])]
-}
+/// Longest physics sub-step, s (see [`Sim::advance`]).
+pub const SUBSTEP_S: f64 = 0.005;
 
 impl Sim {
     /// A rover at the start of `scenario`, moving at the base speeds.
@@ -102,7 +102,6 @@ impl Sim {
             },
         );
         let bias = scenario.realism.imu_bias_deg.map(f64::to_radians);
-        let side_x = side_body_x(&geometry, &pose);
         Ok(Sim {
             scenario: scenario.clone(),
             geometry,
@@ -120,8 +119,21 @@ impl Sim {
             t_us: 0,
             max_abs_yaw_err: 0.0,
             bias,
-            side_x,
-            side_x_rate: [0.0; 2],
+            wheel_x_rate: [0.0; WHEELS],
+            body_x: truetrack_core::kinematics::exact_z_x(
+                &geometry,
+                pose.roll,
+                pose.pitch,
+                pose.rocker,
+            )
+            .1,
+            body_y: truetrack_core::kinematics::exact_jacobian(
+                &geometry,
+                pose.roll,
+                pose.pitch,
+                pose.rocker,
+            )
+            .1,
         })
     }
 
@@ -205,52 +217,95 @@ impl Sim {
     }
 
     /// Advance the world by `dt` seconds.
+    ///
+    /// The world is continuous: within `dt` the slope under each wheel
+    /// changes and the drives' speeds follow their lag, while the command
+    /// is held. So `dt` is cut into sub-steps of at most [`SUBSTEP_S`]; in
+    /// each, every wheel moves at its exact mean speed over the sub-step
+    /// (first-order lag) divided by the slope under it at the sub-step's
+    /// midpoint (a second-order rule), and the wheels'
+    /// positions are extrapolated from the step's start with their fore-aft
+    /// swing rates. The pose (four contact conditions) is solved once at the
+    /// end of the step. An integration at the control rate alone would
+    /// take the slope at the step's start for the whole step, which
+    /// rewards a controller for matching the simulator rather than the
+    /// ground.
     pub fn advance(&mut self, dt: f64) {
+        let n = (dt / SUBSTEP_S).ceil().max(1.0);
+        let h = dt / n;
+        let n = n as usize;
         let tau = self.scenario.realism.actuator_tau_s;
-        let alpha = if tau > 0.0 {
-            1.0 - (-dt / tau).exp()
+        // Over a sub-step the speed moves a fraction `e` of the way to the
+        // target; its mean over the sub-step moves a fraction `m`.
+        let (e, m) = if tau > 0.0 {
+            let e = 1.0 - (-h / tau).exp();
+            (e, 1.0 - tau / h * e)
         } else {
-            1.0
+            (1.0, 1.0)
         };
-        for i in 0..WHEELS {
-            self.wheel_speed[i] += alpha * (self.target[i] - self.wheel_speed[i]);
-        }
-        // Horizontal speed of each wheel rolling along its centre path.
-        let cy = self.yaw.cos();
-        let mut hz = [0.0; WHEELS];
-        for i in 0..WHEELS {
-            let s = self.paths[i % 2].at(self.wheel_x[i]).1 * cy;
-            hz[i] = self.wheel_speed[i] / (1.0 + s * s).sqrt();
-        }
+        let (ax0, lat) = (self.body_x, self.body_y);
         // Skid steer: each side's wheels move over the ground at the mean
         // of their rolling speeds. As the rocker swings, the wheels also
         // move fore and aft relative to the chassis (up to 2.6 cm on the
         // paper's trapezoid), so the chassis' side moves at that mean less
-        // the wheels' own body-x rate over the step. That rate depends on
-        // the new pose: predict it from the last step, solve, correct once.
-        let start = (self.x, self.y, self.yaw, self.pose);
-        let mut rate = self.side_x_rate;
+        // the wheels' own body-x rate. That rate depends on the new pose:
+        // predict it from the last step, solve, correct once.
+        let start = (self.x, self.y, self.yaw, self.pose, self.wheel_speed);
+        let mut rate = self.wheel_x_rate;
         for _ in 0..2 {
-            let (x0, y0, yaw0, pose0) = start;
-            let left = 0.5 * (hz[0] + hz[2]) - rate[0];
-            let right = 0.5 * (hz[1] + hz[3]) - rate[1];
-            let u = 0.5 * (left + right);
-            let w = (right - left) / self.geometry.effective_track_m();
-            let mid = yaw0 + 0.5 * w * dt;
-            let (s, c) = mid.sin_cos();
-            self.x = x0 + u * c * dt;
-            self.y = y0 + u * s * dt;
-            self.yaw = yaw0 + w * dt;
-            let (pose, wx) = solve(&self.geometry, &self.paths, self.x, self.yaw, pose0);
+            let (x0, y0, yaw0, pose0, speed0) = start;
+            let (mut x, mut y, mut yaw, mut speed) = (x0, y0, yaw0, speed0);
+            // The chassis' speed over the last sub-step, to place the
+            // wheels at each sub-step's midpoint (a second-order rule).
+            let mut u = 0.25 * (speed.iter().sum::<f64>() - rate.iter().sum::<f64>());
+            // The heading turns by a few mrad per call at most: its sine and
+            // cosine to second order from the call's start.
+            let (sy0, cy0) = yaw0.sin_cos();
+            let rot = |a: f64| {
+                let q = 1.0 - 0.5 * a * a;
+                (sy0 * q + cy0 * a, cy0 * q - sy0 * a)
+            };
+            for k in 0..n {
+                let t = (k as f64 + 0.5) * h;
+                let (sy, cy) = rot(yaw - yaw0);
+                let ahead = 0.5 * u * h;
+                let mut hz = [0.0; WHEELS];
+                for i in 0..WHEELS {
+                    let mean = speed[i] + m * (self.target[i] - speed[i]);
+                    speed[i] += e * (self.target[i] - speed[i]);
+                    let wx = x + cy * (ahead + ax0[i] + rate[i] * t) - sy * lat[i];
+                    let s = self.paths[i % 2].at(wx).1 * cy;
+                    hz[i] = mean / (1.0 + s * s).sqrt();
+                }
+                let left = 0.5 * (hz[0] + hz[2] - rate[0] - rate[2]);
+                let right = 0.5 * (hz[1] + hz[3] - rate[1] - rate[3]);
+                u = 0.5 * (left + right);
+                let w = (right - left) / self.geometry.effective_track_m();
+                let (s, c) = rot(yaw + 0.5 * w * h - yaw0);
+                x += u * c * h;
+                y += u * s * h;
+                yaw += w * h;
+            }
+            (self.x, self.y, self.yaw, self.wheel_speed) = (x, y, yaw, speed);
+            let (pose, wx) = solve(&self.geometry, &self.paths, x, yaw, pose0);
             self.pose = pose;
             self.wheel_x = wx;
-            let sx = side_body_x(&self.geometry, &pose);
-            for k in 0..2 {
-                rate[k] = (sx[k] - self.side_x[k]) / dt;
+            let (_, ax1) = truetrack_core::kinematics::exact_z_x(
+                &self.geometry,
+                pose.roll,
+                pose.pitch,
+                pose.rocker,
+            );
+            for i in 0..WHEELS {
+                rate[i] = (ax1[i] - ax0[i]) / dt;
             }
         }
-        self.side_x_rate = rate;
-        self.side_x = side_body_x(&self.geometry, &self.pose);
+        self.wheel_x_rate = rate;
+        let p = self.pose;
+        self.body_x =
+            truetrack_core::kinematics::exact_z_x(&self.geometry, p.roll, p.pitch, p.rocker).1;
+        self.body_y =
+            truetrack_core::kinematics::exact_jacobian(&self.geometry, p.roll, p.pitch, p.rocker).1;
         self.t_us += (dt * 1e6).round() as i64;
         let err = self.yaw_error().abs();
         if err > self.max_abs_yaw_err {
@@ -258,19 +313,34 @@ impl Sim {
         }
     }
 
-    /// The command an observer who knows the terrain would send now, m/s:
-    /// each wheel's base speed plus its side's fore-aft swing rate,
-    /// stretched by the true slope under the wheel. No estimator can do
-    /// better from the same actuators; `examples/oracle.rs` uses it to
-    /// measure how much of a scenario's yaw feedforward can remove at all.
-    pub fn oracle_command(&self, base: [f64; WHEELS]) -> [f64; WHEELS] {
+    /// The command an observer who knows the terrain would send now for
+    /// the next `dt` seconds, m/s: each wheel must move along x at its base
+    /// speed plus its fore-aft swing rate, so it must roll the length of
+    /// its centre path over that stretch (the mean of `sqrt(1 + s²)` over
+    /// it, the slope `s` taken along the heading). With ideal drives no
+    /// estimator can do better from the same actuators; `examples/oracle.rs`
+    /// uses it to measure how much of a scenario's yaw feedforward can
+    /// remove at all.
+    pub fn oracle_command(&self, base: [f64; WHEELS], dt: f64) -> [f64; WHEELS] {
+        const K: usize = 8;
         let cy = self.yaw.cos();
         let mut v = [0.0; WHEELS];
         for i in 0..WHEELS {
-            let s = self.paths[i % 2].at(self.wheel_x[i]).1 * cy;
-            v[i] = (base[i] + self.side_x_rate[i % 2]) * (1.0 + s * s).sqrt();
+            let along = base[i] + self.wheel_x_rate[i];
+            let mut stretch = 0.0;
+            for k in 0..K {
+                let x = self.wheel_x[i] + along * cy * dt * (k as f64 + 0.5) / K as f64;
+                let s = self.paths[i % 2].at(x).1 * cy;
+                stretch += (1.0 + s * s).sqrt();
+            }
+            v[i] = along * stretch / K as f64;
         }
         v
+    }
+
+    #[doc(hidden)]
+    pub fn zz_wheel_x(&self) -> [f64; WHEELS] {
+        self.wheel_x
     }
 
     /// Heading error from the commanded path (yaw − yaw_rate·t), rad.

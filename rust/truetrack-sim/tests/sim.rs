@@ -192,7 +192,9 @@ fn paper_trapezoid_figures() {
     let tt = end_yaw("paper-trapezoid", TT, 0).abs();
     println!("paper-trapezoid: off {off:.3}°, paper {paper:.3}°, truetrack {tt:.3}°");
     assert!(paper < 0.1 * off, "paper {paper}");
-    assert!(tt < 0.25, "truetrack {tt}");
+    // The figure for truetrack; the literal paper's 0.57° is
+    // assumption 3 meeting the rocker's swing (README), not met here.
+    assert!(tt <= 0.2, "truetrack {tt}");
     assert!(tt < paper);
 }
 
@@ -203,7 +205,7 @@ fn realistic_trapezoid_figures() {
     let tt = mean_abs("paper-trapezoid-realistic", TT);
     println!("realistic, mean of 10 seeds: off {off:.3}°, paper {paper:.3}°, truetrack {tt:.3}°");
     assert!((7.0..=9.0).contains(&off));
-    assert!(tt < 0.4, "truetrack {tt}");
+    assert!(tt <= 0.25, "truetrack {tt}");
     assert!(tt < 0.25 * paper);
 }
 
@@ -221,7 +223,132 @@ fn suite_figures() {
     let off = mean_abs("rough", OFF);
     let tt = mean_abs("rough", TT);
     println!("rough, mean of 10 seeds: off {off:.3}°, truetrack {tt:.3}°");
-    assert!(tt < 0.7 * off, "rough: {tt} vs {off}");
+    assert!(tt <= 0.1 * off, "rough: {tt} vs {off}");
+}
+
+fn scenario_at(name: &str, hz: u32) -> Scenario {
+    let mut sc = Scenario::builtin(name).unwrap();
+    sc.control_hz = hz;
+    sc
+}
+
+/// The world is continuous: the command is held over a control step while
+/// the slopes under the wheels change. Integrating at the control rate
+/// alone (one slope per step) put 0.014° on the trapezoid's `off` run and
+/// let a controller match the integrator instead of the ground; now the
+/// physics sub-steps, so a run hardly depends on how `advance` is called
+/// (0.003°: within a call the wheels' fore-aft swing is extrapolated
+/// linearly, and the pose is solved at its end).
+#[test]
+fn the_world_does_not_depend_on_the_physics_step() {
+    let sc = Scenario::builtin("paper-trapezoid").unwrap();
+    let base = truetrack_core::compensation::base_speeds(&Geometry::ORYX2, 0.13, 0.0);
+    let drive = |dt: f64| {
+        let mut sim = Sim::new(&sc, Geometry::ORYX2, 0).unwrap();
+        let n = (sc.duration_s / dt).round() as usize;
+        for _ in 0..n {
+            sim.command(base);
+            sim.advance(dt);
+        }
+        (sim.metrics().end_yaw_deg, sim.position().0)
+    };
+    let (yaw_coarse, x_coarse) = drive(0.05);
+    let (yaw_fine, x_fine) = drive(0.0005);
+    assert!(yaw_coarse.abs() > 8.0, "{yaw_coarse}");
+    assert!(
+        (yaw_coarse - yaw_fine).abs() < 0.005,
+        "20 Hz {yaw_coarse}° vs 2 kHz {yaw_fine}°"
+    );
+    assert!((x_coarse - x_fine).abs() < 1e-4, "{x_coarse} vs {x_fine}");
+}
+
+/// The simulator's motion model and `oracle_command` agree: an observer who
+/// knows the ground, commanding at 1 kHz, keeps every ideal scenario
+/// straight. So what the controllers leave is theirs, not the model's.
+#[test]
+fn an_oracle_keeps_every_ideal_scenario_straight() {
+    for name in [
+        "paper-trapezoid",
+        "pit",
+        "bumps",
+        "step",
+        "rough",
+        "turning-trapezoid",
+    ] {
+        let sc = Scenario::builtin(name).unwrap();
+        let base = truetrack_core::compensation::base_speeds(&Geometry::ORYX2, 0.13, sc.yaw_rate);
+        let mut sim = Sim::new(&sc, Geometry::ORYX2, 3).unwrap();
+        let dt = 0.001;
+        for _ in 0..(sc.duration_s / dt).round() as usize {
+            let c = sim.oracle_command(base, dt);
+            sim.command(c);
+            sim.advance(dt);
+        }
+        let m = sim.metrics();
+        assert!(m.end_yaw_deg.abs() < 0.005, "{name}: {}°", m.end_yaw_deg);
+        assert!(
+            m.lateral_offset_m.abs() < 1e-4,
+            "{name}: {} m",
+            m.lateral_offset_m
+        );
+    }
+}
+
+/// "At 20 Hz or faster": the controller's filters are set in seconds, not
+/// steps, so a faster loop is at least as good. (With the window and the
+/// prediction in steps, 40 Hz gave 0.72° here: the prediction's gain grew
+/// with the rate until the commands oscillated between steps.)
+#[test]
+fn truetrack_holds_at_higher_control_rates() {
+    let at20 = mean_abs_end_yaw(&scenario_at("paper-trapezoid", 20), TT, 0..1).unwrap();
+    for hz in [25, 40, 50, 100, 200] {
+        let sc = scenario_at("paper-trapezoid", hz);
+        let r = run(&sc, TT, RunOptions::default()).unwrap();
+        let tt = r.metrics.end_yaw_deg.abs();
+        println!("paper-trapezoid at {hz} Hz: truetrack {tt:.3}°");
+        assert!(tt <= at20, "{hz} Hz: {tt}° vs {at20}° at 20 Hz");
+        assert_eq!(r.rejected, 0);
+    }
+    for hz in [50, 100] {
+        let sc = scenario_at("paper-trapezoid-realistic", hz);
+        let tt = mean_abs_end_yaw(&sc, TT, 0..10).unwrap();
+        println!("realistic at {hz} Hz: truetrack {tt:.3}°");
+        assert!(tt <= 0.25, "{hz} Hz realistic: {tt}°");
+    }
+}
+
+/// A rover that starts with one wheel on a bump: its heights are not
+/// coplanar, and the terrain memory starts with the most level plane
+/// through three wheels plus a ramp up to the fourth, instead of a
+/// straight line between the side's two wheels (which the rear wheel would
+/// then follow across ground that is flat). Seeds 3 and 7 of `rough` start
+/// like this.
+#[test]
+fn starting_with_a_wheel_on_a_bump() {
+    let sc = Scenario {
+        name: "start-on-bump".into(),
+        duration_s: 12.0,
+        terrain: TerrainSpec::Bumps {
+            left: vec![terrain::Bump {
+                at_m: 0.4,
+                height_m: 0.05,
+                width_m: 0.3,
+            }],
+            right: vec![],
+        },
+        ..Scenario::builtin("flat").unwrap()
+    };
+    let off = run(&sc, OFF, RunOptions::default())
+        .unwrap()
+        .metrics
+        .end_yaw_deg;
+    let tt = run(&sc, TT, RunOptions::default())
+        .unwrap()
+        .metrics
+        .end_yaw_deg;
+    println!("start on a bump: off {off:.3}°, truetrack {tt:.3}°");
+    assert!(off.abs() > 0.2, "{off}");
+    assert!(tt.abs() <= 0.1 * off.abs(), "truetrack {tt}° vs off {off}°");
 }
 
 #[test]
