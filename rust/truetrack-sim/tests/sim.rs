@@ -400,3 +400,32 @@ imu_noise_deg = 0.05
     let err = parse_csv("0,0,0\n0,1,0\n", "t.csv", 0.0, 1.0).unwrap_err();
     assert!(err.to_string().contains("x must increase"));
 }
+
+/// The demo's ten rough seeds are not what the defaults were fitted to:
+/// forty others hold the 10 % too, driving forward and in reverse (where the
+/// rear wheels lead and the preview runs the other way).
+#[test]
+fn rough_ground_holds_on_other_seeds_and_in_reverse() {
+    let forward = Scenario::builtin("rough").unwrap();
+    let reverse = Scenario {
+        name: "rough-reverse".into(),
+        forward_mps: -0.13,
+        terrain: TerrainSpec::Rough {
+            amplitude_m: 0.06,
+            from_m: -2.0,
+            to_m: -0.4,
+            density_per_m: 3.0,
+        },
+        ..forward.clone()
+    };
+    for sc in [forward, reverse] {
+        let off = mean_abs_end_yaw(&sc, OFF, 100..140).unwrap();
+        let tt = mean_abs_end_yaw(&sc, TT, 100..140).unwrap();
+        println!(
+            "{}, seeds 100-139: off {off:.3}°, truetrack {tt:.3}° ({:.1} %)",
+            sc.name,
+            100.0 * tt / off
+        );
+        assert!(tt <= 0.1 * off, "{}: {tt}° vs off {off}°", sc.name);
+    }
+}
