@@ -15,7 +15,7 @@
 //! past what the bias correction can take.
 
 /// Largest window, samples.
-pub const MAX_WINDOW: usize = 32;
+pub const MAX_WINDOW: usize = 64;
 
 /// Least-squares derivative over the last `window` samples, kept oldest
 /// first in a fixed array (a shift per push is cheaper than ring arithmetic
