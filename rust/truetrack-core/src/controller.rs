@@ -533,15 +533,13 @@ impl Controller {
         };
         if track[trail] == plane[trail] {
             push(at(x0));
+            push((xt, track[trail]));
         } else {
             let r = ramp(trail);
             push(at(x0 - r));
             push(at(xt - r));
             push((xt, track[trail]));
             push(at(xt + r));
-        }
-        if track[trail] == plane[trail] {
-            push((xt, track[trail]));
         }
         if track[lead] != plane[lead] {
             push(at(xl - ramp(lead)));

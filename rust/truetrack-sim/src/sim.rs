@@ -220,16 +220,15 @@ impl Sim {
     ///
     /// The world is continuous: within `dt` the slope under each wheel
     /// changes and the drives' speeds follow their lag, while the command
-    /// is held. So `dt` is cut into sub-steps of at most [`SUBSTEP_S`]; in
+    /// is held. So `dt` is cut into sub-steps of at most [`SUBSTEP_S`]. In
     /// each, every wheel moves at its exact mean speed over the sub-step
     /// (first-order lag) divided by the slope under it at the sub-step's
-    /// midpoint (a second-order rule), and the wheels'
-    /// positions are extrapolated from the step's start with their fore-aft
-    /// swing rates. The pose (four contact conditions) is solved once at the
-    /// end of the step. An integration at the control rate alone would
-    /// take the slope at the step's start for the whole step, which
-    /// rewards a controller for matching the simulator rather than the
-    /// ground.
+    /// midpoint (a second-order rule); the wheels' positions are
+    /// extrapolated from the step's start with their fore-aft swing rates.
+    /// The pose (four contact conditions) is solved once at the end of the
+    /// step. Integrating at the control rate alone would hold the slope at
+    /// the step's start for the whole step, which rewards a controller for
+    /// matching the simulator rather than the ground.
     pub fn advance(&mut self, dt: f64) {
         let n = (dt / SUBSTEP_S).ceil().max(1.0);
         let h = dt / n;
