@@ -115,7 +115,7 @@ impl Default for CompensationConfig {
 pub struct PredictionConfig {
     /// On or off.
     pub enabled: bool,
-    /// How far ahead, s (0.07 s is 1.4 steps at 20 Hz).
+    /// How far ahead, s (0.08 s is 1.6 steps at 20 Hz).
     pub horizon_s: f64,
     /// Shortest span the slope's rate of change is measured over, s (one
     /// step at 20 Hz; several at higher rates).
@@ -126,7 +126,7 @@ impl Default for PredictionConfig {
     fn default() -> Self {
         Self {
             enabled: true,
-            horizon_s: 0.07,
+            horizon_s: 0.08,
             rate_span_s: 0.05,
         }
     }
@@ -164,8 +164,8 @@ impl Default for PreviewConfig {
         Self {
             enabled: true,
             cell_m: 0.005,
-            baseline_m: 0.035,
-            lead_s: 0.05,
+            baseline_m: 0.045,
+            lead_s: 0.08,
             anchor: true,
             anchor_tau_s: 0.12,
         }

@@ -165,8 +165,9 @@ pub struct Controller {
     max_step_rate: f64,
     height_var: f64,
     estimator: Estimator,
-    /// Tracked heights (0..4) and along-track offsets (4..8).
-    derivative: Derivative<8>,
+    /// Tracked heights (0..4), along-track offsets (4..8) and wheel speeds
+    /// (8..12).
+    derivative: Derivative<12>,
     memory: [TerrainMemory; 2],
     /// The estimator's common error in vertical velocity, m/s, as the
     /// trailing wheels on recorded ground show it (smoothed).
@@ -332,9 +333,11 @@ impl Controller {
         let est = self.estimator.update(&h, dt);
         let epoch = *self.epoch.get_or_insert(s.utime);
         let t = (s.utime - epoch) as f64 * 1e-6;
-        let mut series = [0.0; 8];
+        self.update_wheel_speed(dt);
+        let mut series = [0.0; 12];
         series[..WHEELS].copy_from_slice(&est.track);
-        series[WHEELS..].copy_from_slice(&ax);
+        series[WHEELS..2 * WHEELS].copy_from_slice(&ax);
+        series[2 * WHEELS..].copy_from_slice(&self.wheel_speed);
         self.derivative.push(t, &series);
         let base = base_speeds(&g, s.forward, s.yaw_rate);
         let mut out = Output {
@@ -347,7 +350,6 @@ impl Controller {
             dt_s: dt,
             ..Output::default()
         };
-        self.update_wheel_speed(dt);
         let mut cmd = base;
         match self.derivative.slope() {
             None => out.flags |= flags::FIRST_STEP,
@@ -364,7 +366,7 @@ impl Controller {
     #[allow(clippy::too_many_arguments)]
     fn compensate(
         &mut self,
-        slope: &crate::derivative::Slope<8>,
+        slope: &crate::derivative::Slope<12>,
         track: &[f64; WHEELS],
         ax: &[f64; WHEELS],
         t: f64,
@@ -410,7 +412,7 @@ impl Controller {
                 }
                 base[f]
             } else {
-                self.pivot_speed(side, &vz, &axr, &mut s)
+                self.pivot_speed(side, &vz, &axr, &slope.mean, &mut s)
             };
             self.odometry_m[side] += pivot[side] * dt;
         }
@@ -615,15 +617,28 @@ impl Controller {
     /// `i` moves at `p + ȧx_i` and its slope is `vz_i / (p + ȧx_i)`, with
     /// `p = mean(w / sqrt(1 + s²)) - mean(ȧx)`: a fixed point, warm-started
     /// from the last step.
+    ///
+    /// The vertical velocities are least-squares rates over the derivative's
+    /// window, so the slopes divide them by the wheels' speeds over the same
+    /// window (their means, `mean`), not by the newest ones. Dividing by the
+    /// newest speed closes a loop within one step (a faster wheel measures a
+    /// smaller slope and is slowed, and the prediction amplifies the
+    /// alternation): on a 45° ramp the commands alternated from step to
+    /// step, and on a 55° one by ±0.1 m/s. Returns the pivot's speed now
+    /// (from the newest speeds), for the odometry; the window's pivot speed
+    /// is kept for the anchor.
     fn pivot_speed(
         &mut self,
         side: usize,
         vz: &[f64; WHEELS],
         axr: &[f64; WHEELS],
+        mean: &[f64; 12],
         s: &mut [f64; WHEELS],
     ) -> f64 {
         let (f, r) = SIDES[side];
-        let (wf, wr) = (self.wheel_speed[f], self.wheel_speed[r]);
+        // The wheels' speeds over the derivative's window, the same window
+        // the vertical velocities come from (see the doc above).
+        let (wf, wr) = (mean[2 * WHEELS + f], mean[2 * WHEELS + r]);
         let swing = 0.5 * (axr[f] + axr[r]);
         let mut p = match self.progress[side] {
             Some(p) => p,
@@ -645,7 +660,10 @@ impl Controller {
         s[f] = slope_of(f, p);
         s[r] = slope_of(r, p);
         self.progress[side] = Some(p);
-        p
+        // The pivot's speed now, for the odometry: the newest speeds.
+        let (sf, sr) = (s[f], s[r]);
+        let (wf, wr) = (self.wheel_speed[f], self.wheel_speed[r]);
+        0.5 * (wf / (1.0 + sf * sf).sqrt() + wr / (1.0 + sr * sr).sqrt()) - swing
     }
 
     /// Advance the drive model by one step: the speed each wheel really had

@@ -40,6 +40,10 @@ pub struct Slope<const N: usize> {
     pub sxx: f64,
     /// How far the window's centre lies behind the newest sample, s.
     pub lag_s: f64,
+    /// Mean of each series over the window: its value at the window's
+    /// centre, `lag_s` behind the newest sample, for a series that changes
+    /// linearly.
+    pub mean: [f64; N],
 }
 
 impl<const N: usize> Derivative<N> {
@@ -105,6 +109,7 @@ impl<const N: usize> Derivative<N> {
                 rate,
                 sxx: 0.5 * dt * dt,
                 lag_s: 0.5 * dt,
+                mean: core::array::from_fn(|i| 0.5 * (y[0][i] + y[1][i])),
             });
         }
         let t0 = t[n - 1];
@@ -135,6 +140,7 @@ impl<const N: usize> Derivative<N> {
             rate: sxy.map(|s| s * inv_sxx),
             sxx,
             lag_s: -tm,
+            mean: ym,
         })
     }
 }

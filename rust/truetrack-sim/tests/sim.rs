@@ -429,3 +429,52 @@ fn rough_ground_holds_on_other_seeds_and_in_reverse() {
         assert!(tt <= 0.1 * off, "{}: {tt}° vs off {off}°", sc.name);
     }
 }
+
+/// The commands do not chatter on steep ground. With the vertical velocity
+/// (a least-squares rate over 0.2 s) divided by the newest wheel speed, a
+/// faster wheel measured a smaller slope within one step and the prediction
+/// amplified the alternation: on a 55° trapezoid the commands alternated by
+/// up to 0.096 m/s from step to step (0.015 m/s at 45°). Now the slope
+/// divides by the wheel speeds over the same window.
+#[test]
+fn commands_do_not_alternate_on_steep_ramps() {
+    for deg in [45.0, 55.0] {
+        let sc = Scenario {
+            name: format!("steep-{deg}"),
+            terrain: TerrainSpec::Trapezoid {
+                side: terrain::Side::Right,
+                start_m: 0.5,
+                height_m: 0.18,
+                ramp_deg: deg,
+                top_m: 0.33,
+            },
+            ..Scenario::builtin("paper-trapezoid").unwrap()
+        };
+        let r = run(
+            &sc,
+            TT,
+            RunOptions {
+                record: true,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let (mut alternations, mut worst) = (0, 0.0f64);
+        for w in 0..4 {
+            let v: Vec<f64> = r.trace.iter().map(|t| t.command[w]).collect();
+            for i in 1..v.len() - 1 {
+                let (a, b) = (v[i] - v[i - 1], v[i + 1] - v[i]);
+                if a * b < 0.0 && a.abs() > 1e-3 && b.abs() > 1e-3 {
+                    alternations += 1;
+                    worst = worst.max(a.abs().min(b.abs()));
+                }
+            }
+        }
+        println!(
+            "{deg}° trapezoid: {alternations} alternations over 1 mm/s, the largest {worst:.4} m/s, end yaw {:.3}°",
+            r.metrics.end_yaw_deg
+        );
+        assert!(worst < 0.01, "{deg}°: commands alternate by {worst} m/s");
+        assert!(alternations < 15, "{deg}°: {alternations} alternations");
+    }
+}
