@@ -20,6 +20,8 @@ const _: () = assert!(CELLS.is_power_of_two());
 #[derive(Debug, Clone)]
 pub struct TerrainMemory {
     cell_m: f64,
+    /// `1 / cell_m`, per metre (a multiply where a divide would cost more).
+    per_m: f64,
     id: [i64; CELLS],
     value: [f64; CELLS],
     /// The last point written, to fill the cells in between.
@@ -31,6 +33,7 @@ impl TerrainMemory {
     pub fn new(cell_m: f64) -> Self {
         Self {
             cell_m,
+            per_m: 1.0 / cell_m,
             id: [i64::MIN; CELLS],
             value: [0.0; CELLS],
             last: None,
@@ -67,8 +70,8 @@ impl TerrainMemory {
                 return;
             }
             let (lo, hi) = if dx > 0.0 { (x0, x_m) } else { (x_m, x0) };
-            let first = floor_i64(lo / self.cell_m - 0.5) + 1;
-            let last = floor_i64(hi / self.cell_m - 0.5);
+            let first = floor_i64(lo * self.per_m - 0.5) + 1;
+            let last = floor_i64(hi * self.per_m - 0.5);
             if last - first < (CELLS / 4) as i64 {
                 for c in first..=last {
                     let xc = (c as f64 + 0.5) * self.cell_m;
@@ -115,8 +118,8 @@ impl TerrainMemory {
     /// a kink it errs equally on both sides and the distance rolled still
     /// comes out right; its noise falls as `half_m^-1.5`.
     pub fn slope(&self, x_m: f64, half_m: f64) -> Option<f64> {
-        let lo = floor_i64((x_m - half_m) / self.cell_m - 0.5) + 1;
-        let hi = floor_i64((x_m + half_m) / self.cell_m - 0.5);
+        let lo = floor_i64((x_m - half_m) * self.per_m - 0.5) + 1;
+        let hi = floor_i64((x_m + half_m) * self.per_m - 0.5);
         if hi - lo < 1 || hi - lo >= (CELLS / 2) as i64 {
             return None;
         }
@@ -142,7 +145,7 @@ impl TerrainMemory {
     /// The value recorded at `x_m`, if that cell was written during the
     /// current pass (interpolated with its neighbour when both are known).
     pub fn read(&self, x_m: f64) -> Option<f64> {
-        let u = x_m / self.cell_m - 0.5;
+        let u = x_m * self.per_m - 0.5;
         let c0 = floor_i64(u);
         let f = u - c0 as f64;
         let get = |c: i64| {
