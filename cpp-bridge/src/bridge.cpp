@@ -388,10 +388,21 @@ void Bridge::publish_status(double t) {
   next_status_ = t + 1.0 / c_.status_hz;
 }
 
-void Bridge::run(int signal_fd) {
-  pollfd fds[3] = {{can_.fd(), POLLIN, 0}, {lcm_.fd(), POLLIN, 0}, {signal_fd, POLLIN, 0}};
+void Bridge::drain_can(double t) {
   Frame f;
   CanError e;
+  for (int k = 0; k < 256; ++k) {
+    const auto got = can_.receive(&f, &e);
+    if (got == CanSocket::Got::kNothing) return;
+    if (got == CanSocket::Got::kFrame)
+      on_frame(f, t);
+    else
+      on_error(e, t);
+  }
+}
+
+void Bridge::run(int signal_fd) {
+  pollfd fds[3] = {{can_.fd(), POLLIN, 0}, {lcm_.fd(), POLLIN, 0}, {signal_fd, POLLIN, 0}};
   for (;;) {
     const int n = ::poll(fds, 3, 1);
     if (n < 0 && errno != EINTR) throw std::runtime_error("poll failed");
@@ -402,14 +413,7 @@ void Bridge::run(int signal_fd) {
         std::fprintf(stderr, "bridge: signal %u: stopping the drives\n", si.ssi_signo);
       return;
     }
-    for (int k = 0; k < 256; ++k) {
-      const auto got = can_.receive(&f, &e);
-      if (got == CanSocket::Got::kNothing) break;
-      if (got == CanSocket::Got::kFrame)
-        on_frame(f, t);
-      else
-        on_error(e, t);
-    }
+    drain_can(t);
     if (fds[1].revents & POLLIN) lcm_.drain();
     if (mode_ == Mode::kRunning && c_.sync) {
       bool all = true;
@@ -423,20 +427,11 @@ void Bridge::run(int signal_fd) {
 // ------------------------------------------------------------------ start-up
 
 void Bridge::pump(double until) {
-  Frame f;
-  CanError e;
   pollfd p{can_.fd(), POLLIN, 0};
   for (;;) {
     const double t = now();
     heartbeat_tick(t);
-    for (;;) {
-      const auto got = can_.receive(&f, &e);
-      if (got == CanSocket::Got::kNothing) break;
-      if (got == CanSocket::Got::kFrame)
-        on_frame(f, t);
-      else
-        on_error(e, t);
-    }
+    drain_can(t);
     // Early only for the answer to an SDO in flight.
     if ((sdo_wheel_ >= 0 && sdo_done_) || t >= until) return;
     const int ms = static_cast<int>(std::ceil(std::min(until - t, 0.01) * 1000));

@@ -71,6 +71,9 @@ class Bridge {
   bool tx(const canopen::Frame& f);
   void on_frame(const canopen::Frame& f, double t);
   void on_error(const CanError& e, double t);
+  /// Handle what waits on the CAN socket: at most 256 frames or errors a
+  /// call, so that a flooded bus cannot starve the rest of the loop.
+  void drain_can(double t);
   void on_wheel_cmd(const void* data, uint32_t size, int64_t recv_utime);
   void on_fault_reset(const void* data, uint32_t size);
   void housekeeping(double t);

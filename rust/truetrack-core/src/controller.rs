@@ -179,7 +179,6 @@ pub struct Controller {
     prev_utime: i64,
     last_cmd_utime: Option<i64>,
     prev_cmd: [f64; WHEELS],
-    prev_slope: Option<[f64; WHEELS]>,
     /// Recent path slopes and their times (s), for the prediction's rate.
     slope_history: SlopeHistory,
     history: [[f64; WHEELS]; MAX_DELAY_STEPS + 1],
@@ -230,7 +229,6 @@ impl Controller {
             prev_utime: 0,
             last_cmd_utime: None,
             prev_cmd: [0.0; WHEELS],
-            prev_slope: None,
             slope_history: SlopeHistory::default(),
             history: [[0.0; WHEELS]; MAX_DELAY_STEPS + 1],
             history_head: 0,
@@ -262,7 +260,6 @@ impl Controller {
             m.clear();
         }
         self.epoch = None;
-        self.prev_slope = None;
         self.slope_history.clear();
         self.progress = [None; 2];
         self.anchor_err = 0.0;
@@ -489,7 +486,6 @@ impl Controller {
             }
         }
         out.slope = used;
-        self.prev_slope = Some(s);
     }
 
     /// Start a side's memory, so that anchoring holds from the first step
