@@ -118,7 +118,10 @@ pub mod abort {
     pub const LENGTH: u32 = 0x0607_0010;
     pub const NO_SUBINDEX: u32 = 0x0609_0011;
     pub const RANGE: u32 = 0x0609_0030;
+    pub const TOO_HIGH: u32 = 0x0609_0031;
+    pub const TOO_LOW: u32 = 0x0609_0032;
     pub const GENERAL: u32 = 0x0800_0000;
+    pub const STORE: u32 = 0x0800_0020;
     pub const STATE: u32 = 0x0800_0022;
 }
 
@@ -128,12 +131,13 @@ pub enum SdoRequest {
     /// Initiate upload (read) of `index:sub`.
     Upload { index: u16, sub: u8 },
     /// Expedited download (write) of `len` bytes (1..=4; 4 when the size
-    /// is not indicated).
+    /// is not indicated, and then `sized` is false).
     Download {
         index: u16,
         sub: u8,
         value: u32,
         len: u8,
+        sized: bool,
     },
     /// The client aborted.
     Abort { index: u16, sub: u8, code: u32 },
@@ -152,16 +156,14 @@ pub fn sdo_request(m: &Msg) -> Option<SdoRequest> {
     let value = u32::from_le_bytes([d[4], d[5], d[6], d[7]]);
     Some(match d[0] >> 5 {
         1 if d[0] & 0x02 != 0 => {
-            let len = if d[0] & 0x01 != 0 {
-                4 - ((d[0] >> 2) & 0x03)
-            } else {
-                4
-            };
+            let sized = d[0] & 0x01 != 0;
+            let len = if sized { 4 - ((d[0] >> 2) & 0x03) } else { 4 };
             SdoRequest::Download {
                 index,
                 sub,
                 value,
                 len,
+                sized,
             }
         }
         2 => SdoRequest::Upload { index, sub },
@@ -322,6 +324,7 @@ mod tests {
                     sub,
                     value,
                     len: l,
+                    sized: true,
                 } => {
                     assert_eq!((index, sub, l), (0x6083, 0, len));
                     assert_eq!(value, 0x0102_0304 & (u32::MAX >> (32 - 8 * len as u32)));

@@ -21,6 +21,13 @@ pub enum Action {
     Recover,
     /// Power-cycle: boot-up again with power-on values.
     Reboot,
+    /// Set a dictionary value as the vendor's tool would (no SDO checks):
+    /// `set INDEX SUB VALUE`.
+    Set {
+        index: u16,
+        sub: u8,
+        value: u32,
+    },
     /// Flood the bus with high-priority frames for this many seconds.
     Flood(f64),
     /// Put an error frame on the bus: controller error-passive.
@@ -38,11 +45,11 @@ pub struct Injection {
 
 #[derive(Debug, Error, PartialEq)]
 pub enum InjectError {
-    #[error("unknown fault kind {0:?} (fault CODE, heartbeat-stop, heartbeat-start, sdo-mute, sdo-unmute, silent, recover, reboot, flood SECONDS, error-passive, bus-off)")]
+    #[error("unknown fault kind {0:?} (fault CODE, heartbeat-stop, heartbeat-start, sdo-mute, sdo-unmute, silent, recover, reboot, set INDEX SUB VALUE, flood SECONDS, error-passive, bus-off)")]
     Kind(String),
     #[error("bad number {0:?}")]
     Number(String),
-    #[error("expected NODE KIND [ARG], got {0:?}")]
+    #[error("expected NODE KIND [ARG...], got {0:?}")]
     Shape(String),
 }
 
@@ -54,13 +61,31 @@ fn number(s: &str) -> Result<u32, InjectError> {
     r.map_err(|_| InjectError::Number(s.into()))
 }
 
-/// Parse `NODE KIND [ARG]` (words separated by spaces or colons).
+/// Parse `NODE KIND [ARG...]` (words separated by spaces or colons).
 pub fn parse(line: &str) -> Result<Injection, InjectError> {
     let w: Vec<&str> = line.split([' ', ':']).filter(|s| !s.is_empty()).collect();
-    if w.len() < 2 || w.len() > 3 {
+    if w.len() < 2 || w.len() > 5 {
         return Err(InjectError::Shape(line.into()));
     }
     let node = u8::try_from(number(w[0])?).map_err(|_| InjectError::Number(w[0].into()))?;
+    if w[1] == "set" {
+        let [_, _, i, s, v] = w[..] else {
+            return Err(InjectError::Shape(line.into()));
+        };
+        let index = u16::try_from(number(i)?).map_err(|_| InjectError::Number(i.into()))?;
+        let sub = u8::try_from(number(s)?).map_err(|_| InjectError::Number(s.into()))?;
+        return Ok(Injection {
+            node,
+            action: Action::Set {
+                index,
+                sub,
+                value: number(v)?,
+            },
+        });
+    }
+    if w.len() > 3 {
+        return Err(InjectError::Shape(line.into()));
+    }
     let arg = w.get(2).copied();
     let action = match (w[1], arg) {
         ("fault", Some(c)) => {
@@ -117,5 +142,18 @@ mod tests {
         assert!(matches!(parse("1 explode"), Err(InjectError::Kind(_))));
         assert!(matches!(parse("1 fault"), Err(InjectError::Kind(_))));
         assert!(matches!(parse("300 reboot"), Err(InjectError::Number(_))));
+        assert_eq!(
+            parse("2 set 0x608B 0 0xFD").unwrap().action,
+            Action::Set {
+                index: 0x608B,
+                sub: 0,
+                value: 0xFD
+            }
+        );
+        assert!(matches!(
+            parse("2 set 0x608B 0"),
+            Err(InjectError::Shape(_))
+        ));
+        assert!(matches!(parse("2 reboot 1 2"), Err(InjectError::Shape(_))));
     }
 }

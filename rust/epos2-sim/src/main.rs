@@ -13,6 +13,7 @@ use anyhow::{bail, Context, Result};
 use clap::Parser;
 use epos2_sim::canopen::Msg;
 use epos2_sim::drive::Drive;
+use epos2_sim::eds::Eds;
 use epos2_sim::inject::{self, Action, Injection};
 use socketcan::{CanErrorFrame, CanFrame, CanSocket, EmbeddedFrame, Socket, StandardId};
 
@@ -31,6 +32,10 @@ struct Args {
     /// Encoder counts per motor turn (quadcounts are four times this).
     #[arg(long, default_value_t = 500)]
     encoder_counts: u32,
+    /// The drives' object dictionary, an EDS file (CiA 306). Default: the
+    /// committed EPOS2 70/10 dictionary (config/eds/epos2-70-10.eds).
+    #[arg(long)]
+    eds: Option<PathBuf>,
     /// Timed fault injection, SECONDS:NODE:KIND[:ARG], e.g.
     /// 3.0:2:fault:0x2310 (repeatable). NODE 0 means every node.
     #[arg(long)]
@@ -102,10 +107,14 @@ fn main() -> Result<()> {
         libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
     }
 
+    let eds = std::sync::Arc::new(match &a.eds {
+        Some(p) => Eds::load(p)?,
+        None => Eds::epos2(),
+    });
     let mut drives: Vec<Drive> = a
         .nodes
         .iter()
-        .map(|&n| Drive::new(n, a.encoder_counts))
+        .map(|&n| Drive::with_eds(n, a.encoder_counts, eds.clone()))
         .collect();
     let t0 = Instant::now();
     let mut last = 0.0f64;
@@ -114,7 +123,13 @@ fn main() -> Result<()> {
     let mut flood_sent = 0u64;
     let mut line = String::new();
     let mut states: Vec<_> = drives.iter().map(|d| (d.nmt(), d.state())).collect();
-    eprintln!("epos2-sim: nodes {:?} on {}", a.nodes, a.can);
+    eprintln!(
+        "epos2-sim: nodes {:?} on {}, {} ({} entries)",
+        a.nodes,
+        a.can,
+        eds.device.product_name,
+        eds.entries.len()
+    );
 
     while !STOP.load(Ordering::Relaxed) {
         let now = t0.elapsed().as_secs_f64();
@@ -169,6 +184,12 @@ fn main() -> Result<()> {
                             Action::Silent => d.injected.silent = true,
                             Action::Recover => d.injected = Default::default(),
                             Action::Reboot => d.reboot(),
+                            Action::Set { index, sub, value } if !d.force(index, sub, value) => {
+                                eprintln!(
+                                    "epos2-sim: node {}: no object 0x{index:04X}:{sub}",
+                                    d.id
+                                );
+                            }
                             _ => {}
                         }
                     }
