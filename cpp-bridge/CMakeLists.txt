@@ -37,7 +37,8 @@ add_custom_target(lcmtypes_cpp DEPENDS ${GEN_HEADERS})
 
 # The protocol and configuration code, without I/O: shared by the bridge
 # and its unit tests.
-add_library(bridge_core STATIC src/canopen.cpp src/config.cpp src/units.cpp)
+add_library(bridge_core STATIC src/canopen.cpp src/config.cpp src/units.cpp src/startup.cpp
+  src/can_link.cpp)
 target_include_directories(bridge_core PUBLIC src)
 
 add_executable(truetrack-can-bridge
@@ -65,6 +66,14 @@ target_link_libraries(test_config PRIVATE bridge_core)
 target_compile_definitions(test_config PRIVATE
   CONFIG_DIR="${CMAKE_CURRENT_SOURCE_DIR}/config")
 add_test(NAME config COMMAND test_config)
+# The bridge's start-up writes held against the drive's published object
+# dictionary, and its start-up decisions.
+add_executable(test_startup test/test_startup.cpp)
+target_link_libraries(test_startup PRIVATE bridge_core)
+target_compile_definitions(test_startup PRIVATE
+  EDS_FILE="${CMAKE_CURRENT_SOURCE_DIR}/../config/eds/epos2-70-10.eds"
+  CONFIG_DIR="${CMAKE_CURRENT_SOURCE_DIR}/config")
+add_test(NAME startup COMMAND test_startup)
 add_executable(test_lcmtypes test/test_lcmtypes.cpp)
 add_dependencies(test_lcmtypes lcmtypes_cpp)
 target_include_directories(test_lcmtypes SYSTEM PRIVATE ${GEN_DIR} ${LCM_INCLUDE_DIR})

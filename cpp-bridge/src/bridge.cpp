@@ -10,6 +10,8 @@
 #include <cstdio>
 #include <vector>
 
+#include "can_link.hpp"
+#include "startup.hpp"
 #include "truetrack/drive_status_t.hpp"
 #include "truetrack/fault_reset_t.hpp"
 #include "truetrack/wheel_cmd_t.hpp"
@@ -49,12 +51,6 @@ uint16_t toward_enabled(DriveState s) {
 
 bool is_fault(DriveState s) {
   return s == DriveState::kFault || s == DriveState::kFaultReactionActive;
-}
-
-/// Faults that the bridge's own silence causes on the drives (its
-/// heartbeat missing, bus trouble): cleared when the bridge recovers.
-bool communication_fault(uint16_t code) {
-  return code == 0x8130 || code == 0x8120 || code == 0x81FD || code == 0x8110 || code == 0x8111;
 }
 
 }  // namespace
@@ -105,6 +101,19 @@ void Bridge::on_frame(const Frame& f, double t) {
       if (*s == NmtState::kBootUp) w.booted = true;
       if (w.nmt != *s) status_dirty_ = true;
       w.nmt = *s;
+      const bool serving = mode_ != Mode::kStarting && mode_ != Mode::kBusOff;
+      if (serving && *s == NmtState::kBootUp) {
+        // The drive restarted (power cycle, reset): it is back at its
+        // power-on configuration, disabled. Stop the others, configure it
+        // again, then bring all four up.
+        enter_fault(i, "boot-up message: the drive restarted; configuring it again");
+        schedule_init(1 << i, 0.2);
+      } else if (serving && w.lost) {
+        std::fprintf(stderr,
+                     "bridge: %s: heartbeat back (NMT state 0x%02X); configuring it again\n",
+                     who(i).c_str(), static_cast<unsigned>(*s));
+        schedule_init(1 << i, 0.05);
+      }
       w.lost = false;
     }
   } else if (fn == canopen::cob::kEmcy) {
@@ -169,6 +178,12 @@ void Bridge::on_error(const CanError& e, double t) {
 
 // ------------------------------------------------------------------ LCM in
 
+void Bridge::schedule_init(int mask, double delay_s) {
+  const double at = now() + delay_s;
+  if (pending_init_ == 0 || at < next_reinit_) next_reinit_ = at;
+  pending_init_ |= mask;
+}
+
 void Bridge::on_wheel_cmd(const void* data, uint32_t size, int64_t recv_utime) {
   truetrack::wheel_cmd_t m{};
   if (m.decode(data, 0, static_cast<int>(size)) != static_cast<int>(size)) {
@@ -228,7 +243,7 @@ void Bridge::on_fault_reset(const void* data, uint32_t size) {
   const int mask = m.wheel_mask & 0x0F;
   std::fprintf(stderr, "bridge: fault reset requested (wheel mask 0x%X)\n", mask);
   ++resets_;
-  reinitialise(mask, "fault reset");
+  reinitialise(mask, 0xF, "fault reset");
 }
 
 // ------------------------------------------------------------------ running
@@ -236,10 +251,13 @@ void Bridge::on_fault_reset(const void* data, uint32_t size) {
 void Bridge::send_rpdos(bool quick_stop) {
   for (int i = 0; i < kWheels; ++i) {
     Wheel& w = w_[i];
-    if (w.lost) continue;
     uint16_t word;
     int32_t target = 0;
-    if (quick_stop || w.faulted || is_fault(w.state)) {
+    if (w.lost) {
+      // Its heartbeat is gone but it may still hear: it must never keep its
+      // last target velocity.
+      word = cw::kQuickStop;
+    } else if (quick_stop || w.faulted || is_fault(w.state)) {
       word = w.state == DriveState::kOperationEnabled || w.state == DriveState::kQuickStopActive
                  ? cw::kQuickStop
                  : cw::kShutdown;
@@ -265,10 +283,18 @@ void Bridge::enter_fault(int i, const std::string& why) {
 }
 
 void Bridge::heartbeat_tick(double t) {
-  if (t >= next_heartbeat_) {
-    tx(canopen::heartbeat(c_.master_node_id, NmtState::kOperational));
-    next_heartbeat_ = t + c_.heartbeat_ms / 1000.0;
+  // Bus-off: silent on purpose, so that the drives' consumers stop them.
+  if (t < next_heartbeat_ || mode_ == Mode::kBusOff) return;
+  if (!tx(canopen::heartbeat(c_.master_node_id, NmtState::kOperational))) {
+    // Not sent (transmit queue full): the deadline stays, and the next
+    // pass of the loop (within 1 ms) tries again.
+    ++heartbeat_retries_;
+    return;
   }
+  // The next deadline keeps the phase of this one, unless it is already
+  // past (the loop was held up): then a period from now.
+  const double period = c_.heartbeat_ms / 1000.0;
+  next_heartbeat_ = next_heartbeat_ + period > t ? next_heartbeat_ + period : t + period;
 }
 
 void Bridge::housekeeping(double t) {
@@ -279,6 +305,7 @@ void Bridge::housekeeping(double t) {
       Wheel& w = w_[i];
       if (!w.lost && w.heartbeat_at > 0 && t - w.heartbeat_at > c_.drive_lost_ms / 1000.0) {
         w.lost = true;
+        w.lost_at = t;
         char why[96];
         std::snprintf(why, sizeof why, "heartbeat lost (none for %.0f ms)",
                       (t - w.heartbeat_at) * 1000.0);
@@ -302,31 +329,46 @@ void Bridge::housekeeping(double t) {
     next_cycle_ = t + c_.cycle_ms / 1000.0;
     if (mode_ == Mode::kStopped || mode_ == Mode::kFaulted) {
       send_rpdos(true);
+      // A lost drive that has had the quick stop's time to come to rest is
+      // also told NMT Stop, again each cycle until its heartbeat is back.
+      for (int i = 0; i < kWheels; ++i)
+        if (w_[i].lost && t - w_[i].lost_at > c_.stop_s)
+          tx(canopen::nmt(NmtCommand::kStop, c_.node_id[i]));
     } else if (mode_ == Mode::kRunning && c_.sync && t - last_tx_at_ > 0.5 * c_.cycle_ms / 1000.0) {
       tx(canopen::sync());
     }
+    // With SYNC, each cycle's fresh TPDOs; without it, the TPDOs come
+    // only when their data change, so the last values stand and go out
+    // each cycle.
     bool any = false;
     for (auto& w : w_) any |= w.fresh;
-    if (any) publish_wheel_state(t);
+    if (any || (!c_.sync && mode_ != Mode::kBusOff)) publish_wheel_state(t);
   }
   // Bus state: back to error-active after 2 s without error frames.
   if (bus_state_ == truetrack::drive_status_t::BUS_ERROR_PASSIVE && t - last_error_at_ > 2.0) {
     bus_state_ = truetrack::drive_status_t::BUS_ERROR_ACTIVE;
     status_dirty_ = true;
   }
-  // Bus-off: re-initialise with backoff.
+  // Bus-off: after the backoff, transmit again and configure every drive
+  // afresh. The bridge received nothing while off the bus, so what the
+  // drives did meanwhile (their heartbeat consumers' faults) is read at
+  // start-up, where faults of communication only are reset.
   if (mode_ == Mode::kBusOff && t >= next_reinit_) {
-    int mask = 0;
-    for (int i = 0; i < kWheels; ++i)
-      if (communication_fault(w_[i].emcy) || w_[i].lost) mask |= 1 << i;
-    mode_ = Mode::kFaulted;  // transmitting again
+    mode_ = Mode::kFaulted;
     bus_state_ = truetrack::drive_status_t::BUS_ERROR_ACTIVE;
-    reinitialise(mask, "bus-off recovery");
+    pending_init_ = 0xF;
+  }
+  // Wheels to configure again (rebooted, heartbeat back, after bus-off),
+  // with backoff while it fails.
+  if (pending_init_ != 0 && mode_ != Mode::kBusOff && mode_ != Mode::kStarting &&
+      t >= next_reinit_) {
+    const int which = pending_init_;
+    pending_init_ = 0;
+    reinitialise(0, which, "recovery");
     if (mode_ != Mode::kRunning) {
       backoff_ = std::min(2 * backoff_, c_.reinit_backoff_max_s);
-      mode_ = Mode::kBusOff;
-      next_reinit_ = now() + backoff_;
-      std::fprintf(stderr, "bridge: re-initialisation failed; next try in %.1f s\n", backoff_);
+      schedule_init(which, backoff_);
+      std::fprintf(stderr, "bridge: recovery failed; next try in %.1f s\n", backoff_);
     } else {
       backoff_ = c_.reinit_backoff_min_s;
     }
@@ -334,10 +376,10 @@ void Bridge::housekeeping(double t) {
   if (status_dirty_ || t >= next_status_) publish_status(t);
 }
 
-void Bridge::reinitialise(int reset_mask, const char* why) {
+void Bridge::reinitialise(int reset_mask, int which, const char* why) {
   ++reinits_;
   try {
-    start(reset_mask);
+    start(reset_mask, which);
     std::fprintf(stderr, "bridge: %s: all drives enabled again\n", why);
   } catch (const StartupError& e) {
     mode_ = Mode::kFaulted;
@@ -371,8 +413,10 @@ void Bridge::publish_status(double t) {
     const Wheel& w = w_[i];
     m.node_id[i] = static_cast<int8_t>(c_.node_id[i]);
     // A state the drive has not confirmed for three cycles is not reported
-    // as if it were current.
-    const bool stale = t - w.tpdo_at > std::max(3 * c_.cycle_ms / 1000.0, 0.1);
+    // as if it were current. Without SYNC the TPDOs come only on a change,
+    // so there the drive's heartbeat says whether the last state stands.
+    const bool stale =
+        c_.sync ? t - w.tpdo_at > std::max(3 * c_.cycle_ms / 1000.0, 0.1) : w.tpdo_at < 0;
     m.state[i] = static_cast<int8_t>(w.lost || stale ? DriveState::kUnknown : w.state);
     m.emcy_code[i] = static_cast<int16_t>(w.emcy);
     m.error_register[i] = static_cast<int8_t>(w.error_register);
@@ -394,10 +438,15 @@ void Bridge::drain_can(double t) {
   for (int k = 0; k < 256; ++k) {
     const auto got = can_.receive(&f, &e);
     if (got == CanSocket::Got::kNothing) return;
-    if (got == CanSocket::Got::kFrame)
-      on_frame(f, t);
-    else
+    if (got == CanSocket::Got::kError)
       on_error(e, t);
+    else if (mode_ == Mode::kBusOff)
+      // A controller that is bus-off receives nothing; a virtual bus still
+      // delivers, so the frames are dropped here and nothing depends on
+      // them.
+      ++rx_while_bus_off_;
+    else
+      on_frame(f, t);
   }
 }
 
@@ -439,12 +488,13 @@ void Bridge::pump(double until) {
   }
 }
 
-canopen::SdoResponse Bridge::sdo_exchange(int i, const Frame& request, bool write, uint32_t value) {
+canopen::SdoResponse Bridge::sdo_exchange(int i, const Frame& request, bool write, uint32_t value,
+                                          int retries) {
   const uint16_t index = static_cast<uint16_t>(request.data[1] | request.data[2] << 8);
   const uint8_t sub = request.data[3];
   const auto want =
       write ? canopen::SdoResponse::Kind::kDownloaded : canopen::SdoResponse::Kind::kUploaded;
-  for (int attempt = 0; attempt <= c_.sdo_retries; ++attempt) {
+  for (int attempt = 0; attempt <= retries; ++attempt) {
     sdo_wheel_ = i;
     sdo_done_ = false;
     tx(request);
@@ -466,16 +516,19 @@ canopen::SdoResponse Bridge::sdo_exchange(int i, const Frame& request, bool writ
   }
   char b[200];
   std::snprintf(b, sizeof b, "%s: no SDO answer %s 0x%04X:%u (%d tries of %d ms)", who(i).c_str(),
-                write ? "writing" : "reading", index, sub, c_.sdo_retries + 1, c_.sdo_ms);
+                write ? "writing" : "reading", index, sub, retries + 1, c_.sdo_ms);
   throw StartupError(b);
 }
 
 uint32_t Bridge::sdo_read(int i, uint16_t index, uint8_t sub) {
-  return sdo_exchange(i, canopen::sdo_upload(c_.node_id[i], index, sub), false, 0).value;
+  return sdo_exchange(i, canopen::sdo_upload(c_.node_id[i], index, sub), false, 0, c_.sdo_retries)
+      .value;
 }
 
-void Bridge::sdo_write(int i, uint16_t index, uint8_t sub, uint32_t value, uint8_t len) {
-  sdo_exchange(i, canopen::sdo_download(c_.node_id[i], index, sub, value, len), true, value);
+void Bridge::sdo_write(int i, uint16_t index, uint8_t sub, uint32_t value, uint8_t len,
+                       int retries) {
+  sdo_exchange(i, canopen::sdo_download(c_.node_id[i], index, sub, value, len), true, value,
+               retries < 0 ? c_.sdo_retries : retries);
 }
 
 void Bridge::expect_state(int i, DriveState want, uint16_t word) {
@@ -503,6 +556,24 @@ void Bridge::expect_state(int i, DriveState want, uint16_t word) {
   throw StartupError(b);
 }
 
+std::vector<uint32_t> Bridge::read_errors(int i) {
+  std::vector<uint32_t> h;
+  const uint32_t n = sdo_read(i, 0x1003, 0);
+  for (uint32_t k = 1; k <= std::min<uint32_t>(n, 254); ++k)
+    h.push_back(sdo_read(i, 0x1003, static_cast<uint8_t>(k)));
+  return h;
+}
+
+void Bridge::check_interface() {
+  const LinkInfo l = query_link(can_.iface());
+  const LinkVerdict v = judge_link(can_.iface(), l, c_);
+  if (!v.error.empty()) throw StartupError(v.error);
+  if (!v.warning.empty()) std::fprintf(stderr, "bridge: warning: %s\n", v.warning.c_str());
+  if (l.kind == "can")
+    std::fprintf(stderr, "bridge: %s: CAN controller at %u bit/s, restart-ms %lld\n",
+                 can_.iface().c_str(), l.bitrate, static_cast<long long>(l.restart_ms));
+}
+
 void Bridge::init_node(int i, bool reset_fault) {
   const uint8_t id = c_.node_id[i];
   Wheel& w = w_[i];
@@ -515,7 +586,7 @@ void Bridge::init_node(int i, bool reset_fault) {
     throw StartupError(who(i) + ": no boot-up message (" + hex(0x700u + id, 3) + ") within " +
                        std::to_string(c_.bootup_ms) + " ms of NMT reset communication: is it " +
                        "powered, on this bus, at this node ID and bit rate?");
-  // 2. Identity and error state.
+  // 2. Identity, units and limits.
   const uint32_t type = sdo_read(i, 0x1000, 0);
   if ((type & 0xFFFF) != 402)
     throw StartupError(who(i) + ": device type " + hex(type, 8) + " is not a CiA 402 drive");
@@ -524,91 +595,75 @@ void Bridge::init_node(int i, bool reset_fault) {
     throw StartupError(who(i) + ": vendor ID " + hex(vendor, 8) + ", expected " +
                        hex(c_.vendor_id, 8) + " (drive.vendor_id)");
   const uint32_t product = sdo_read(i, 0x1018, 2);
+  DriveLimits lim;
+  lim.velocity_notation = static_cast<int8_t>(sdo_read(i, 0x608B, 0));
+  lim.velocity_dimension = static_cast<uint8_t>(sdo_read(i, 0x608C, 0));
+  lim.max_acceleration = sdo_read(i, 0x60C5, 0);
+  lim.max_motor_speed = sdo_read(i, 0x6410, 4);
+  if (auto why = limits_problem(c_, lim)) throw StartupError(who(i) + ": " + *why);
+  // 3. Error state. The bridge clears the error history after each start,
+  // so what it holds now happened since.
   const uint32_t reg = sdo_read(i, 0x1001, 0);
   w.error_register = static_cast<uint8_t>(reg);
   const auto sw = static_cast<uint16_t>(sdo_read(i, 0x6041, 0));
-  if (is_fault(canopen::decode_statusword(sw))) {
-    const uint32_t last = sdo_read(i, 0x1003, 0) > 0 ? sdo_read(i, 0x1003, 1) : 0;
-    char b[260];
-    std::snprintf(b, sizeof b, "%s is in Fault: error register 0x%02X, last error 0x%04X (%s)",
-                  who(i).c_str(), reg, last & 0xFFFF, canopen::emcy_text(last & 0xFFFF));
-    if (!reset_fault)
-      throw StartupError(std::string(b) + "; publish truetrack.fault_reset_t on " +
-                         ch_.fault_reset + " to clear it");
-    std::fprintf(stderr, "bridge: %s: resetting\n", b);
+  const std::vector<uint32_t> errors = read_errors(i);
+  const bool in_fault = is_fault(canopen::decode_statusword(sw));
+  const FaultAction act = classify_fault(in_fault, static_cast<uint8_t>(reg), errors);
+  if (!errors.empty())
+    std::fprintf(stderr, "bridge: %s: error history since the last start: %s\n", who(i).c_str(),
+                 describe_errors(errors).c_str());
+  if (act != FaultAction::kNone) {
+    char b[400];
+    std::snprintf(b, sizeof b, "%s is in Fault: error register 0x%02X, errors %s", who(i).c_str(),
+                  reg, describe_errors(errors).c_str());
+    if (act == FaultAction::kNeedsReset && !reset_fault)
+      throw DriveFaultError(std::string(b) + "; publish truetrack.fault_reset_t on " +
+                            ch_.fault_reset + " or start the bridge with --reset-faults");
+    if (act == FaultAction::kAutoReset) {
+      ++auto_resets_;
+      std::fprintf(stderr,
+                   "bridge: %s; communication faults only (the bridge's absence or the bus "
+                   "caused them): resetting\n",
+                   b);
+    } else {
+      std::fprintf(stderr, "bridge: %s: resetting as asked\n", b);
+    }
     pump(now() + 0.02);  // let a fault reaction finish
     sdo_write(i, 0x6040, 0, 0, 2);
     expect_state(i, DriveState::kSwitchOnDisabled, cw::kFaultReset);
   }
-  // 3. PDOs: disable, map, read the mapping back, enable (CiA 301 §7.5.2.36).
-  const uint32_t sync_type = c_.sync ? 1 : 255;
-  const uint32_t event_ms = c_.sync ? 0 : static_cast<uint32_t>(c_.cycle_ms);
-  struct Map {
-    uint16_t comm, map;
-    uint32_t cob;
-    std::vector<uint32_t> entries;
-    bool rx;
-  };
-  const Map maps[] = {
-      {0x1400,
-       0x1600,
-       static_cast<uint32_t>(canopen::cob::kRpdo1 + id),
-       {0x60400010, 0x60FF0020},
-       true},
-      {0x1800,
-       0x1A00,
-       static_cast<uint32_t>(canopen::cob::kTpdo1 + id),
-       {0x60410010, 0x606C0020, 0x60780010},
-       false},
-      {0x1801, 0x1A01, static_cast<uint32_t>(canopen::cob::kTpdo2 + id), {0x60640020}, false},
-  };
-  for (const Map& m : maps) {
-    sdo_write(i, m.comm, 1, m.cob | 0x80000000u, 4);
-    sdo_write(i, m.map, 0, 0, 1);
-    for (size_t k = 0; k < m.entries.size(); ++k)
-      sdo_write(i, m.map, static_cast<uint8_t>(k + 1), m.entries[k], 4);
-    sdo_write(i, m.map, 0, static_cast<uint32_t>(m.entries.size()), 1);
-    sdo_write(i, m.comm, 2, sync_type, 1);
-    if (!m.rx) sdo_write(i, m.comm, 5, event_ms, 2);
-    const uint32_t count = sdo_read(i, m.map, 0);
-    bool ok = count == m.entries.size();
-    for (size_t k = 0; ok && k < m.entries.size(); ++k)
-      ok = sdo_read(i, m.map, static_cast<uint8_t>(k + 1)) == m.entries[k];
-    if (!ok)
-      throw StartupError(who(i) + ": PDO mapping " + hex(m.map, 4) +
+  // 4. PDOs, mode, limits and heartbeats; the PDO mappings read back.
+  const std::vector<SdoWrite> writes = configuration_writes(c_, id);
+  for (const SdoWrite& x : writes) sdo_write(i, x.index, x.sub, x.value, x.len);
+  for (size_t k = 0; k < writes.size(); ++k) {
+    const SdoWrite& x = writes[k];
+    if (!is_mapping(x)) continue;
+    bool last = true;  // only the final value written to each entry
+    for (size_t j = k + 1; j < writes.size(); ++j)
+      last &= !(writes[j].index == x.index && writes[j].sub == x.sub);
+    if (last && sdo_read(i, x.index, x.sub) != x.value)
+      throw StartupError(who(i) + ": PDO mapping " + hex(x.index, 4) + ":" + std::to_string(x.sub) +
                          " does not read back as written");
-    sdo_write(i, m.comm, 1, m.cob, 4);
   }
-  // 4. Profile Velocity Mode and its limits.
-  sdo_write(i, 0x6060, 0, 3, 1);
   const uint32_t mode = sdo_read(i, 0x6061, 0);
   if (mode != 3)
     throw StartupError(who(i) + ": modes of operation display is " + std::to_string(mode) +
                        ", not 3 (profile velocity)");
-  sdo_write(i, 0x607F, 0, static_cast<uint32_t>(std::ceil(max_rpm(c_))), 4);
-  sdo_write(i, 0x6083, 0, c_.profile_acceleration_rpm_s, 4);
-  sdo_write(i, 0x6084, 0, c_.profile_deceleration_rpm_s, 4);
-  sdo_write(i, 0x6085, 0, c_.quickstop_deceleration_rpm_s, 4);
-  sdo_write(i, 0x60FF, 0, 0, 4);
-  // 5. Heartbeats: the drive's own, and its watch on the bridge's.
-  sdo_write(i, 0x1017, 0, static_cast<uint32_t>(c_.drive_heartbeat_ms), 2);
-  sdo_write(i, 0x1016, 1,
-            static_cast<uint32_t>(c_.master_node_id) << 16 |
-                static_cast<uint32_t>(c_.consumer_heartbeat_ms),
-            4);
   w = Wheel{};
   w.heartbeat_at = now();
   std::fprintf(stderr, "bridge: %s configured (vendor %s, product 0x%08X)\n", who(i).c_str(),
                hex(vendor, 8).c_str(), product);
 }
 
-void Bridge::start(int reset_mask) {
+void Bridge::start(int reset_mask, int which) {
   mode_ = Mode::kStarting;
   fault_.clear();
-  for (int i = 0; i < kWheels; ++i) init_node(i, (reset_mask >> i) & 1);
+  for (int i = 0; i < kWheels; ++i)
+    if ((which >> i) & 1) init_node(i, (reset_mask >> i) & 1);
   // NMT start, then the CiA 402 enable sequence with the statusword checked
   // at each step.
-  for (int i = 0; i < kWheels; ++i) tx(canopen::nmt(NmtCommand::kStart, c_.node_id[i]));
+  for (int i = 0; i < kWheels; ++i)
+    if ((which >> i) & 1) tx(canopen::nmt(NmtCommand::kStart, c_.node_id[i]));
   pump(now() + 0.01);
   for (int i = 0; i < kWheels; ++i) {
     // From wherever it is (quick stop active, say), first to Switch On
@@ -618,18 +673,32 @@ void Bridge::start(int reset_mask) {
     expect_state(i, DriveState::kSwitchedOn, cw::kSwitchOn);
     expect_state(i, DriveState::kOperationEnabled, cw::kEnableOperation);
     w_[i].target_rpm = 0;
+    w_[i].faulted = false;
+    w_[i].lost = false;
   }
+  // Errors from here on are this run's.
+  for (int i = 0; i < kWheels; ++i)
+    if ((which >> i) & 1) sdo_write(i, 0x1003, 0, 0, 1);
   mode_ = Mode::kRunning;
   last_cmd_at_ = now();
   status_dirty_ = true;
-  std::fprintf(stderr, "bridge: all four drives in Operation Enabled, profile velocity mode\n");
+  std::fprintf(stderr,
+               "bridge: all four drives in Operation Enabled, profile velocity mode; heartbeat "
+               "%d ms, the drives stop %d ms after the last (%d may be missed)\n",
+               c_.heartbeat_ms, c_.consumer_heartbeat_ms,
+               (c_.consumer_heartbeat_ms - 1) / c_.heartbeat_ms - 1);
+}
+
+void Bridge::hold_faulted(const std::string& why) {
+  mode_ = Mode::kFaulted;
+  fault_ = why;
+  status_dirty_ = true;
 }
 
 void Bridge::stop() {
   if (mode_ == Mode::kBusOff) return;
   // Zero velocity with the profile deceleration (drives that are enabled
-  // stay enabled while they ramp down; no other drive is enabled), then
-  // disable, then NMT stop.
+  // stay enabled while they ramp down; no other drive is enabled).
   for (auto& w : w_) w.target_rpm = 0;
   const double until = now() + c_.stop_s;
   while (now() < until) {
@@ -644,25 +713,51 @@ void Bridge::stop() {
     for (const auto& w : w_) still |= !w.lost && std::abs(w.rpm) > 1;
     if (!still) break;
   }
-  for (int i = 0; i < kWheels; ++i) tx(canopen::rpdo1(c_.node_id[i], cw::kDisableVoltage, 0));
+  // Then what drive.on_exit asks: power stage off, or quick stop held.
+  const bool hold = c_.on_exit == Config::OnExit::kQuickStop;
+  for (int i = 0; i < kWheels; ++i) {
+    const bool on =
+        w_[i].state == DriveState::kOperationEnabled || w_[i].state == DriveState::kQuickStopActive;
+    tx(canopen::rpdo1(c_.node_id[i], hold && on ? cw::kQuickStop : cw::kDisableVoltage, 0));
+  }
   if (c_.sync) tx(canopen::sync());
   pump(now() + 2 * c_.cycle_ms / 1000.0);
   publish_wheel_state(now());  // the last measured speeds, after the ramp
+  // Disarm the heartbeat consumers: CiA 301 keeps them running in NMT
+  // Stopped, and a drive that faults on the bridge's silence would need a
+  // reset at the next start. One try each, so that a dead drive does not
+  // hold up the exit.
+  int disarmed = 0;
+  for (int i = 0; i < kWheels; ++i) {
+    try {
+      sdo_write(i, 0x1016, 1, 0, 4, 0);
+      ++disarmed;
+    } catch (const StartupError& e) {
+      std::fprintf(stderr, "bridge: %s (its heartbeat consumer stays armed)\n", e.what());
+    }
+  }
   for (int i = 0; i < kWheels; ++i) tx(canopen::nmt(NmtCommand::kStop, c_.node_id[i]));
-  std::fprintf(stderr, "bridge: drives at zero velocity, disabled, NMT stopped\n");
+  std::fprintf(stderr,
+               "bridge: drives at zero velocity, %s, %d of 4 heartbeat consumers disarmed, NMT "
+               "stopped\n",
+               hold ? "quick stop held" : "disabled", disarmed);
 }
 
 void Bridge::report() const {
   std::fprintf(stderr,
                "bridge: %lld commands (%lld rejected, %lld clamped, %lld while not running), "
                "%lld undecodable messages, %lld frames sent (%lld dropped), %lld received, "
-               "%lld error frames, %lld fault resets, %lld re-initialisations\n",
+               "%lld error frames, %lld fault resets, %lld re-initialisations, %lld automatic "
+               "resets of communication faults, %lld heartbeats retried, %lld frames dropped "
+               "while bus-off\n",
                static_cast<long long>(cmds_), static_cast<long long>(cmds_rejected_),
                static_cast<long long>(cmds_clamped_), static_cast<long long>(cmds_ignored_),
                static_cast<long long>(bad_messages_), static_cast<long long>(tx_frames_),
                static_cast<long long>(tx_dropped_), static_cast<long long>(rx_frames_),
                static_cast<long long>(error_frames_), static_cast<long long>(resets_),
-               static_cast<long long>(reinits_));
+               static_cast<long long>(reinits_), static_cast<long long>(auto_resets_),
+               static_cast<long long>(heartbeat_retries_),
+               static_cast<long long>(rx_while_bus_off_));
   const int n = static_cast<int>(std::min<int64_t>(lat_n_, kLat));
   if (n > 0) {
     std::vector<int32_t> v(lat_us_.begin(), lat_us_.begin() + n);

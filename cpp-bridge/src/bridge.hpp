@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include "can_socket.hpp"
 #include "canopen.hpp"
@@ -18,6 +19,14 @@ namespace tt {
 class StartupError : public std::runtime_error {
  public:
   using std::runtime_error::runtime_error;
+};
+
+/// A drive is in a Fault that needs a person (not a communication fault
+/// the bridge's absence caused): the bridge stays up, reports it and waits
+/// for a fault_reset_t (or a restart with --reset-faults).
+class DriveFaultError : public StartupError {
+ public:
+  using StartupError::StartupError;
 };
 
 /// LCM channel names.
@@ -34,14 +43,23 @@ class Bridge {
   Bridge(const Bridge&) = delete;
   Bridge& operator=(const Bridge&) = delete;
 
-  /// Bring every drive to Operation Enabled at zero velocity. Throws
-  /// StartupError. Wheels in `reset_mask` that are in Fault get a fault
-  /// reset; any other fault is an error.
-  void start(int reset_mask);
+  /// Check the CAN interface (netlink): throws StartupError when it
+  /// contradicts the configuration; prints a warning for lesser problems.
+  void check_interface();
+  /// Bring every drive to Operation Enabled at zero velocity, configuring
+  /// the wheels in `which` (bit i: wheel i) from scratch first. Throws
+  /// StartupError. A drive in Fault with communication errors only is
+  /// reset (and the codes logged); wheels in `reset_mask` are reset from
+  /// any fault; any other fault is a DriveFaultError.
+  void start(int reset_mask, int which = 0xF);
+  /// After a DriveFaultError: serve (heartbeat, status) with the drives
+  /// held, until a fault_reset_t brings them up.
+  void hold_faulted(const std::string& why);
   /// Serve until `signal_fd` (a signalfd) is readable. Returns when asked
   /// to stop.
   void run(int signal_fd);
-  /// Ramp to zero, disable, NMT stop.
+  /// Ramp to zero, disable (or hold quick stop: drive.on_exit), disarm
+  /// the drives' heartbeat consumers, NMT stop.
   void stop();
   /// Print counters and the command-to-CAN latency.
   void report() const;
@@ -63,6 +81,8 @@ class Bridge {
     uint8_t error_register = 0;
     bool fresh = false;
     bool lost = false;
+    /// When the heartbeat was found lost, s.
+    double lost_at = -1;
     bool faulted = false;
     int32_t target_rpm = 0;
   };
@@ -84,17 +104,21 @@ class Bridge {
   void enter_fault(int wheel, const std::string& why);
   void publish_status(double t);
   void publish_wheel_state(double t);
-  void reinitialise(int reset_mask, const char* why);
+  void reinitialise(int reset_mask, int which, const char* why);
+  /// Schedule a re-initialisation of the wheels in `mask` after `delay_s`.
+  void schedule_init(int mask, double delay_s);
 
   // Start-up helpers (blocking, with the CAN socket still served).
   void pump(double until);
   /// One expedited SDO request with retries; throws StartupError on an
   /// abort (decoded) or no answer.
   canopen::SdoResponse sdo_exchange(int wheel, const canopen::Frame& request, bool write,
-                                    uint32_t value);
+                                    uint32_t value, int retries);
   uint32_t sdo_read(int wheel, uint16_t index, uint8_t sub);
-  void sdo_write(int wheel, uint16_t index, uint8_t sub, uint32_t value, uint8_t len);
+  void sdo_write(int wheel, uint16_t index, uint8_t sub, uint32_t value, uint8_t len,
+                 int retries = -1);
   void init_node(int wheel, bool reset_fault);
+  std::vector<uint32_t> read_errors(int wheel);
   void expect_state(int wheel, canopen::DriveState want, uint16_t cw);
   std::string who(int wheel) const;
 
@@ -114,6 +138,9 @@ class Bridge {
   double last_error_at_ = -1;
   double next_reinit_ = -1;
   double backoff_;
+  /// Wheels waiting to be configured again (rebooted, back after a lost
+  /// heartbeat, after bus-off).
+  int pending_init_ = 0;
   bool status_dirty_ = true;
   // SDO exchange in flight (start-up only).
   int sdo_wheel_ = -1;
@@ -122,7 +149,8 @@ class Bridge {
   // Counters.
   int64_t tx_frames_ = 0, rx_frames_ = 0, error_frames_ = 0, tx_dropped_ = 0;
   int64_t cmds_ = 0, cmds_rejected_ = 0, cmds_clamped_ = 0, cmds_ignored_ = 0;
-  int64_t bad_messages_ = 0, resets_ = 0, reinits_ = 0;
+  int64_t bad_messages_ = 0, resets_ = 0, reinits_ = 0, auto_resets_ = 0;
+  int64_t heartbeat_retries_ = 0, rx_while_bus_off_ = 0;
   // Command-to-last-frame latency, µs, a fixed ring (no allocation).
   static constexpr int kLat = 8192;
   std::array<int32_t, kLat> lat_us_{};

@@ -76,6 +76,16 @@ Config Config::parse(const std::string& text, const std::string& origin) {
       *field = v == "true";
     };
   };
+  auto on_exit = [](OnExit* field) {
+    return [field](const std::string& v, const std::string& where) {
+      if (v == "\"disable\"")
+        *field = OnExit::kDisable;
+      else if (v == "\"quick-stop\"")
+        *field = OnExit::kQuickStop;
+      else
+        throw ConfigError(where + ": expected \"disable\" or \"quick-stop\", got " + v);
+    };
+  };
   auto array4 = [](auto* field) {
     return [field](const std::string& v, const std::string& where) {
       if (v.size() < 2 || v.front() != '[' || v.back() != ']')
@@ -103,6 +113,7 @@ Config Config::parse(const std::string& text, const std::string& origin) {
       {"bus.drive_heartbeat_ms", integer(&c.drive_heartbeat_ms)},
       {"bus.sync", boolean(&c.sync)},
       {"bus.cycle_ms", integer(&c.cycle_ms)},
+      {"bus.tpdo_inhibit_ms", real(&c.tpdo_inhibit_ms)},
       {"bus.status_hz", real(&c.status_hz)},
       {"timeouts.command_s", real(&c.command_s)},
       {"timeouts.drive_lost_ms", integer(&c.drive_lost_ms)},
@@ -121,6 +132,7 @@ Config Config::parse(const std::string& text, const std::string& origin) {
       {"drive.profile_deceleration_rpm_s", integer(&c.profile_deceleration_rpm_s)},
       {"drive.quickstop_deceleration_rpm_s", integer(&c.quickstop_deceleration_rpm_s)},
       {"drive.vendor_id", integer(&c.vendor_id)},
+      {"drive.on_exit", on_exit(&c.on_exit)},
       {"wheels.node_id", array4(&c.node_id)},
       {"wheels.direction", array4(&c.direction)},
   };
@@ -165,12 +177,15 @@ void Config::validate() const {
   };
   need(bitrate >= 10000 && bitrate <= 1000000, "bus.bitrate must be 10k..1M bit/s");
   need(heartbeat_ms >= 10 && heartbeat_ms <= 10000, "bus.heartbeat_ms must be 10..10000");
-  need(consumer_heartbeat_ms > heartbeat_ms && consumer_heartbeat_ms <= 2 * heartbeat_ms,
-       "bus.consumer_heartbeat_ms must be above bus.heartbeat_ms and at most twice it, so the "
-       "drives stop within two heartbeat periods of the bridge dying");
+  need(consumer_heartbeat_ms >= heartbeat_ms + 10 && consumer_heartbeat_ms <= 1000,
+       "bus.consumer_heartbeat_ms must be at least bus.heartbeat_ms + 10 ms (the bridge's "
+       "scheduling jitter) and at most 1000 ms, so the drives stop within a second of the "
+       "bridge dying");
   need(drive_heartbeat_ms >= 10 && drive_heartbeat_ms < drive_lost_ms,
        "bus.drive_heartbeat_ms must be 10 ms or more and below timeouts.drive_lost_ms");
   need(cycle_ms >= 1 && cycle_ms <= 1000, "bus.cycle_ms must be 1..1000");
+  need(tpdo_inhibit_ms >= 0.1 && tpdo_inhibit_ms <= cycle_ms,
+       "bus.tpdo_inhibit_ms must be 0.1 ms or more and at most bus.cycle_ms");
   need(status_hz > 0 && status_hz <= 1000, "bus.status_hz must be in (0, 1000]");
   need(command_s > 0 && command_s <= 10, "timeouts.command_s must be in (0, 10] s");
   need(sdo_ms >= 1 && sdo_retries >= 0 && sdo_retries <= 10,

@@ -25,15 +25,21 @@ struct Config {
   /// Bit rate, bit/s (used for the bus-load report).
   int bitrate = 1000000;
   /// The bridge's heartbeat period, ms.
-  int heartbeat_ms = 100;
-  /// The drives' heartbeat consumer time (0x1016) for the bridge, ms.
+  int heartbeat_ms = 40;
+  /// The drives' heartbeat consumer time (0x1016) for the bridge, ms: a
+  /// drive stops this long after the bridge's last heartbeat. Above the
+  /// period; (consumer - 1) / period - 1 heartbeats in a row may be missed
+  /// (two at 40 ms against 150 ms).
   int consumer_heartbeat_ms = 150;
   /// The drives' heartbeat producer period (0x1017), ms.
   int drive_heartbeat_ms = 50;
   /// Send SYNC after each command; TPDOs then answer each SYNC.
   bool sync = true;
-  /// Feedback and housekeeping period, ms (TPDO event timer without SYNC).
+  /// Feedback and housekeeping period, ms.
   int cycle_ms = 20;
+  /// Without SYNC, the TPDOs go out when their data change, no sooner than
+  /// this after the last one (0x1800:3, in 0.1 ms steps), ms.
+  double tpdo_inhibit_ms = 10.0;
   /// ROVER_DRIVE_STATUS rate, Hz (and on every change).
   double status_hz = 10.0;
 
@@ -70,6 +76,13 @@ struct Config {
   uint32_t quickstop_deceleration_rpm_s = 20000;
   /// Expected vendor ID (0x1018:1); Maxon is 0xFB.
   uint32_t vendor_id = 0xFB;
+  /// What a clean exit (SIGTERM, SIGINT) leaves the drives in, after the
+  /// ramp to zero: power stage off (kDisable: the wheels are free, so on a
+  /// slope a rover without brakes can roll) or quick stop active (holding
+  /// torque at zero speed until the next start). Either way the heartbeat
+  /// consumer is disarmed, so the drives do not fault while no bridge runs.
+  enum class OnExit { kDisable, kQuickStop };
+  OnExit on_exit = OnExit::kDisable;
 
   // [wheels], in the order FL, FR, RL, RR.
   std::array<uint8_t, kWheels> node_id{{1, 2, 3, 4}};

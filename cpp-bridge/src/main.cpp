@@ -25,6 +25,8 @@ void usage() {
                "  --can IFACE      SocketCAN interface (can0, vcan0)\n"
                "  --config FILE    drive configuration (cpp-bridge/config/oryx2.toml)\n"
                "  --lcm-url URL    LCM URL (default: liblcm's, or $LCM_DEFAULT_URL)\n"
+               "  --reset-faults   reset a drive found in Fault at start-up, whatever the\n"
+               "                   fault (communication faults are reset without it)\n"
                "  --check-config   parse and validate the configuration, then exit\n");
 }
 
@@ -33,6 +35,7 @@ void usage() {
 int main(int argc, char** argv) {
   std::string iface, config_path, url;
   bool check_only = false;
+  bool reset_faults = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto value = [&](std::string* out) {
@@ -50,6 +53,8 @@ int main(int argc, char** argv) {
       value(&url);
     else if (a == "--check-config")
       check_only = true;
+    else if (a == "--reset-faults")
+      reset_faults = true;
     else if (a == "-h" || a == "--help") {
       usage();
       return 0;
@@ -82,7 +87,18 @@ int main(int argc, char** argv) {
     tt::LcmNode lcm(url);
     tt::Bridge bridge(config, can, lcm, tt::Channels{});
     try {
-      bridge.start(0);
+      bridge.check_interface();
+    } catch (const tt::StartupError& e) {
+      std::fprintf(stderr, "truetrack-can-bridge: %s\n", e.what());
+      return 3;
+    }
+    try {
+      bridge.start(reset_faults ? 0xF : 0);
+    } catch (const tt::DriveFaultError& e) {
+      // A fault that needs a person: stay up, hold the drives, say why on
+      // ROVER_DRIVE_STATUS and wait for a fault_reset_t.
+      std::fprintf(stderr, "truetrack-can-bridge: %s; holding the drives until then\n", e.what());
+      bridge.hold_faulted(e.what());
     } catch (const tt::StartupError& e) {
       std::fprintf(stderr, "truetrack-can-bridge: start-up failed: %s\n", e.what());
       bridge.stop();

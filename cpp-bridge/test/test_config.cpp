@@ -28,7 +28,15 @@ int main() {
   CHECK(has(error_of("[wheels]\nnode_id = [1, 2, 3]\n"), "expected 4 values"));
   CHECK(has(error_of("[wheels]\nnode_id = [1, 2, 3, 3]\n"), "distinct"));
   CHECK(has(error_of("[wheels]\ndirection = [1, 1, 0, 1]\n"), "wheels.direction"));
-  CHECK(has(error_of("[bus]\nconsumer_heartbeat_ms = 500\n"), "two heartbeat periods"));
+  CHECK(has(error_of("[bus]\nconsumer_heartbeat_ms = 45\n"), "bus.heartbeat_ms + 10 ms"));
+  CHECK(has(error_of("[bus]\nconsumer_heartbeat_ms = 1500\n"), "at most 1000 ms"));
+  // A heartbeat well under the consumer time: 50 ms against 150 ms.
+  CHECK(error_of("[bus]\nheartbeat_ms = 50\nconsumer_heartbeat_ms = 150\n").empty());
+  CHECK(has(error_of("[drive]\non_exit = \"coast\"\n"), "\"disable\" or \"quick-stop\""));
+  CHECK(tt::Config::parse("[drive]\non_exit = \"quick-stop\"\n", "t").on_exit ==
+        tt::Config::OnExit::kQuickStop);
+  CHECK(c.on_exit == tt::Config::OnExit::kDisable && c.heartbeat_ms == 40);
+  CHECK(has(error_of("[bus]\ntpdo_inhibit_ms = 50\n"), "bus.tpdo_inhibit_ms"));
   CHECK(has(error_of("[bus]\nsync = yes\n"), "true or false"));
   CHECK(has(error_of("[bus]\nbitrate = 1\nbitrate = 2\n"), "repeats line 2"));
   CHECK(has(error_of("[bus\n"), "unterminated"));

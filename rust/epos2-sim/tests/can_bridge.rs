@@ -2,9 +2,10 @@
 //!
 //! `can_suite` is the only test that runs by itself: it builds the bridge
 //! (CMake) and runs the other tests of this file inside `tools/canvm`, so
-//! on a machine with no CAN (like this workplace) they run in a qemu guest
-//! with vcan0, and on a machine with vcan they run directly in a network
-//! namespace. Everything is real: SocketCAN frames on vcan0, LCM over UDP
+//! on a machine whose kernel has no CAN they run in a qemu guest with
+//! vcan0, and on a machine with vcan they run directly in a network
+//! namespace. The emulated drives load the committed EPOS2 dictionary
+//! (`config/eds/epos2-70-10.eds`). Everything is real: SocketCAN frames on vcan0, LCM over UDP
 //! multicast on the guest's loopback. A `candump -L` log of the run is kept
 //! in `target/can-artifacts/`.
 
@@ -249,9 +250,20 @@ impl Stack {
     }
 
     fn start_bridge(&mut self, config: &Path) -> &mut Child {
+        self.start_bridge_with(config, &[])
+    }
+
+    fn start_bridge_with(&mut self, config: &Path, extra: &[&str]) -> &mut Child {
+        // What an earlier bridge published says nothing of this one.
+        {
+            let mut o = self.obs.lock().unwrap();
+            o.status = None;
+            o.state = None;
+        }
         let c = Command::new(bridge_bin())
             .args(["--can", "vcan0", "--lcm-url", &self.url, "--config"])
             .arg(config)
+            .args(extra)
             .stderr(Stdio::piped())
             .spawn()
             .expect("bridge");
@@ -304,6 +316,21 @@ impl Stack {
         });
     }
 
+    /// Recovered: all four enabled with no fault, then wheel states (fresh
+    /// ones) at the commanded speed.
+    fn wait_running(&self, secs: f64) {
+        self.wait("all four enabled and no fault", secs, |o| {
+            o.status.as_ref().is_some_and(|s| {
+                s.fault.is_empty()
+                    && s.state
+                        .iter()
+                        .all(|&x| x == DriveStatusT::STATE_OPERATION_ENABLED)
+            })
+        });
+        self.obs.lock().unwrap().state = None;
+        self.wait_speed(0.13, 10.0);
+    }
+
     fn wait_speed(&self, v: f64, secs: f64) {
         self.wait(&format!("wheel speeds of {v} m/s"), secs, |o| {
             o.state
@@ -333,6 +360,39 @@ impl Stack {
         eprintln!("--- bridge stderr\n{}", out.1);
         out
     }
+}
+
+/// A bridge configuration: the shipped one with `changes` appended to
+/// their sections (as whole `[section]\nkey = value` blocks).
+fn config_with(name: &str, edits: &[(&str, &str)]) -> PathBuf {
+    let mut text = std::fs::read_to_string(repo().join("cpp-bridge/config/oryx2.toml")).unwrap();
+    for (key, value) in edits {
+        let k = key.rsplit('.').next().unwrap();
+        let line = text
+            .lines()
+            .find(|l| l.trim_start().starts_with(&format!("{k} ")))
+            .unwrap_or_else(|| panic!("no key {key}"))
+            .to_string();
+        text = text.replacen(&line, &format!("{k} = {value}"), 1);
+    }
+    let p = repo().join(format!("target/can-artifacts/{name}.toml"));
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// SDO downloads to `node` seen in `f`: (index, sub, value).
+fn sdo_writes(f: &[Seen], node: u16) -> Vec<(u16, u8, u32)> {
+    f.iter()
+        .filter(|x| x.id == 0x600 + node && x.len == 8 && x.data[0] & 0xE0 == 0x20)
+        .map(|x| (s16(&x.data[1..]), x.data[3], s32(&x.data[4..]) as u32))
+        .collect()
+}
+
+/// EMCY frames with `code` from any drive in `f`.
+fn emcys(f: &[Seen], code: u16) -> usize {
+    f.iter()
+        .filter(|x| x.id & 0x780 == 0x080 && x.id != 0x080 && x.len == 8 && s16(&x.data) == code)
+        .count()
 }
 
 fn wait_output(c: &mut Child) -> (std::process::ExitStatus, String) {
@@ -545,9 +605,7 @@ fn emcy_fault_is_decoded_stops_all_and_resets_on_request() {
     s.wait_speed(0.0, 5.0);
     // Reset wheel RL (bit 2) over LCM.
     s.fault_reset(0b0100);
-    s.wait_enabled(START_S);
-    s.wait_speed(0.13, 10.0);
-    assert_eq!(s.status().unwrap().fault, "");
+    s.wait_running(START_S);
 }
 
 #[test]
@@ -585,11 +643,24 @@ fn can_error_frames_are_reported_and_bus_off_recovers() {
             .as_ref()
             .is_some_and(|st| st.bus_state == DriveStatusT::BUS_ERROR_ACTIVE)
     });
-    s.wait_enabled(START_S);
-    s.wait_speed(0.13, 10.0);
+    s.wait_running(START_S);
     let st = s.status().unwrap();
     assert_eq!(st.bus_state, DriveStatusT::BUS_ERROR_ACTIVE);
     assert!(st.error_frames >= 2);
+    // The bridge took nothing from the bus while it was off it (vcan still
+    // delivers; a real controller would not): the drives' faults were
+    // found, and reset, at the re-initialisation.
+    let mut s = s;
+    let (status, err) = s.stop_bridge(libc::SIGTERM);
+    assert!(status.success());
+    let dropped: u64 = err
+        .split(" frames dropped while bus-off")
+        .next()
+        .and_then(|x| x.rsplit(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(0);
+    assert!(dropped > 0, "{err}");
+    assert!(err.contains("communication faults only"), "{err}");
 }
 
 #[test]
@@ -614,11 +685,21 @@ fn sigterm_zeroes_disables_and_stops_the_nodes() {
         let stop = f
             .iter()
             .position(|x| x.id == 0 && x.data[..2] == [0x02, node as u8]);
+        let disarm = f.iter().position(|x| {
+            x.id == 0x600 + node
+                && x.data[0] == 0x23
+                && s16(&x.data[1..]) == 0x1016
+                && x.data[3] == 1
+                && s32(&x.data[4..]) == 0
+        });
         assert!(
-            zero.is_some() && off.is_some() && stop.is_some(),
-            "node {node}: {zero:?} {off:?} {stop:?}"
+            zero.is_some() && off.is_some() && disarm.is_some() && stop.is_some(),
+            "node {node}: {zero:?} {off:?} {disarm:?} {stop:?}"
         );
-        assert!(zero < off && off < stop, "node {node}: order");
+        assert!(
+            zero < off && off < disarm && disarm < stop,
+            "node {node}: order"
+        );
     }
     // One RPDO per drive per 20 ms cycle while ramping, not a flood:
     // stop_s = 1 s allows at most 50 cycles.
@@ -626,11 +707,15 @@ fn sigterm_zeroes_disables_and_stops_the_nodes() {
     assert!(n <= 55, "{n} RPDOs to node 1 while stopping");
     s.drive(None);
     s.wait_speed(0.0, 2.0);
+    // Disarmed, the drives stay fault-free while no bridge runs.
+    thread::sleep(Duration::from_millis(600));
+    let f: Vec<Seen> = s.frames().into_iter().filter(|f| f.t >= t).collect();
+    assert_eq!(emcys(&f, 0x8130), 0, "heartbeat faults after a clean exit");
 }
 
 #[test]
 #[ignore = "run by can_suite inside tools/canvm"]
-fn drives_stop_on_their_own_within_two_heartbeats_of_the_bridge_dying() {
+fn drives_stop_on_their_own_within_the_consumer_time_of_the_bridge_dying() {
     let mut s = Stack::driving();
     s.stop_bridge(libc::SIGKILL);
     thread::sleep(Duration::from_millis(800));
@@ -651,9 +736,11 @@ fn drives_stop_on_their_own_within_two_heartbeats_of_the_bridge_dying() {
             "node {node}: EMCY 0x8130 {:.0} ms after the bridge's last heartbeat",
             dt * 1000.0
         );
+        // The consumer time is 150 ms; the emulator's loop and the
+        // observer add up to a few ms, and a slow guest more.
         assert!(
-            dt <= 0.200 + 0.030,
-            "node {node}: {dt} s > two heartbeat periods (observation slack 30 ms)"
+            (0.150..=0.150 + 0.050).contains(&dt),
+            "node {node}: {dt} s, not the 150 ms consumer time (observation slack 50 ms)"
         );
     }
 }
@@ -751,4 +838,269 @@ fn a_flooded_bus_ends_safe_and_recovers_after_a_reset() {
         s.wait_enabled(START_S);
     }
     s.wait_speed(0.13, 10.0);
+}
+
+#[test]
+#[ignore = "run by can_suite inside tools/canvm"]
+fn restart_after_sigterm_needs_no_person() {
+    let mut s = Stack::driving();
+    let (status, _) = s.stop_bridge(libc::SIGTERM);
+    assert!(status.success());
+    thread::sleep(Duration::from_millis(500));
+    s.bridge();
+    s.wait_running(START_S);
+    let (status, err) = s.stop_bridge(libc::SIGTERM);
+    assert!(status.success());
+    assert!(!err.contains("resetting"), "{err}");
+}
+
+#[test]
+#[ignore = "run by can_suite inside tools/canvm"]
+fn on_exit_quick_stop_holds_the_drives_until_the_next_start() {
+    let mut s = Stack::new(&[]);
+    s.start_bridge(&config_with(
+        "quick-stop",
+        &[("drive.on_exit", "\"quick-stop\"")],
+    ));
+    s.wait_enabled(START_S);
+    s.drive(Some(FWD));
+    s.wait_speed(0.13, 10.0);
+    let t = Instant::now();
+    let (status, err) = s.stop_bridge(libc::SIGTERM);
+    assert!(status.success());
+    assert!(err.contains("quick stop held"), "{err}");
+    let f: Vec<Seen> = s.frames().into_iter().filter(|f| f.t >= t).collect();
+    for node in 1..=4u16 {
+        // The last controlword is quick stop, and the drive's last TPDO
+        // before NMT Stop shows Quick Stop Active (holding torque).
+        let last_cw = f
+            .iter()
+            .rev()
+            .find(|x| x.id == 0x200 + node)
+            .map(|x| s16(&x.data));
+        assert_eq!(last_cw, Some(0x0002), "node {node}");
+        let last_sw = f
+            .iter()
+            .rev()
+            .find(|x| x.id == 0x180 + node && x.len == 8)
+            .map(|x| s16(&x.data));
+        assert_eq!(
+            last_sw.map(|w| w & 0x6F),
+            Some(0x07),
+            "node {node}: {last_sw:?}"
+        );
+    }
+    thread::sleep(Duration::from_millis(500));
+    assert_eq!(emcys(&s.frames(), 0x8130), 0);
+    s.bridge();
+    s.wait_running(START_S);
+}
+
+#[test]
+#[ignore = "run by can_suite inside tools/canvm"]
+fn restart_after_sigkill_resets_the_heartbeat_faults_itself() {
+    let mut s = Stack::driving();
+    s.stop_bridge(libc::SIGKILL);
+    s.wait("every drive faulted on the bridge's silence", 5.0, |o| {
+        emcys(&o.frames, 0x8130) >= 4
+    });
+    s.bridge();
+    s.wait_running(START_S);
+    let (status, err) = s.stop_bridge(libc::SIGTERM);
+    assert!(status.success());
+    for n in ["node 1 (FL)", "node 2 (FR)", "node 3 (RL)", "node 4 (RR)"] {
+        assert!(
+            err.contains(&format!(
+                "{n} is in Fault: error register 0x11, errors 0x8130 (CAN heartbeat error (life guard))"
+            )),
+            "{n}: {err}"
+        );
+    }
+    assert!(
+        err.contains("4 automatic resets of communication faults"),
+        "{err}"
+    );
+}
+
+#[test]
+#[ignore = "run by can_suite inside tools/canvm"]
+fn a_power_cycled_drive_is_configured_again() {
+    let s = Stack::driving();
+    let t = Instant::now();
+    s.inject("3 reboot");
+    s.wait("the reboot noticed", 5.0, |o| {
+        o.status
+            .as_ref()
+            .is_some_and(|st| st.fault.contains("node 3 (RL): boot-up message"))
+    });
+    // The others were quick-stopped meanwhile.
+    s.wait("quick stop of the others", 5.0, |o| {
+        o.frames
+            .iter()
+            .any(|f| f.t >= t && f.id == 0x201 && s16(&f.data) == 0x0002)
+    });
+    s.wait_running(START_S);
+    // Node 3 was configured again: its mapping and heartbeat re-written.
+    let f: Vec<Seen> = s.frames().into_iter().filter(|f| f.t >= t).collect();
+    let w = sdo_writes(&f, 3);
+    assert!(w.contains(&(0x1600, 2, 0x60FF_0020)), "{w:?}");
+    assert!(w.contains(&(0x1016, 1, 0x007F_0096)), "{w:?}");
+    assert!(sdo_writes(&f, 1).iter().all(|x| x.0 != 0x1600));
+    assert_eq!(s.status().unwrap().fault, "");
+}
+
+#[test]
+#[ignore = "run by can_suite inside tools/canvm"]
+fn a_drive_that_lost_its_heartbeat_but_hears_is_stopped_then_recovered() {
+    let s = Stack::driving();
+    let t = Instant::now();
+    s.inject("2 heartbeat-stop");
+    s.wait("heartbeat lost on node 2", 5.0, |o| {
+        o.status
+            .as_ref()
+            .is_some_and(|st| st.fault.contains("node 2 (FR): heartbeat lost"))
+    });
+    // Quick stop to node 2 itself, then NMT Stop, repeated.
+    s.wait("quick stop and NMT stop for node 2", 5.0, |o| {
+        let qs = o
+            .frames
+            .iter()
+            .filter(|f| f.t >= t && f.id == 0x202 && s16(&f.data) == 0x0002)
+            .count();
+        let stops = o
+            .frames
+            .iter()
+            .filter(|f| f.t >= t && f.id == 0 && f.data[..2] == [0x02, 0x02])
+            .count();
+        qs >= 3 && stops >= 2
+    });
+    // It came to rest before it was stopped: its last TPDO shows 0 rpm.
+    let f: Vec<Seen> = s.frames().into_iter().filter(|f| f.t >= t).collect();
+    let last = f
+        .iter()
+        .rev()
+        .find(|x| x.id == 0x182 && x.len == 8)
+        .expect("TPDO1 of node 2");
+    assert_eq!(s32(&last.data[2..]), 0, "{last:?}");
+    let first_qs = f
+        .iter()
+        .position(|x| x.id == 0x202 && s16(&x.data) == 0x0002)
+        .unwrap();
+    assert!(f[first_qs..]
+        .iter()
+        .filter(|x| x.id == 0x202)
+        .all(|x| s32(&x.data[2..]) == 0));
+    s.inject("2 heartbeat-start");
+    s.wait_running(START_S);
+}
+
+#[test]
+#[ignore = "run by can_suite inside tools/canvm"]
+fn a_real_fault_at_start_holds_the_drives_until_a_reset() {
+    let mut s = Stack::new(&["--inject", "0:3:fault:0x2310"]);
+    s.bridge();
+    s.wait("the fault reported", START_S, |o| {
+        o.status.as_ref().is_some_and(|st| {
+            st.fault.contains(
+                "node 3 (RL) is in Fault: error register 0x03, errors 0x2310 (over current)",
+            )
+        })
+    });
+    s.drive(Some(FWD));
+    thread::sleep(Duration::from_millis(500));
+    assert!(
+        s.bridge.as_mut().unwrap().try_wait().unwrap().is_none(),
+        "the bridge exited instead of waiting for a reset"
+    );
+    for f in s.frames().iter().filter(|f| f.id & 0x780 == 0x200) {
+        assert!(
+            s16(&f.data) & 0x000F != 0x000F && s32(&f.data[2..]) == 0,
+            "{f:?}"
+        );
+    }
+    s.fault_reset(0b0100);
+    s.wait_running(START_S);
+}
+
+#[test]
+#[ignore = "run by can_suite inside tools/canvm"]
+fn reset_faults_on_the_command_line_clears_a_fault_at_start() {
+    let mut s = Stack::new(&["--inject", "0:1:fault:0x4210"]);
+    s.start_bridge_with(
+        &repo().join("cpp-bridge/config/oryx2.toml"),
+        &["--reset-faults"],
+    );
+    s.drive(Some(FWD));
+    s.wait_running(START_S);
+    let (status, err) = s.stop_bridge(libc::SIGTERM);
+    assert!(status.success());
+    assert!(
+        err.contains("0x4210 (over temperature)") && err.contains("resetting as asked"),
+        "{err}"
+    );
+}
+
+#[test]
+#[ignore = "run by can_suite inside tools/canvm"]
+fn units_and_limits_come_from_the_drive() {
+    for (inject, expect) in [
+        (
+            "0:2:set:0x608C:0:0xA5",
+            "node 2 (FR): velocity units are notation index 0x608B = 0 and dimension index 0x608C = 0xA5",
+        ),
+        (
+            "0:1:set:0x60C5:0:15000",
+            "node 1 (FL): drive.quickstop_deceleration_rpm_s = 20000 rpm/s (0x6085) is above the drive's max acceleration 0x60C5 = 15000 rpm/s",
+        ),
+        (
+            "0:4:set:0x6410:4:3000",
+            "node 4 (RR): drive.max_velocity_mps = 0.600 m/s is 3581 motor rpm (0x607F), above the drive's maximal motor speed 0x6410:04 = 3000 rpm",
+        ),
+    ] {
+        let mut s = Stack::new(&["--inject", inject]);
+        let out = wait_output(s.bridge());
+        s.bridge = None;
+        assert_eq!(out.0.code(), Some(3), "{}", out.1);
+        assert!(out.1.contains(expect), "{}", out.1);
+        for f in s.frames().iter().filter(|f| f.id & 0x780 == 0x200) {
+            assert!(s32(&f.data[2..]) == 0, "{f:?}");
+        }
+    }
+}
+
+#[test]
+#[ignore = "run by can_suite inside tools/canvm"]
+fn without_sync_the_tpdos_are_change_driven_with_an_inhibit_time() {
+    let mut s = Stack::new(&[]);
+    s.start_bridge(&config_with("async", &[("bus.sync", "false")]));
+    s.wait_enabled(START_S);
+    let t = Instant::now();
+    s.drive(Some(FWD));
+    s.wait_speed(0.13, 10.0);
+    thread::sleep(Duration::from_millis(1000));
+    // Still reported enabled at constant speed, when nothing changes.
+    s.wait_enabled(2.0);
+    let f = s.frames();
+    for node in 1..=4u16 {
+        let w = sdo_writes(&f, node);
+        assert!(
+            w.contains(&(0x1800, 2, 255)) && w.contains(&(0x1800, 3, 100)),
+            "{w:?}"
+        );
+        assert!(w
+            .iter()
+            .all(|x| !(0x1800..0x1A00).contains(&x.0) || x.1 != 5));
+    }
+    let after: Vec<&Seen> = f.iter().filter(|x| x.t >= t).collect();
+    assert!(
+        after.iter().all(|x| x.id != 0x080),
+        "SYNC sent with sync = false"
+    );
+    // Position (TPDO2) changes all the time: one per inhibit time, 10 ms.
+    let n = after.iter().filter(|x| x.id == 0x281).count() as f64;
+    let span = t.elapsed().as_secs_f64();
+    assert!(
+        n / span <= 110.0 && n / span >= 20.0,
+        "{n} TPDO2 in {span:.1} s"
+    );
 }
