@@ -56,7 +56,12 @@ bool is_fault(DriveState s) {
 }  // namespace
 
 Bridge::Bridge(const Config& c, CanSocket& can, LcmNode& lcm, Channels ch)
-    : c_(c), can_(can), lcm_(lcm), ch_(std::move(ch)), backoff_(c.reinit_backoff_min_s) {
+    : c_(c),
+      can_(can),
+      lcm_(lcm),
+      ch_(std::move(ch)),
+      heartbeat_(c.heartbeat_ms / 1000.0),
+      backoff_(c.reinit_backoff_min_s) {
   lcm_.subscribe(ch_.wheel_cmd, 1000,
                  [this](const void* d, uint32_t n, int64_t t) { on_wheel_cmd(d, n, t); });
   lcm_.subscribe(ch_.fault_reset, 100,
@@ -284,17 +289,11 @@ void Bridge::enter_fault(int i, const std::string& why) {
 
 void Bridge::heartbeat_tick(double t) {
   // Bus-off: silent on purpose, so that the drives' consumers stop them.
-  if (t < next_heartbeat_ || mode_ == Mode::kBusOff) return;
-  if (!tx(canopen::heartbeat(c_.master_node_id, NmtState::kOperational))) {
-    // Not sent (transmit queue full): the deadline stays, and the next
-    // pass of the loop (within 1 ms) tries again.
-    ++heartbeat_retries_;
-    return;
-  }
-  // The next deadline keeps the phase of this one, unless it is already
-  // past (the loop was held up): then a period from now.
-  const double period = c_.heartbeat_ms / 1000.0;
-  next_heartbeat_ = next_heartbeat_ + period > t ? next_heartbeat_ + period : t + period;
+  if (!heartbeat_.due(t) || mode_ == Mode::kBusOff) return;
+  if (tx(canopen::heartbeat(c_.master_node_id, NmtState::kOperational)))
+    heartbeat_.sent(t);
+  else
+    ++heartbeat_retries_;  // still due: the next pass of the loop, within 1 ms
 }
 
 void Bridge::housekeeping(double t) {

@@ -11,6 +11,7 @@
 #include "can_socket.hpp"
 #include "canopen.hpp"
 #include "config.hpp"
+#include "heartbeat.hpp"
 #include "lcm_node.hpp"
 
 namespace tt {
@@ -132,11 +133,11 @@ class Bridge {
   std::string fault_;
   double last_cmd_at_ = -1;
   double last_tx_at_ = -1;
-  double next_heartbeat_ = 0;
   double next_status_ = 0;
   double next_cycle_ = 0;
   double last_error_at_ = -1;
   double next_reinit_ = -1;
+  HeartbeatClock heartbeat_;
   double backoff_;
   /// Wheels waiting to be configured again (rebooted, back after a lost
   /// heartbeat, after bus-off).

@@ -23,6 +23,7 @@
 #include "can_link.hpp"
 #include "check.hpp"
 #include "config.hpp"
+#include "heartbeat.hpp"
 #include "startup.hpp"
 
 namespace {
@@ -274,6 +275,17 @@ int main() {
   auto cut = can0;
   cut.resize(cut.size() - 6);  // the last attribute runs past the end
   CHECK(!tt::parse_link(cut.data(), cut.size()));
+
+  // The heartbeat: a refused send stays due; a sent one keeps the phase.
+  tt::HeartbeatClock hb(0.040);
+  CHECK(hb.due(0.0));
+  CHECK(hb.due(0.001));  // the send at 0.0 was refused: still due
+  hb.sent(0.001);
+  CHECK(!hb.due(0.039) && hb.due(0.040));  // phase kept: 0.040, not 0.041
+  hb.sent(0.041);
+  CHECK(hb.next() > 0.0799 && hb.next() < 0.0801);
+  hb.sent(0.300);  // held up past several deadlines: a period from now
+  CHECK(hb.next() > 0.3399 && hb.next() < 0.3401);
 
   if (g_failures == 0) std::printf("test_startup: all checks passed\n");
   return g_failures;
