@@ -24,8 +24,10 @@ pub struct Received<'a> {
 
 type Callback = dyn FnMut(&Received<'_>);
 
-/// A subscriber's state, boxed so that its address, handed to C as user
-/// data, never moves.
+/// A subscriber's state. It lives behind a raw pointer made by
+/// `Box::into_raw` (handed to C as user data, never moved, and reached only
+/// through that pointer), and is freed with `Box::from_raw` after
+/// `lcm_unsubscribe`.
 struct Slot {
     callback: Box<Callback>,
     channel: String,
@@ -64,13 +66,13 @@ impl Channel {
 /// An LCM instance: owns the `lcm_t` and every subscription made on it.
 pub struct Lcm {
     raw: NonNull<sys::lcm_t>,
-    slots: Vec<Option<Box<Slot>>>,
+    /// Each from `Box::into_raw`; `None` once unsubscribed.
+    slots: Vec<Option<NonNull<Slot>>>,
 }
 
-// SAFETY: an lcm_t may be used from any one thread at a time; `Lcm` is not
-// `Sync`, so `&mut self` methods are never called concurrently. liblcm's
-// own threads touch only its internal, locked state.
-unsafe impl Send for Lcm {}
+// `Lcm` is neither `Send` nor `Sync`: its callbacks need not be `Send`
+// (they may hold an `Rc`), and they run on the thread that calls `handle`.
+// Make the handle on the thread that uses it.
 
 impl std::fmt::Debug for Lcm {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -89,9 +91,10 @@ extern "C" fn trampoline(
     channel: *const std::os::raw::c_char,
     user: *mut std::os::raw::c_void,
 ) {
-    // SAFETY: `user` is the `Slot` registered with this subscription; it
-    // stays boxed and alive until `lcm_unsubscribe` returns, and liblcm
-    // calls this only from `lcm_handle` on the thread that owns `&mut Lcm`.
+    // SAFETY: `user` is the `Slot` registered with this subscription (from
+    // `Box::into_raw`); it stays allocated until `lcm_unsubscribe` returns,
+    // and liblcm calls this only from `lcm_handle`, on the thread that holds
+    // `&mut Lcm`, while nothing else touches the slot.
     let slot = unsafe { &mut *(user as *mut Slot) };
     // SAFETY: liblcm passes a valid receive buffer and a NUL-terminated
     // channel name, both valid for the duration of this call.
@@ -190,26 +193,41 @@ impl Lcm {
         F: FnMut(&Received<'_>) + 'static,
     {
         let c = CString::new(channel).map_err(|_| Error::Nul(channel.to_string()))?;
-        let mut slot = Box::new(Slot {
+        let slot = Box::into_raw(Box::new(Slot {
             callback: Box::new(callback),
             channel: channel.to_string(),
             raw: std::ptr::null_mut(),
             panicked: None,
-        });
-        let user = (&mut *slot as *mut Slot).cast();
-        // SAFETY: the handle is alive; `user` points into a Box that this
-        // struct keeps until it unsubscribes.
-        let raw =
-            unsafe { sys::lcm_subscribe(self.raw.as_ptr(), c.as_ptr(), Some(trampoline), user) };
+        }));
+        // SAFETY: `Box::into_raw` never returns null.
+        let slot = unsafe { NonNull::new_unchecked(slot) };
+        // SAFETY: the handle is alive; `slot` stays allocated until this
+        // struct unsubscribes and frees it.
+        let raw = unsafe {
+            sys::lcm_subscribe(
+                self.raw.as_ptr(),
+                c.as_ptr(),
+                Some(trampoline),
+                slot.as_ptr().cast(),
+            )
+        };
         if raw.is_null() {
+            // SAFETY: liblcm did not keep the pointer; it is ours alone.
+            drop(unsafe { Box::from_raw(slot.as_ptr()) });
             return Err(Error::Subscribe(channel.to_string()));
         }
-        slot.raw = raw;
+        // SAFETY: no callback can run before `lcm_handle`, which needs
+        // `&mut self`: this is the only access to the slot now.
+        unsafe { (*slot.as_ptr()).raw = raw };
         let cap = i32::try_from(queue).unwrap_or(i32::MAX);
         // SAFETY: `raw` is the live subscription just made.
         if unsafe { sys::lcm_subscription_set_queue_capacity(raw, cap) } != 0 {
-            // SAFETY: as above; undo the subscription.
-            unsafe { sys::lcm_unsubscribe(self.raw.as_ptr(), raw) };
+            // SAFETY: as above; undo the subscription, after which liblcm
+            // no longer refers to the slot, and free it.
+            unsafe {
+                sys::lcm_unsubscribe(self.raw.as_ptr(), raw);
+                drop(Box::from_raw(slot.as_ptr()));
+            }
             return Err(Error::QueueCapacity(channel.to_string()));
         }
         self.slots.push(Some(slot));
@@ -235,15 +253,22 @@ impl Lcm {
     /// Remove a subscription.
     pub fn unsubscribe(&mut self, id: SubscriptionId) -> Result<()> {
         if let Some(slot) = self.slots.get_mut(id.0).and_then(Option::take) {
-            // SAFETY: `slot.raw` is a live subscription of this handle; after
-            // this call liblcm no longer refers to `slot`, which drops here.
-            unsafe { sys::lcm_unsubscribe(self.raw.as_ptr(), slot.raw) };
+            // SAFETY: the slot's `raw` is a live subscription of this handle;
+            // after `lcm_unsubscribe` liblcm no longer refers to the slot,
+            // which is freed here, once.
+            unsafe {
+                sys::lcm_unsubscribe(self.raw.as_ptr(), (*slot.as_ptr()).raw);
+                drop(Box::from_raw(slot.as_ptr()));
+            }
         }
         Ok(())
     }
 
     fn take_panic(&mut self) -> Result<()> {
-        for slot in self.slots.iter_mut().flatten() {
+        for slot in self.slots.iter().flatten() {
+            // SAFETY: no callback runs now (`&mut self`, outside
+            // `lcm_handle`), so this is the only access to the slot.
+            let slot = unsafe { &mut *slot.as_ptr() };
             if let Some(message) = slot.panicked.take() {
                 return Err(Error::CallbackPanicked {
                     channel: slot.channel.clone(),
@@ -291,8 +316,12 @@ impl Lcm {
 impl Drop for Lcm {
     fn drop(&mut self) {
         for slot in self.slots.iter_mut().filter_map(Option::take) {
-            // SAFETY: live subscription of this live handle.
-            unsafe { sys::lcm_unsubscribe(self.raw.as_ptr(), slot.raw) };
+            // SAFETY: a live subscription of this live handle; once it is
+            // gone liblcm no longer refers to the slot, which is freed once.
+            unsafe {
+                sys::lcm_unsubscribe(self.raw.as_ptr(), (*slot.as_ptr()).raw);
+                drop(Box::from_raw(slot.as_ptr()));
+            }
         }
         // SAFETY: the handle is alive and nothing refers to it after this.
         unsafe { sys::lcm_destroy(self.raw.as_ptr()) };
