@@ -73,10 +73,20 @@ pub fn height_noise_var(g: &Geometry, angle_noise_rad: f64) -> f64 {
 
 /// Limit a command to `±max_speed` and to a change of at most `max_step`
 /// from `prev` (`max_step` of infinity disables the rate limit). Returns the
-/// limited value and whether either limit acted.
+/// limited value and whether either limit acted. Never panics: a NaN
+/// command or bound gives `prev` held within `±max_speed` (or 0), and the
+/// limit is reported as acting.
 #[inline]
 pub fn limit(v: f64, prev: f64, max_speed: f64, max_step: f64) -> (f64, bool) {
-    let a = v.clamp(prev - max_step, prev + max_step);
-    let b = a.clamp(-max_speed, max_speed);
+    if !(v.is_finite() && prev.is_finite() && max_speed >= 0.0 && max_step >= 0.0) {
+        let held = if prev.is_finite() && max_speed >= 0.0 {
+            prev.max(-max_speed).min(max_speed)
+        } else {
+            0.0
+        };
+        return (held, true);
+    }
+    let a = v.max(prev - max_step).min(prev + max_step);
+    let b = a.max(-max_speed).min(max_speed);
     (b, b != v)
 }

@@ -265,6 +265,15 @@ impl Controller {
         self.anchor_err = 0.0;
     }
 
+    /// Record `cmd` as the last command, sent at sample time `utime` (µs):
+    /// a supervisor that published something else than the controller's
+    /// last output (a guard, a stop) tells it, so that its rate limit
+    /// starts from what the wheels were actually given.
+    pub fn sync_command(&mut self, cmd: [f64; WHEELS], utime: i64) {
+        self.prev_cmd = cmd;
+        self.last_cmd_utime = Some(utime);
+    }
+
     /// Give the measured wheel surface speeds (m/s) for the next step; they
     /// replace the drive model's estimate for that step.
     pub fn set_measured_wheel_speeds(&mut self, v: [f64; WHEELS]) {

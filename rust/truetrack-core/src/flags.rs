@@ -22,9 +22,16 @@ pub const PREVIEW: u32 = 1 << 7;
 pub const UNCOMPENSATED: u32 = 1 << 8;
 /// Stopped: stale for longer than the stop threshold, or shutting down.
 pub const STOPPED: u32 = 1 << 9;
+/// The daemon's output guard changed the command: it was not finite (the
+/// wheels then ramp to zero), or beyond the daemon's configured speed or
+/// acceleration limit (which hold for every profile).
+pub const GUARDED: u32 = 1 << 10;
+/// Published by the watchdog: no IMU sample has arrived for the stale
+/// threshold, so the daemon steps on its own clock.
+pub const WATCHDOG: u32 = 1 << 11;
 
 /// Every flag with its name, for printing.
-pub const NAMES: [(u32, &str); 10] = [
+pub const NAMES: [(u32, &str); 12] = [
     (STALE_IMU, "stale-imu"),
     (STALE_ROCKER, "stale-rocker"),
     (INPUT_REJECTED, "input-rejected"),
@@ -35,4 +42,6 @@ pub const NAMES: [(u32, &str); 10] = [
     (PREVIEW, "preview"),
     (UNCOMPENSATED, "uncompensated"),
     (STOPPED, "stopped"),
+    (GUARDED, "guarded"),
+    (WATCHDOG, "watchdog"),
 ];

@@ -99,17 +99,19 @@ fn load_config(
     path: Option<&PathBuf>,
     profile: Option<&str>,
 ) -> Result<daemon::config::DaemonConfig> {
-    let mut cfg = match path {
-        Some(p) => daemon::config::DaemonConfig::load(p)?,
-        None => daemon::config::DaemonConfig::default(),
-    };
-    if let Some(name) = profile {
-        let p = truetrack_core::Profile::from_name(name)
-            .ok_or_else(|| anyhow::anyhow!("unknown profile `{name}`: use paper or truetrack"))?;
-        cfg.profile = p;
-        cfg.controller = p.config();
-    }
-    Ok(cfg)
+    let profile = profile
+        .map(|name| {
+            truetrack_core::Profile::from_name(name)
+                .ok_or_else(|| anyhow::anyhow!("unknown profile `{name}`: use paper or truetrack"))
+        })
+        .transpose()?;
+    // --profile replaces the file's profile; the file's [controller]
+    // overrides then apply to it.
+    Ok(match (path, profile) {
+        (Some(p), profile) => daemon::config::DaemonConfig::load_with_profile(p, profile)?,
+        (None, Some(p)) => daemon::config::DaemonConfig::for_profile(p),
+        (None, None) => daemon::config::DaemonConfig::default(),
+    })
 }
 
 fn main() -> Result<()> {
@@ -126,9 +128,14 @@ fn main() -> Result<()> {
         Cmd::Replay(a) => {
             let cfg = load_config(a.config.as_ref(), a.profile.as_deref())?;
             let t = std::time::Instant::now();
+            // The watchdog's steps (the IMU quiet for `stale_s`) are made
+            // on the live daemon's own clock: compared are the others.
+            let watchdog = |flags: i32| flags as u32 & truetrack_core::flags::WATCHDOG != 0;
             let mut new = Vec::new();
             let s = daemon::replay::replay(&cfg, &a.log, &a.out, |step| {
-                new.push(step.cmd.velocity.map(f64::to_bits))
+                if !watchdog(step.status.flags) {
+                    new.push(step.cmd.velocity.map(f64::to_bits))
+                }
             })?;
             let secs = t.elapsed().as_secs_f64();
             eprintln!(
@@ -142,11 +149,25 @@ fn main() -> Result<()> {
             );
             if a.check {
                 use lcm::Message as _;
-                let recorded: Vec<[u64; 4]> = lcm::EventLog::open(&a.log, lcm::Mode::Read)?
-                    .filter(|e| e.channel == cfg.channels.wheel_cmd)
-                    .filter_map(|e| truetrack_msgs::truetrack::WheelCmdT::decode(&e.data).ok())
-                    .map(|c| c.velocity.map(f64::to_bits))
-                    .collect();
+                use truetrack_msgs::truetrack::{FfStatusT, WheelCmdT};
+                let mut recorded: Vec<[u64; 4]> = Vec::new();
+                let mut pending: Option<(i64, [u64; 4])> = None;
+                for e in lcm::EventLog::open(&a.log, lcm::Mode::Read)? {
+                    if e.channel == cfg.channels.wheel_cmd {
+                        if let Ok(c) = WheelCmdT::decode(&e.data) {
+                            recorded.extend(pending.take().map(|p| p.1));
+                            pending = Some((c.utime, c.velocity.map(f64::to_bits)));
+                        }
+                    } else if e.channel == cfg.channels.ff_status {
+                        if let (Ok(st), Some(p)) = (FfStatusT::decode(&e.data), pending) {
+                            pending = None;
+                            if st.utime != p.0 || !watchdog(st.flags) {
+                                recorded.push(p.1);
+                            }
+                        }
+                    }
+                }
+                recorded.extend(pending.map(|p| p.1));
                 // The recording may end with the daemon's shutdown zero.
                 let same = recorded.len() >= new.len() && recorded[..new.len()] == new[..];
                 let first = recorded.iter().zip(&new).position(|(a, b)| a != b);

@@ -53,29 +53,73 @@ fn finish(mut child: Child) -> String {
     err
 }
 
-/// Wheel commands of a log, as exact bits.
-fn commands(log: &Path) -> Vec<(i64, [u64; 4])> {
-    EventLog::open(log, Mode::Read)
-        .unwrap()
-        .filter(|e| e.channel == "ROVER_WHEEL_CMD")
-        .map(|e| {
-            let c = WheelCmdT::decode(&e.data).unwrap();
-            (c.utime, c.velocity.map(f64::to_bits))
-        })
-        .collect()
+/// Pairs each command with the status published with it (same `utime`,
+/// next on the status channel) and keeps the steps the IMU triggered: the
+/// watchdog's, which the daemon makes on its own clock while no IMU sample
+/// comes (before and after a log plays), are left out. The shutdown zero
+/// stays.
+#[derive(Default)]
+struct Pairer {
+    pending: Option<(i64, [u64; 4])>,
+    out: Vec<(i64, [u64; 4])>,
 }
 
-type Cmds = Rc<RefCell<Vec<(i64, [u64; 4])>>>;
+impl Pairer {
+    fn cmd(&mut self, c: &WheelCmdT) {
+        if let Some(p) = self.pending.take() {
+            self.out.push(p); // no status followed: the shutdown zero
+        }
+        self.pending = Some((c.utime, c.velocity.map(f64::to_bits)));
+    }
+    fn status(&mut self, st: &FfStatusT) {
+        if let Some(p) = self.pending.take() {
+            if st.utime != p.0 || st.flags as u32 & truetrack_core::flags::WATCHDOG == 0 {
+                self.out.push(p);
+            }
+        }
+    }
+    fn finish(mut self) -> Vec<(i64, [u64; 4])> {
+        if let Some(p) = self.pending.take() {
+            self.out.push(p);
+        }
+        self.out
+    }
+}
+
+/// The IMU-triggered wheel commands of a log, as exact bits.
+fn commands(log: &Path) -> Vec<(i64, [u64; 4])> {
+    let mut p = Pairer::default();
+    for e in EventLog::open(log, Mode::Read).unwrap() {
+        if e.channel == "ROVER_WHEEL_CMD" {
+            p.cmd(&WheelCmdT::decode(&e.data).unwrap());
+        } else if e.channel == "ROVER_FF_STATUS" {
+            p.status(&FfStatusT::decode(&e.data).unwrap());
+        }
+    }
+    p.finish()
+}
+
+type Cmds = Rc<RefCell<Pairer>>;
 
 fn collect(lcm: &mut Lcm) -> Cmds {
     let got: Cmds = Rc::default();
     let g = got.clone();
     lcm.subscribe::<WheelCmdT, _>("ROVER_WHEEL_CMD", DEFAULT_QUEUE, move |_, m| {
-        let c = m.unwrap();
-        g.borrow_mut().push((c.utime, c.velocity.map(f64::to_bits)));
+        g.borrow_mut().cmd(&m.unwrap());
+    })
+    .unwrap();
+    let g = got.clone();
+    lcm.subscribe::<FfStatusT, _>("ROVER_FF_STATUS", DEFAULT_QUEUE, move |_, m| {
+        g.borrow_mut().status(&m.unwrap());
     })
     .unwrap();
     got
+}
+
+fn taken(c: Cmds) -> Vec<(i64, [u64; 4])> {
+    Rc::try_unwrap(c)
+        .map(|p| p.into_inner().finish())
+        .unwrap_or_else(|c| std::mem::take(&mut *c.borrow_mut()).finish())
 }
 
 fn pump(lcm: &mut Lcm, dur: Duration) {
@@ -119,10 +163,15 @@ fn live_runs_fed_by_lcm_logplayer_match_replay_bit_for_bit() {
         return;
     }
     let want: Vec<_> = commands(&golden())[..280].to_vec();
+    // At -s 10 lcm-logplayer delivers the 20 Hz log at about 400 Hz, above
+    // the default step-rate cap (250 Hz, which keeps the CAN bus under 40 %
+    // load): raised here, since this is about determinism, not the cap.
+    let cfg = tmp("logplayer").join("fast.toml");
+    std::fs::write(&cfg, "[trigger]\nmax_rate_hz = 2000.0\n").unwrap();
     for speed in ["1", "10"] {
         let mut lcm = Lcm::new(Some(LCM_URL)).unwrap();
         let got = collect(&mut lcm);
-        let d = daemon(&[]);
+        let d = daemon(&["--config", cfg.to_str().unwrap()]);
         pump(&mut lcm, Duration::from_millis(400));
         let mut player = Command::new("/usr/bin/lcm-logplayer")
             .args([
@@ -142,13 +191,16 @@ fn live_runs_fed_by_lcm_logplayer_match_replay_bit_for_bit() {
         pump(&mut lcm, Duration::from_millis(300));
         stop(d, "-INT");
         pump(&mut lcm, Duration::from_millis(200));
-        let got = got.borrow();
+        let got = taken(got);
         assert_eq!(got.len(), 281, "-s {speed}: 280 steps and a final zero");
-        assert_eq!(
-            &got[..280],
-            &want[..],
-            "-s {speed}: live commands differ from replay"
-        );
+        if let Some(i) = (0..280).find(|&i| got[i] != want[i]) {
+            panic!(
+                "-s {speed}: live commands differ from replay from step {i}: live {:?}, \
+                 replay {:?}",
+                &got[i..(i + 3).min(280)],
+                &want[i..(i + 3).min(280)]
+            );
+        }
         assert_eq!(got[280].1, [0f64.to_bits(); 4]);
     }
 }
@@ -232,7 +284,7 @@ fn bad_messages_are_survived_counted_and_shutdown_ends_on_zero() {
         .unwrap();
     let err = finish(d);
     pump(&mut lcm, Duration::from_millis(300));
-    let got = got.borrow();
+    let got = taken(got);
     let status = status.borrow();
     assert!(
         got.len() >= 199,

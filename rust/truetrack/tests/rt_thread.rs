@@ -1,25 +1,32 @@
-//! The RT thread allocates nothing in steady state. A counting global
-//! allocator counts only allocations made on the RT thread once warm-up is
-//! over, while the real `RtLoop` runs with the real crossbeam queues and
-//! eventfds, fed by this thread as the I/O thread would be, through the
-//! sensor trigger and then the timer trigger.
+//! The RT thread allocates nothing in steady state, nor on the paths a
+//! fault takes. A counting global allocator counts only allocations made
+//! on the RT thread once warm-up is over, while the real `RtLoop` runs with
+//! the real crossbeam queues, latest-value slots and eventfds, fed by this
+//! thread as the I/O thread would be. The sensor-trigger run walks steady
+//! state, rejected samples, a silent IMU (the watchdog's stale and stop
+//! tiers), a drive-command timeout, a sensor restart (resync) and an input
+//! queue overflow, and checks by the published flags that each path ran.
+//! A positive control injects one allocation per step and must be counted;
+//! the timer trigger runs too.
 //!
 //! (Locks: the loop only calls `try_recv`/`try_send` on bounded crossbeam
 //! queues whose other ends never block in crossbeam, so their lock-free
-//! paths run; eventfd `read`/`write`; `clock_nanosleep`; and the pure
-//! controller. `tests/daemon_udpm.rs` checks under strace that the live RT
-//! thread makes no futex call.)
+//! paths run; eventfd `read`/`write` and `poll`; `clock_nanosleep`; and the
+//! pure controller. `tests/daemon_udpm.rs` checks under strace that the
+//! live RT thread makes no futex call.)
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Arc;
+use std::time::Duration;
 
 use crossbeam_channel::bounded;
 use truetrack::daemon::config::{DaemonConfig, TriggerMode};
 use truetrack::daemon::os::{monotonic_ns, Wake};
-use truetrack::daemon::rt::{Counters, RtLoop};
+use truetrack::daemon::rt::{Counters, Inject, Latest, RtLoop};
 use truetrack::daemon::supervisor::{Input, Supervisor};
+use truetrack_core::flags;
 use truetrack_msgs::truetrack::{DriveCmdT, ImuT, RockerT, WheelStateT};
 
 struct Counting;
@@ -57,118 +64,264 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-fn run(mode: TriggerMode) -> (usize, u64) {
-    let mut cfg = DaemonConfig::default();
-    cfg.trigger.mode = mode;
-    cfg.trigger.rate_hz = 1000.0;
-    let (in_tx, in_rx) = bounded(1024);
-    let (out_tx, out_rx) = bounded(1024);
-    let wake_rt = Arc::new(Wake::new().unwrap());
-    let wake_io = Arc::new(Wake::new().unwrap());
-    let stop = Arc::new(AtomicBool::new(false));
-    let counters = Arc::new(Counters::default());
-    let rt = RtLoop {
-        sup: Supervisor::new(&cfg).unwrap(),
-        rx: in_rx,
-        tx: out_tx,
-        wake_rt: wake_rt.clone(),
-        wake_io: wake_io.clone(),
-        stop: stop.clone(),
-        counters: counters.clone(),
-        mode,
-        period_ns: 1_000_000,
-    };
-    let handle = std::thread::spawn(move || {
-        IS_RT.with(|c| c.set(true));
-        rt.run()
-    });
-    RT_ALLOCS.store(0, Ordering::SeqCst);
-    let mut published = 0u64;
-    let n = 20_000i64;
-    for k in 0..n {
-        if k == 2_000 {
-            COUNTING.store(true, Ordering::SeqCst); // warm-up over
+/// What a run saw: RT allocations, steps published, flags seen, rejected
+/// inputs in the last status.
+struct Seen {
+    allocs: usize,
+    published: u64,
+    flags: u32,
+    rejected: i64,
+}
+
+struct Feeder {
+    in_tx: crossbeam_channel::Sender<Input>,
+    drive: Latest<Input>,
+    wheel: Latest<Input>,
+    wake_rt: Arc<Wake>,
+    counters: Arc<Counters>,
+    out_rx: crossbeam_channel::Receiver<truetrack::daemon::rt::Outgoing>,
+    seen: Seen,
+}
+
+impl Feeder {
+    fn collect(&mut self) {
+        while let Ok(o) = self.out_rx.try_recv() {
+            self.seen.published += 1;
+            self.seen.flags |= o.step.status.flags as u32;
+            self.seen.rejected = o.step.status.rejected_inputs;
         }
+    }
+    /// As the I/O thread: a command that finds the queue full waits in its
+    /// slot.
+    fn send_or_slot(&self, input: Input) {
+        if let Err(e) = self.in_tx.try_send(input) {
+            self.drive.put(e.into_inner());
+        }
+    }
+    fn wheel_or_slot(&self, input: Input) {
+        if let Err(e) = self.in_tx.try_send(input) {
+            self.wheel.put(e.into_inner());
+        }
+    }
+    fn send(&self, input: Input) {
+        // As the I/O thread: a full queue drops the input and counts it.
+        if self.in_tx.try_send(input).is_err() {
+            self.counters.input_overflow.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+    /// One 1 kHz period of inputs at `utime`.
+    fn period(&mut self, utime: i64, imu: bool, drive: bool, roll: f64) {
+        self.inputs(utime, imu, drive, roll);
+        self.wake_rt.notify();
+    }
+    /// The inputs of a period, without waking the RT thread.
+    fn inputs(&mut self, utime: i64, imu: bool, drive: bool, roll: f64) {
         let at = monotonic_ns();
-        let utime = 1_000_000 + k * 1_000;
-        let x = k as f64 * 1e-3;
-        for input in [
-            Input::Drive(
+        let x = utime as f64 * 1e-6;
+        if drive {
+            self.send_or_slot(Input::Drive(
                 at,
                 DriveCmdT {
                     utime,
                     forward_velocity: 0.13,
                     yaw_rate: 0.01,
                 },
-            ),
-            Input::WheelState(
-                at,
-                WheelStateT {
-                    utime,
-                    velocity: [0.13; 4],
-                    ..Default::default()
-                },
-            ),
-            Input::Rocker(
-                at,
-                RockerT {
-                    utime,
-                    angle: 0.05 * x.sin(),
-                },
-            ),
-            Input::Imu(
+            ));
+        }
+        self.wheel_or_slot(Input::WheelState(
+            at,
+            WheelStateT {
+                utime,
+                velocity: [0.13; 4],
+                ..Default::default()
+            },
+        ));
+        self.send(Input::Rocker(
+            at,
+            RockerT {
+                utime,
+                angle: 0.05 * x.sin(),
+            },
+        ));
+        if imu {
+            self.send(Input::Imu(
                 at,
                 ImuT {
                     utime,
-                    roll: 0.05 * x.cos(),
+                    roll,
                     pitch: 0.03 * x.sin(),
                     yaw: 0.0,
                 },
-            ),
-        ] {
-            while in_tx.try_send(input.clone()).is_err() {
+            ));
+        }
+    }
+}
+
+fn run(mode: TriggerMode, inject: Inject) -> Seen {
+    let mut cfg = DaemonConfig::default();
+    cfg.trigger.mode = mode;
+    cfg.trigger.rate_hz = 1000.0;
+    // Fed as fast as this thread can: no rate cap here (the cap's merging
+    // is one more path, but this run wants every sample stepped).
+    cfg.trigger.max_rate_hz = 1e9;
+    // Short thresholds, so that every tier is reached within a second.
+    cfg.safety.stale_s = 0.03;
+    cfg.safety.stop_s = 0.06;
+    cfg.safety.drive_timeout_s = 0.05;
+    cfg.safety.watchdog_hz = 200.0;
+    let cap = 64;
+    let (in_tx, in_rx) = bounded(cap);
+    let (out_tx, out_rx) = bounded(4096);
+    let wake_rt = Arc::new(Wake::new().unwrap());
+    let wake_io = Arc::new(Wake::new().unwrap());
+    let stop = Arc::new(AtomicBool::new(false));
+    let counters = Arc::new(Counters::default());
+    let (drive, wheel) = (Latest::default(), Latest::default());
+    let rt = RtLoop {
+        sup: Supervisor::new(&cfg).unwrap(),
+        rx: in_rx,
+        tx: out_tx,
+        wake_rt: wake_rt.clone(),
+        wake_io,
+        stop: stop.clone(),
+        counters: counters.clone(),
+        mode,
+        period_ns: 1_000_000,
+        drive: drive.clone(),
+        wheel_state: wheel.clone(),
+        inject,
+    };
+    let handle = std::thread::spawn(move || {
+        IS_RT.with(|c| c.set(true));
+        rt.run()
+    });
+    let mut f = Feeder {
+        in_tx,
+        drive,
+        wheel,
+        wake_rt,
+        counters,
+        out_rx,
+        seen: Seen {
+            allocs: 0,
+            published: 0,
+            flags: 0,
+            rejected: 0,
+        },
+    };
+    RT_ALLOCS.store(0, Ordering::SeqCst);
+    let utime = Cell::new(1_000_000i64);
+    let tick = |f: &mut Feeder, imu: bool, drive: bool, roll: f64, pace: bool| {
+        utime.set(utime.get() + 1_000);
+        f.period(utime.get(), imu, drive, roll);
+        if pace {
+            std::thread::sleep(Duration::from_micros(500));
+        } else {
+            while f.in_tx.len() > cap / 2 {
                 std::thread::yield_now();
             }
-            wake_rt.notify();
         }
-        if k % 16 == 0 {
-            if k % 1000 == 0 {
-                // A bad message now and then is part of steady state too.
-                in_tx
-                    .try_send(Input::Imu(
-                        at,
-                        ImuT {
-                            utime,
-                            roll: f64::NAN,
-                            ..Default::default()
-                        },
-                    ))
-                    .ok();
-            }
-            while let Ok(_o) = out_rx.try_recv() {
-                published += 1;
-            }
+        f.collect();
+    };
+    // Warm-up: every path once, so that lazily made state is made.
+    for k in 0..3000 {
+        tick(&mut f, true, true, 0.05 * (k as f64 * 1e-3).cos(), false);
+    }
+    COUNTING.store(true, Ordering::SeqCst);
+    // Steady state, with a NaN now and then.
+    for k in 0..5000 {
+        let roll = if k % 500 == 0 {
+            f64::NAN
+        } else {
+            0.05 * (k as f64 * 1e-3).cos()
+        };
+        tick(&mut f, true, true, roll, false);
+    }
+    if mode == TriggerMode::Sensor {
+        // The IMU goes silent: the watchdog steps the stale and stop tiers.
+        for _ in 0..200 {
+            tick(&mut f, false, true, 0.0, true);
         }
-        if mode == TriggerMode::Timer && k % 8 == 0 {
-            std::thread::sleep(std::time::Duration::from_micros(200));
+        for k in 0..500 {
+            tick(&mut f, true, true, 0.05 * (k as f64 * 1e-3).cos(), false);
+        }
+        // The drive command stops: its timeout ramps to zero.
+        for _ in 0..200 {
+            tick(&mut f, true, false, 0.01, true);
+        }
+        // The IMU restarts 10 s back in time: a new timeline after
+        // `resync_after` samples.
+        utime.set(utime.get() - 10_000_000);
+        for k in 0..500 {
+            tick(&mut f, true, true, 0.05 * (k as f64 * 1e-3).cos(), false);
+        }
+        // A burst larger than the queue, with the RT thread not woken:
+        // overflow, counted. (It may still wake on its watchdog timeout.)
+        let before = f.counters.input_overflow.load(Ordering::Relaxed);
+        for _ in 0..(3 * cap) {
+            utime.set(utime.get() + 1_000);
+            f.inputs(utime.get(), true, true, 0.02);
+        }
+        assert!(f.counters.input_overflow.load(Ordering::Relaxed) > before);
+        f.wake_rt.notify();
+        std::thread::sleep(Duration::from_millis(20));
+        for k in 0..500 {
+            tick(&mut f, true, true, 0.05 * (k as f64 * 1e-3).cos(), false);
+        }
+    } else {
+        for _ in 0..500 {
+            tick(&mut f, true, true, 0.01, true);
         }
     }
     COUNTING.store(false, Ordering::SeqCst);
     stop.store(true, Ordering::SeqCst);
-    wake_rt.notify();
+    f.wake_rt.notify();
     handle.join().unwrap();
-    while out_rx.try_recv().is_ok() {
-        published += 1;
-    }
-    (RT_ALLOCS.load(Ordering::SeqCst), published)
+    f.collect();
+    f.seen.allocs = RT_ALLOCS.load(Ordering::SeqCst);
+    f.seen
 }
 
 #[test]
-fn rt_thread_allocates_nothing_in_steady_state() {
-    let (allocs, published) = run(TriggerMode::Sensor);
-    assert!(published >= 19_000, "the loop ran: {published} steps");
-    assert_eq!(allocs, 0, "allocations on the RT thread (sensor trigger)");
-    let (allocs, published) = run(TriggerMode::Timer);
-    assert!(published > 100, "the timer loop ran: {published} steps");
-    assert_eq!(allocs, 0, "allocations on the RT thread (timer trigger)");
+fn rt_thread_allocates_nothing_in_steady_state_or_on_fault_paths() {
+    let s = run(TriggerMode::Sensor, Inject::default());
+    assert!(s.published >= 8_000, "the loop ran: {} steps", s.published);
+    for (flag, path) in [
+        (flags::INPUT_REJECTED, "rejected samples"),
+        (flags::WATCHDOG, "the watchdog"),
+        (flags::STALE_IMU, "a stale IMU"),
+        (flags::STOPPED, "the stop tier"),
+        (flags::COMMAND_TIMEOUT, "the drive timeout"),
+        (flags::FIRST_STEP, "a reset (resync)"),
+    ] {
+        assert!(
+            s.flags & flag != 0,
+            "{path} never ran (flags {:#x})",
+            s.flags
+        );
+    }
+    // Rejected samples (10 NaNs, the resync's old-timeline samples) and the
+    // overflow (over half of the 192-sample burst) in `rejected_inputs`.
+    assert!(s.rejected >= 100, "overflow not counted: {}", s.rejected);
+    assert_eq!(s.allocs, 0, "allocations on the RT thread (sensor trigger)");
+
+    let s = run(TriggerMode::Timer, Inject::default());
+    assert!(
+        s.published > 100,
+        "the timer loop ran: {} steps",
+        s.published
+    );
+    assert_eq!(s.allocs, 0, "allocations on the RT thread (timer trigger)");
+
+    // The positive control (in the same test: the counter is global): the
+    // same run, with one allocation per step on the RT thread after
+    // warm-up, must be seen.
+    let s = run(
+        TriggerMode::Sensor,
+        Inject {
+            alloc_after_steps: Some(3_500),
+            ..Inject::default()
+        },
+    );
+    assert!(s.allocs >= 1_000, "{} allocations counted", s.allocs);
 }

@@ -62,6 +62,10 @@ pub struct Trigger {
     /// A step uses the newest rocker sample whose `utime` is within this of
     /// the IMU sample's, s.
     pub max_skew_s: f64,
+    /// Sensor trigger: at most this many steps a second. IMU samples that
+    /// arrive faster are merged (the newest is used) and counted, so a
+    /// flooding sensor cannot flood the drives' bus, Hz.
+    pub max_rate_hz: f64,
 }
 
 impl Default for Trigger {
@@ -70,6 +74,7 @@ impl Default for Trigger {
             mode: TriggerMode::Sensor,
             rate_hz: 50.0,
             max_skew_s: 0.05,
+            max_rate_hz: 250.0,
         }
     }
 }
@@ -92,6 +97,16 @@ pub struct Safety {
     /// Use measured wheel speeds from `wheel_state_t` when fresher than
     /// this, s (0: never).
     pub wheel_state_max_age_s: f64,
+    /// No wheel speed is ever published above this, whatever the profile,
+    /// m/s.
+    pub max_speed_mps: f64,
+    /// No wheel speed changes faster than this on the arrival clock,
+    /// whatever the profile and whatever the samples' `utime` say, m/s².
+    pub max_accel_mps2: f64,
+    /// With no IMU sample for `stale_s`, the daemon steps on its own clock
+    /// at this rate (stale, then stop tiers), so the drives and a listener
+    /// keep hearing why the rover stopped, Hz.
+    pub watchdog_hz: f64,
 }
 
 impl Default for Safety {
@@ -102,6 +117,9 @@ impl Default for Safety {
             stop_s: 1.0,
             resync_after: 3,
             wheel_state_max_age_s: 0.2,
+            max_speed_mps: 0.5,
+            max_accel_mps2: 2.0,
+            watchdog_hz: 20.0,
         }
     }
 }
@@ -218,22 +236,43 @@ impl DaemonConfig {
 
     /// Load a file.
     pub fn load(path: &Path) -> Result<Self, ConfigFileError> {
+        Self::load_with_profile(path, None)
+    }
+
+    /// Load a file, with `profile` (when given) in place of the file's; the
+    /// file's `[controller]` overrides apply to it.
+    pub fn load_with_profile(
+        path: &Path,
+        profile: Option<Profile>,
+    ) -> Result<Self, ConfigFileError> {
         let origin = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|e| ConfigFileError {
             origin: origin.clone(),
             reason: e.to_string(),
         })?;
-        Self::parse(&text, &origin)
+        Self::parse_with_profile(&text, &origin, profile)
     }
 
     /// Parse TOML text; `origin` names it in errors.
     pub fn parse(text: &str, origin: &str) -> Result<Self, ConfigFileError> {
+        Self::parse_with_profile(text, origin, None)
+    }
+
+    /// Parse TOML text with `profile` (when given) in place of the file's.
+    pub fn parse_with_profile(
+        text: &str,
+        origin: &str,
+        profile: Option<Profile>,
+    ) -> Result<Self, ConfigFileError> {
         let err = |reason: String| ConfigFileError {
             origin: origin.to_string(),
             reason,
         };
-        let f: File =
+        let mut f: File =
             toml::from_str(text).map_err(|e| err(e.to_string().trim_end().to_string()))?;
+        if let Some(p) = profile {
+            f.profile = p;
+        }
         let mut base = toml::Table::try_from(f.profile.config()).map_err(|e| err(e.to_string()))?;
         merge(&mut base, &f.controller);
         let controller: ControllerConfig = toml::Value::Table(base)
@@ -284,6 +323,38 @@ impl DaemonConfig {
                 "invalid `safety.stop_s`: need 0 < stale_s ({}) < stop_s ({})",
                 s.stale_s, s.stop_s
             ));
+        }
+        if !(t.max_rate_hz > 0.0 && t.max_rate_hz <= 10_000.0) {
+            return Err(format!(
+                "invalid `trigger.max_rate_hz`: {} must be in (0, 10000] Hz",
+                t.max_rate_hz
+            ));
+        }
+        if !(s.max_speed_mps > 0.0 && s.max_speed_mps <= 10.0) {
+            return Err(format!(
+                "invalid `safety.max_speed_mps`: {} must be in (0, 10] m/s",
+                s.max_speed_mps
+            ));
+        }
+        if !(s.max_accel_mps2 > 0.0 && s.max_accel_mps2 <= 100.0) {
+            return Err(format!(
+                "invalid `safety.max_accel_mps2`: {} must be in (0, 100] m/s²",
+                s.max_accel_mps2
+            ));
+        }
+        if !(s.watchdog_hz >= 1.0 && s.watchdog_hz <= 1000.0) {
+            return Err(format!(
+                "invalid `safety.watchdog_hz`: {} must be in [1, 1000] Hz",
+                s.watchdog_hz
+            ));
+        }
+        if let Some(cpu) = self.rt.cpu {
+            if cpu >= libc::CPU_SETSIZE as usize {
+                return Err(format!(
+                    "invalid `rt.cpu`: {cpu} must be below {}",
+                    libc::CPU_SETSIZE
+                ));
+            }
         }
         if s.resync_after == 0 {
             return Err("invalid `safety.resync_after`: must be at least 1".into());

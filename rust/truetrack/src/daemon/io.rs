@@ -1,31 +1,57 @@
 //! `truetrack run`: the I/O thread owns the LCM handle, decodes messages
-//! into the input queue, and publishes what the RT thread computes.
+//! into the RT thread's inputs, publishes what the RT thread computes, and
+//! watches the RT thread.
 //!
 //! Publishing happens here, not on the RT thread: liblcm's `lcm_publish`
 //! takes a mutex and makes a `sendto` call, which the RT thread must not.
 //! The RT thread hands each step over a bounded crossbeam queue and an
 //! eventfd; the latency this adds is measured by `truetrack-bench latency`.
+//!
+//! Inputs go in arrival order through a bounded queue (so that a replay of
+//! the log gives the same commands). When it is full, a sample is dropped
+//! and counted, but a drive command or wheel state goes to a latest-value
+//! slot instead (a newer one replaces one not yet used), so the newest
+//! command is never the one lost. Each input's arrival time is liblcm's
+//! receive time, moved onto the monotonic clock, not the time this thread
+//! got round to it. Every message waiting in liblcm is dispatched at each
+//! wake-up, so its queues do not fill behind a burst.
+//!
+//! Failures end in a stop: a publish error is counted and survived; if the
+//! RT thread dies, this thread publishes zero and exits with the reason.
 
 use std::os::fd::AsRawFd;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result};
-use crossbeam_channel::bounded;
-use lcm::{Channel, Lcm, Message, DEFAULT_QUEUE};
-use truetrack_msgs::truetrack::{DriveCmdT, ImuT, RockerT, WheelStateT};
+use anyhow::{bail, Context, Result};
+use crossbeam_channel::{bounded, Sender};
+use lcm::{Channel, Lcm, Message};
+use truetrack_core::flags;
+use truetrack_msgs::truetrack::{DriveCmdT, FfStatusT, ImuT, RockerT, WheelCmdT, WheelStateT};
 
 use super::config::DaemonConfig;
-use super::os::{apply_rt, monotonic_ns, poll_readable, Wake};
-use super::rt::{Counters, Outgoing, RtLoop};
+use super::os::{apply_rt, arrival_ns, monotonic_ns, poll_readable, Wake};
+use super::rt::{Counters, Inject, Latest, Outgoing, RtLoop};
 use super::supervisor::{Input, Source, Step, Supervisor};
+
+/// liblcm receive queues, messages: half a second of sensors at 200 Hz
+/// (older samples would be stale anyway); a command channel needs only
+/// its newest messages.
+const SENSOR_QUEUE: usize = 100;
+const CONTROL_QUEUE: usize = 10;
+/// Messages dispatched from liblcm at most per wake-up, so that a flood
+/// cannot hold off publishing.
+const DISPATCH_BURST: usize = 1000;
 
 /// Encode and publish one step (no allocation: fixed buffers).
 pub struct Publisher {
     cmd: Channel,
     status: Channel,
     buf: [u8; 512],
+    /// Publish calls that failed, and when one was last reported.
+    pub errors: u64,
+    reported: Option<Instant>,
 }
 
 impl Publisher {
@@ -35,42 +61,130 @@ impl Publisher {
             cmd: Channel::new(&cfg.channels.wheel_cmd)?,
             status: Channel::new(&cfg.channels.ff_status)?,
             buf: [0; 512],
+            errors: 0,
+            reported: None,
         })
     }
 
-    /// Publish the command, then the status.
-    pub fn publish(&mut self, lcm: &Lcm, step: &Step) -> Result<()> {
-        lcm.publish_into(&self.cmd, &step.cmd, &mut self.buf)?;
-        lcm.publish_into(&self.status, &step.status, &mut self.buf)?;
-        Ok(())
+    /// Publish the command, then the status. A failure (no route, a full
+    /// socket buffer) is counted and reported at most every 10 s; the
+    /// daemon carries on, and the drives' own timeouts cover the gap.
+    pub fn publish(&mut self, lcm: &Lcm, step: &Step) {
+        let r = lcm
+            .publish_into(&self.cmd, &step.cmd, &mut self.buf)
+            .and_then(|_| lcm.publish_into(&self.status, &step.status, &mut self.buf));
+        if let Err(e) = r {
+            self.errors += 1;
+            if !matches!(self.reported, Some(t) if t.elapsed() <= Duration::from_secs(10)) {
+                self.reported = Some(Instant::now());
+                eprintln!(
+                    "truetrack: warning: publishing failed ({e}); {} failures so far",
+                    self.errors
+                );
+            }
+        }
     }
 }
 
+/// A channel name as a liblcm subscription pattern that matches only it
+/// (liblcm subscribes by POSIX regular expression).
+pub fn exact_pattern(channel: &str) -> String {
+    let mut p = String::with_capacity(channel.len() + 8);
+    p.push('^');
+    for c in channel.chars() {
+        if ".^$*+?()[]{}|\\".contains(c) {
+            p.push('\\');
+        }
+        p.push(c);
+    }
+    p.push('$');
+    p
+}
+
+/// Where an input goes: the ordered queue, and when it is full, for
+/// commands, a latest-value slot.
+#[derive(Clone)]
+struct Sink {
+    queue: Sender<Input>,
+    overflow: Option<Latest<Input>>,
+}
+
+#[allow(clippy::too_many_arguments)]
 fn subscribe<M: Message + 'static>(
     lcm: &mut Lcm,
     channel: &str,
-    tx: &crossbeam_channel::Sender<Input>,
+    queue: usize,
+    sink: Sink,
     wake: &Arc<Wake>,
     counters: &Arc<Counters>,
     source: Source,
     make: fn(i64, M) -> Input,
 ) -> Result<()> {
-    let (tx, wake, counters) = (tx.clone(), wake.clone(), counters.clone());
-    lcm.subscribe::<M, _>(channel, DEFAULT_QUEUE, move |_, m| {
-        let at = monotonic_ns();
+    let (wake, counters) = (wake.clone(), counters.clone());
+    let name = channel.to_string();
+    let mut reported = false;
+    lcm.subscribe::<M, _>(&exact_pattern(channel), queue, move |r, m| {
+        let at = arrival_ns(r.recv_utime);
         let input = match m {
             Ok(m) => make(at, m),
-            Err(_) => Input::Undecodable(at, source),
+            Err(e) => {
+                // A stale types jar or a peer on another version is the
+                // common cause: say so once per channel, with the
+                // fingerprints.
+                if !reported {
+                    reported = true;
+                    eprintln!(
+                        "truetrack: warning: {name}: a message does not decode: {e} \
+                         (rejected and counted; reported once per channel)"
+                    );
+                }
+                Input::Undecodable(at, source)
+            }
         };
-        // On overflow the newest input is dropped and counted; the RT
-        // thread adds the count to `rejected_inputs` and flags it.
-        if tx.try_send(input).is_err() {
-            counters.input_overflow.fetch_add(1, Ordering::Relaxed);
+        if let Err(e) = sink.queue.try_send(input) {
+            // Full: a sample is dropped and counted (the RT thread adds the
+            // count to `rejected_inputs`); a command waits in its slot.
+            match &sink.overflow {
+                Some(slot) => {
+                    slot.put(e.into_inner());
+                }
+                None => {
+                    counters.input_overflow.fetch_add(1, Ordering::Relaxed);
+                }
+            }
         }
         wake.notify();
     })
     .with_context(|| format!("subscribing to {channel}"))?;
     Ok(())
+}
+
+/// The LCM URL in use, for the start-up line.
+fn url_in_use(cfg: &DaemonConfig) -> String {
+    match &cfg.lcm_url {
+        Some(u) => u.clone(),
+        None => match std::env::var("LCM_DEFAULT_URL") {
+            Ok(u) => format!("{u} (from LCM_DEFAULT_URL)"),
+            Err(_) => "udpm://239.255.76.67:7667?ttl=0 (liblcm's default)".into(),
+        },
+    }
+}
+
+/// A zero command flagged stopped, for when no supervisor is left to make
+/// one (the RT thread died).
+fn emergency_zero(utime: i64) -> Step {
+    Step {
+        cmd: WheelCmdT {
+            utime,
+            source_utime: utime,
+            velocity: [0.0; 4],
+        },
+        status: FfStatusT {
+            utime,
+            flags: (flags::STOPPED | flags::GUARDED) as i32,
+            ..FfStatusT::default()
+        },
+    }
 }
 
 /// Run the daemon until SIGINT or SIGTERM.
@@ -83,11 +197,18 @@ pub fn run(cfg: DaemonConfig) -> Result<()> {
     let wake_io = Arc::new(Wake::new()?);
     let counters = Arc::new(Counters::default());
     let stop = Arc::new(AtomicBool::new(false));
+    let drive_slot = Latest::default();
+    let wheel_slot = Latest::default();
     let c = &cfg.channels;
+    let q = Sink {
+        queue: in_tx.clone(),
+        overflow: None,
+    };
     subscribe::<ImuT>(
         &mut lcm,
         &c.imu,
-        &in_tx,
+        SENSOR_QUEUE,
+        q.clone(),
         &wake_rt,
         &counters,
         Source::Imu,
@@ -98,12 +219,15 @@ pub fn run(cfg: DaemonConfig) -> Result<()> {
     let imu_seen = Arc::new(AtomicBool::new(false));
     if cfg.rt.io_spin_us > 0 {
         let seen = imu_seen.clone();
-        lcm.subscribe_raw(&c.imu, 16, move |_| seen.store(true, Ordering::Relaxed))?;
+        lcm.subscribe_raw(&exact_pattern(&c.imu), 16, move |_| {
+            seen.store(true, Ordering::Relaxed)
+        })?;
     }
     subscribe::<RockerT>(
         &mut lcm,
         &c.rocker,
-        &in_tx,
+        SENSOR_QUEUE,
+        q,
         &wake_rt,
         &counters,
         Source::Rocker,
@@ -112,7 +236,11 @@ pub fn run(cfg: DaemonConfig) -> Result<()> {
     subscribe::<DriveCmdT>(
         &mut lcm,
         &c.drive,
-        &in_tx,
+        CONTROL_QUEUE,
+        Sink {
+            queue: in_tx.clone(),
+            overflow: Some(drive_slot.clone()),
+        },
         &wake_rt,
         &counters,
         Source::Drive,
@@ -121,7 +249,11 @@ pub fn run(cfg: DaemonConfig) -> Result<()> {
     subscribe::<WheelStateT>(
         &mut lcm,
         &c.wheel_state,
-        &in_tx,
+        CONTROL_QUEUE,
+        Sink {
+            queue: in_tx.clone(),
+            overflow: Some(wheel_slot.clone()),
+        },
         &wake_rt,
         &counters,
         Source::WheelState,
@@ -136,6 +268,12 @@ pub fn run(cfg: DaemonConfig) -> Result<()> {
 
     let sup = Supervisor::new(&cfg)
         .map_err(|e| anyhow::anyhow!("invalid `controller.{}`: {}", e.key, e.reason))?;
+    #[cfg(feature = "fault-injection")]
+    let panic_after_steps = std::env::var("TRUETRACK_INJECT_RT_PANIC_AFTER")
+        .ok()
+        .and_then(|v| v.parse().ok());
+    #[cfg(not(feature = "fault-injection"))]
+    let panic_after_steps = None;
     let rt = RtLoop {
         sup,
         rx: in_rx,
@@ -146,6 +284,12 @@ pub fn run(cfg: DaemonConfig) -> Result<()> {
         counters: counters.clone(),
         mode: cfg.trigger.mode,
         period_ns: (1e9 / cfg.trigger.rate_hz).round() as i64,
+        drive: drive_slot,
+        wheel_state: wheel_slot,
+        inject: Inject {
+            panic_after_steps,
+            alloc_after_steps: None,
+        },
     };
     let rtc = cfg.rt;
     // The RT thread never writes to stderr (its lock could contend with
@@ -162,10 +306,18 @@ pub fn run(cfg: DaemonConfig) -> Result<()> {
             let tid = unsafe { libc::syscall(libc::SYS_gettid) };
             let _ = st.set((tid, warnings));
             rt.run()
-        })?;
+        })
+        .context("starting the RT thread")?;
     let (tid, warnings) = loop {
         if let Some(v) = started.get() {
             break v.clone();
+        }
+        if rt_thread.is_finished() {
+            let why = match rt_thread.join() {
+                Err(p) => panic_text(&p),
+                Ok(_) => "it returned".into(),
+            };
+            bail!("the RT thread died during start-up: {why}");
         }
         std::thread::sleep(Duration::from_millis(1));
     };
@@ -176,20 +328,41 @@ pub fn run(cfg: DaemonConfig) -> Result<()> {
 
     let mut publisher = Publisher::new(&cfg)?;
     eprintln!(
-        "truetrack: running ({} profile, {:?} trigger) on {} -> {}",
+        "truetrack: running, {} profile, {:?} trigger, on {}: in {} {} {} {}, out {} {}",
         cfg.profile.name(),
         cfg.trigger.mode,
+        url_in_use(&cfg),
         c.imu,
-        c.wheel_cmd
+        c.rocker,
+        c.drive,
+        c.wheel_state,
+        c.wheel_cmd,
+        c.ff_status
     );
     let mut last_report = Instant::now();
     let spin_ns = i64::from(cfg.rt.io_spin_us) * 1000;
     let mut last_utime = 0;
+    let mut failure: Option<String> = None;
     loop {
         let [lcm_ready, io_ready, sig] =
-            poll_readable([lcm.fileno(), wake_io.fd(), sig_r.as_raw_fd()], 1000);
+            poll_readable([lcm.fileno(), wake_io.fd(), sig_r.as_raw_fd()], 100);
         if lcm_ready {
-            lcm.handle_timeout(Duration::ZERO)?;
+            let mut handled = 0;
+            let mut err = None;
+            while handled < DISPATCH_BURST {
+                match lcm.handle_timeout(Duration::ZERO) {
+                    Ok(true) => handled += 1,
+                    Ok(false) => break,
+                    Err(e) => {
+                        err = Some(e);
+                        break;
+                    }
+                }
+            }
+            if let Some(e) = err {
+                failure = Some(format!("receiving from LCM failed: {e}"));
+                break;
+            }
             // An IMU sample went to the RT thread: rather than sleep in
             // poll and pay a second wake-up, wait a little for its step
             // and publish it at once (bounded by `rt.io_spin_us`).
@@ -198,7 +371,7 @@ pub fn run(cfg: DaemonConfig) -> Result<()> {
                 while monotonic_ns() < until {
                     if let Ok(o) = out_rx.try_recv() {
                         last_utime = o.step.cmd.utime;
-                        publisher.publish(&lcm, &o.step)?;
+                        publisher.publish(&lcm, &o.step);
                         break;
                     }
                     std::hint::spin_loop();
@@ -207,12 +380,16 @@ pub fn run(cfg: DaemonConfig) -> Result<()> {
         }
         if io_ready {
             wake_io.wait();
-            while let Ok(o) = out_rx.try_recv() {
-                last_utime = o.step.cmd.utime;
-                publisher.publish(&lcm, &o.step)?;
-            }
+        }
+        while let Ok(o) = out_rx.try_recv() {
+            last_utime = o.step.cmd.utime;
+            publisher.publish(&lcm, &o.step);
         }
         if sig {
+            break;
+        }
+        if rt_thread.is_finished() {
+            failure = Some("the RT thread stopped".into());
             break;
         }
         if last_report.elapsed() > Duration::from_secs(10) {
@@ -223,22 +400,40 @@ pub fn run(cfg: DaemonConfig) -> Result<()> {
             }
         }
     }
-    eprintln!("truetrack: stopping");
     stop.store(true, Ordering::Release);
     wake_rt.notify();
-    let sup = rt_thread
-        .join()
-        .map_err(|_| anyhow::anyhow!("the RT thread panicked"))?;
+    let joined = rt_thread.join();
     while let Ok(o) = out_rx.try_recv() {
         last_utime = o.step.cmd.utime;
-        publisher.publish(&lcm, &o.step)?;
+        publisher.publish(&lcm, &o.step);
     }
     // The last command the drives hear is an explicit zero.
-    publisher.publish(&lcm, &sup.final_zero(last_utime))?;
+    let (last, sup) = match joined {
+        Ok(sup) => (sup.final_zero(last_utime), Some(sup)),
+        Err(p) => {
+            failure = Some(format!("the RT thread panicked: {}", panic_text(&p)));
+            (emergency_zero(last_utime), None)
+        }
+    };
+    publisher.publish(&lcm, &last);
+    let (rejected, merged) = sup.as_ref().map_or((-1, 0), |s| (s.rejected(), s.merged()));
     eprintln!(
-        "truetrack: stopped after {} steps, {} inputs rejected; last command zero",
+        "truetrack: stopped after {} steps, {} inputs rejected, {} IMU samples merged \
+         (above trigger.max_rate_hz), {} publish failures; last command zero",
         counters.steps.load(Ordering::Relaxed),
-        sup.rejected()
+        rejected,
+        merged,
+        publisher.errors
     );
-    Ok(())
+    match failure {
+        Some(why) => bail!("{why}; published zero and stopped"),
+        None => Ok(()),
+    }
+}
+
+fn panic_text(p: &Box<dyn std::any::Any + Send>) -> String {
+    p.downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| p.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown panic".into())
 }

@@ -5,6 +5,28 @@
 use std::io;
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd, RawFd};
 
+/// Microseconds since the epoch on CLOCK_REALTIME (liblcm's receive
+/// times are on this clock).
+pub fn realtime_us() -> i64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec.
+    unsafe { libc::clock_gettime(libc::CLOCK_REALTIME, &mut ts) };
+    ts.tv_sec * 1_000_000 + ts.tv_nsec / 1000
+}
+
+/// A receive time on CLOCK_REALTIME (µs, as liblcm stamps messages) on
+/// CLOCK_MONOTONIC (ns): how long ago it was, by the realtime clock, taken
+/// from now on the monotonic clock. Never later than now; a receive time
+/// in the future (the realtime clock stepped back) counts as now.
+pub fn arrival_ns(recv_utime: i64) -> i64 {
+    let mono = monotonic_ns();
+    let age_us = (realtime_us() - recv_utime).max(0);
+    mono - age_us.saturating_mul(1000)
+}
+
 /// Nanoseconds on CLOCK_MONOTONIC.
 pub fn monotonic_ns() -> i64 {
     let mut ts = libc::timespec {
@@ -76,6 +98,17 @@ impl Wake {
             if io::Error::last_os_error().kind() != io::ErrorKind::Interrupted {
                 return 0;
             }
+        }
+    }
+
+    /// Block until notified or `timeout_ms` passes (0: do not block);
+    /// returns and clears the count (0 on a timeout).
+    pub fn wait_timeout(&self, timeout_ms: i32) -> u64 {
+        let [ready] = poll_readable([self.0.as_raw_fd()], timeout_ms);
+        if ready {
+            self.wait()
+        } else {
+            0
         }
     }
 

@@ -9,7 +9,7 @@ use anyhow::{Context, Result};
 use lcm::{EventLog, Message, Mode};
 use truetrack_msgs::truetrack::{DriveCmdT, ImuT, RockerT, WheelStateT};
 
-use super::config::DaemonConfig;
+use super::config::{DaemonConfig, TriggerMode};
 use super::os::monotonic_ns;
 use super::supervisor::{Input, Source, Step, Supervisor};
 
@@ -53,8 +53,27 @@ pub fn to_input(
     })
 }
 
-/// Replay `input` into `output`; `progress` is called with (bytes read
-/// so far) now and then, for a progress bar.
+fn write_step(
+    out: &mut EventLog,
+    timestamp: i64,
+    cmd_ch: &str,
+    st_ch: &str,
+    step: &Step,
+    buf: &mut [u8],
+) -> Result<()> {
+    let n = step.cmd.encode_into(buf)?;
+    out.write(timestamp, cmd_ch, &buf[..n])?;
+    let n = step.status.encode_into(buf)?;
+    out.write(timestamp, st_ch, &buf[..n])?;
+    Ok(())
+}
+
+/// Replay `input` into `output`, calling `on_step` with each step. With
+/// the sensor trigger, the watchdog's steps (the IMU quiet for `stale_s`)
+/// are replayed at the times they fall due; the live daemon makes them a
+/// little later (its wake-up), so a log that crosses the threshold replays
+/// those steps, and the guard's ramp after them, only approximately. A
+/// timer-trigger config replays ticks at its rate on the log's clock.
 pub fn replay(
     cfg: &DaemonConfig,
     input: &Path,
@@ -73,6 +92,9 @@ pub fn replay(
     );
     let mut stats = ReplayStats::default();
     let mut buf = [0u8; 512];
+    let mut first_at: Option<i64> = None;
+    let period_ns = (1e9 / cfg.trigger.rate_hz).round() as i64;
+    let mut next_tick = 1i64;
     for ev in log {
         stats.events += 1;
         if ev.channel == cmd_ch || ev.channel == st_ch {
@@ -82,13 +104,44 @@ pub fn replay(
         let Some(input) = to_input(cfg, &ev.channel, ev.timestamp, &ev.data) else {
             continue;
         };
+        // What the live daemon's own clock would have done before this
+        // input: the watchdog's steps (sensor trigger, the IMU quiet for
+        // `stale_s`) when they fall due, or the timer's ticks.
+        let at = ev.timestamp * 1000;
+        let first = *first_at.get_or_insert(at);
+        loop {
+            let t = match cfg.trigger.mode {
+                TriggerMode::Sensor => match sup.watchdog_due().filter(|&d| d <= at) {
+                    Some(due) => due.max(first),
+                    None => break,
+                },
+                TriggerMode::Timer => {
+                    let t = first + next_tick * period_ns;
+                    if t > at {
+                        break;
+                    }
+                    next_tick += 1;
+                    t
+                }
+            };
+            let input = match cfg.trigger.mode {
+                TriggerMode::Sensor => Input::Watchdog(t),
+                TriggerMode::Timer => Input::Tick(t),
+            };
+            match sup.input(&input) {
+                Some(step) => {
+                    write_step(&mut out, t / 1000, cmd_ch, st_ch, &step, &mut buf)?;
+                    stats.steps += 1;
+                    on_step(&step);
+                }
+                None if cfg.trigger.mode == TriggerMode::Sensor => break,
+                None => {}
+            }
+        }
         let t0 = monotonic_ns();
         if let Some(mut step) = sup.input(&input) {
             step.status.compute_time_us = ((monotonic_ns() - t0) as f64 * 1e-3) as f32;
-            let n = step.cmd.encode_into(&mut buf)?;
-            out.write(ev.timestamp, cmd_ch, &buf[..n])?;
-            let n = step.status.encode_into(&mut buf)?;
-            out.write(ev.timestamp, st_ch, &buf[..n])?;
+            write_step(&mut out, ev.timestamp, cmd_ch, st_ch, &step, &mut buf)?;
             stats.steps += 1;
             on_step(&step);
         }

@@ -50,10 +50,74 @@ pub struct RtLoop {
     pub mode: TriggerMode,
     /// Timer period, ns.
     pub period_ns: i64,
+    /// Latest-value slots for drive commands and wheel states that found
+    /// the input queue full, read after it at each drain.
+    pub drive: Latest<Input>,
+    /// See `drive`.
+    pub wheel_state: Latest<Input>,
+    /// Faults to inject (tests only; all off in a normal run).
+    pub inject: Inject,
+}
+
+/// Faults a test can inject into the RT thread: a panic (the fault
+/// injection suite, through a `fault-injection` build), an allocation (the
+/// positive control of the no-allocation test).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Inject {
+    /// Panic once this many steps have run.
+    pub panic_after_steps: Option<u64>,
+    /// Allocate on every step once this many have run.
+    pub alloc_after_steps: Option<u64>,
+}
+
+/// A latest-value slot between two threads (as ros2_controllers'
+/// RealtimeBuffer): `put` never blocks and replaces a value not yet taken;
+/// `take` never blocks. A one-place crossbeam queue, so no lock on either
+/// side.
+#[derive(Debug, Clone)]
+pub struct Latest<T> {
+    tx: Sender<T>,
+    rx: Receiver<T>,
+}
+
+impl<T> Default for Latest<T> {
+    fn default() -> Self {
+        let (tx, rx) = crossbeam_channel::bounded(1);
+        Self { tx, rx }
+    }
+}
+
+impl<T> Latest<T> {
+    /// Store `v`, replacing a value not yet taken. Returns whether one was
+    /// replaced.
+    pub fn put(&self, mut v: T) -> bool {
+        let mut replaced = false;
+        loop {
+            match self.tx.try_send(v) {
+                Ok(()) => return replaced,
+                Err(TrySendError::Full(back)) => {
+                    replaced |= self.rx.try_recv().is_ok();
+                    v = back;
+                }
+                Err(TrySendError::Disconnected(_)) => return replaced,
+            }
+        }
+    }
+    /// The newest value, if one came since the last `take`.
+    pub fn take(&self) -> Option<T> {
+        self.rx.try_recv().ok()
+    }
 }
 
 impl RtLoop {
     fn send(&mut self, mut step: Step, started: i64) {
+        let steps = self.counters.steps.load(Ordering::Relaxed);
+        if self.inject.panic_after_steps.is_some_and(|n| steps >= n) {
+            panic!("injected RT-thread panic after {steps} steps");
+        }
+        if self.inject.alloc_after_steps.is_some_and(|n| steps >= n) {
+            std::hint::black_box(Box::new(steps));
+        }
         step.status.compute_time_us = ((monotonic_ns() - started) as f64 * 1e-3) as f32;
         match self.tx.try_send(Outgoing { step }) {
             Ok(()) => {}
@@ -67,7 +131,9 @@ impl RtLoop {
         self.wake_io.notify();
     }
 
-    /// Drain every waiting input through the supervisor.
+    /// Drain every waiting input through the supervisor, in arrival
+    /// order, then the newest drive command and wheel state that found the
+    /// queue full.
     pub fn drain(&mut self) {
         let overflow = self.counters.input_overflow.swap(0, Ordering::Relaxed);
         self.sup.count_rejected(overflow as i64);
@@ -77,6 +143,13 @@ impl RtLoop {
                 self.send(step, t0);
             }
         }
+        for input in [self.drive.take(), self.wheel_state.take()]
+            .into_iter()
+            .flatten()
+        {
+            // Drive commands and wheel states never trigger a step.
+            let _ = self.sup.input(&input);
+        }
     }
 
     /// Run until stopped.
@@ -85,8 +158,19 @@ impl RtLoop {
         while !self.stop.load(Ordering::Acquire) {
             match self.mode {
                 TriggerMode::Sensor => {
-                    self.wake_rt.wait();
+                    // Wait for inputs, but no longer than the watchdog's
+                    // next deadline: with the IMU silent, the supervisor
+                    // steps the stale and stop tiers on this clock.
+                    let now = monotonic_ns();
+                    let timeout_ms = self.sup.watchdog_due().map_or(100, |due| {
+                        ((due.saturating_sub(now)) / 1_000_000).clamp(0, 100) as i32
+                    });
+                    self.wake_rt.wait_timeout(timeout_ms);
                     self.drain();
+                    let now = monotonic_ns();
+                    if let Some(step) = self.sup.input(&Input::Watchdog(now)) {
+                        self.send(step, now);
+                    }
                 }
                 TriggerMode::Timer => {
                     sleep_until(deadline);

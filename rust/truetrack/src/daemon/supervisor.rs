@@ -3,20 +3,29 @@
 //! its arrival time. The live RT thread and `truetrack replay` both run it,
 //! so a replay gives the same commands as the live run, bit for bit.
 //!
-//! Per IMU sample (sensor trigger) or per tick (timer trigger) it:
+//! Per IMU sample (sensor trigger, at most `max_rate_hz` steps a second),
+//! per tick (timer trigger), or per watchdog wake-up when no IMU sample has
+//! come for `stale_s`, it:
 //! - pairs the IMU sample with the newest rocker sample within
 //!   `max_skew_s` of it;
 //! - judges staleness by arrival time and skew, never by comparing a
 //!   sample's `utime` with a clock;
 //! - commands the compensated speeds, the base speeds (a sensor stale for
-//!   `stale_s`), or a ramp to zero (stale for `stop_s`, no drive command for
-//!   `drive_timeout_s`, or no drive command yet), always publishing;
-//! - rejects and counts NaN and out-of-range samples, samples going back in
-//!   time, and undecodable messages, and resynchronises after
-//!   `resync_after` consecutive samples of a new timeline.
+//!   `stale_s`), or a ramp to zero (stale for `stop_s`, no valid drive
+//!   command for `drive_timeout_s`, or none yet), always publishing;
+//! - rejects and counts NaN and out-of-range samples and commands, samples
+//!   going back in time, and undecodable messages (a rejected input
+//!   refreshes no timeout), and resynchronises after `resync_after`
+//!   consecutive samples of a new timeline;
+//! - passes every command through the output guard: finite, within
+//!   `safety.max_speed_mps`, and changing no faster than
+//!   `safety.max_accel_mps2` on the arrival clock, whatever the profile and
+//!   whatever the samples' `utime` do (a sensor that repeats its `utime`
+//!   cannot freeze a command).
 //!
 //! No allocation, no lock, no I/O.
 
+use truetrack_core::compensation::{base_speeds, limit};
 use truetrack_core::{flags, Controller, Sample, StepError, WHEELS};
 use truetrack_msgs::truetrack::{DriveCmdT, FfStatusT, ImuT, RockerT, WheelCmdT, WheelStateT};
 
@@ -50,6 +59,9 @@ pub enum Input {
     Undecodable(i64, Source),
     /// A timer tick (timer trigger only).
     Tick(i64),
+    /// The RT thread's own clock (sensor trigger): it steps only when no
+    /// IMU sample has come for `stale_s` and a watchdog period has passed.
+    Watchdog(i64),
 }
 
 /// What one step publishes.
@@ -82,7 +94,23 @@ pub struct Supervisor {
     pending_flags: u32,
     /// Time of the last tick (timer mode), µs.
     last_tick_us: Option<i64>,
+    /// The output guard: the last command published, its arrival time (ns)
+    /// and its `utime`.
+    out_prev: [f64; WHEELS],
+    out_at: Option<i64>,
+    out_utime: Option<i64>,
+    /// IMU samples merged because they came faster than `max_rate_hz`.
+    merged: u64,
+    /// The step-rate cap: a token bucket refilled at `max_rate_hz` on the
+    /// arrival clock, holding at most `RATE_BURST` steps.
+    tokens: f64,
+    tokens_at: Option<i64>,
 }
+
+/// Steps the rate cap lets through back to back (a burst of samples that
+/// arrive together, as a log player or a busy host delivers them), before
+/// it holds the rate to `max_rate_hz`.
+const RATE_BURST: f64 = 10.0;
 
 fn finite(xs: &[f64]) -> bool {
     xs.iter().all(|x| x.is_finite())
@@ -104,7 +132,34 @@ impl Supervisor {
             rejected: 0,
             pending_flags: 0,
             last_tick_us: None,
+            out_prev: [0.0; WHEELS],
+            out_at: None,
+            out_utime: None,
+            merged: 0,
+            tokens: RATE_BURST,
+            tokens_at: None,
         })
+    }
+
+    /// IMU samples merged so far (they came faster than `max_rate_hz`).
+    pub fn merged(&self) -> u64 {
+        self.merged
+    }
+
+    /// Take a step from the rate cap's bucket at arrival time `at` (ns);
+    /// false when it is empty.
+    fn take_token(&mut self, at: i64) -> bool {
+        if let Some(t) = self.tokens_at {
+            let refill = (at - t).max(0) as f64 * NS * self.trigger.max_rate_hz;
+            self.tokens = (self.tokens + refill).min(RATE_BURST);
+        }
+        self.tokens_at = Some(at);
+        if self.tokens >= 1.0 {
+            self.tokens -= 1.0;
+            true
+        } else {
+            false
+        }
     }
 
     /// Inputs rejected so far.
@@ -142,7 +197,15 @@ impl Supervisor {
                 }
                 self.imu = Some((at, m.clone()));
                 match self.trigger.mode {
-                    TriggerMode::Sensor => Some(self.step(at, m.utime)),
+                    TriggerMode::Sensor => {
+                        if !self.take_token(at) {
+                            // Faster than the maximum rate: merged into the
+                            // next step, which uses the newest sample.
+                            self.merged += 1;
+                            return None;
+                        }
+                        Some(self.step(at, m.utime))
+                    }
                     TriggerMode::Timer => None,
                 }
             }
@@ -157,7 +220,14 @@ impl Supervisor {
                 None
             }
             Input::Drive(at, ref m) => {
-                if finite(&[m.forward_velocity, m.yaw_rate]) {
+                // Out of range is rejected like NaN: it refreshes no
+                // timeout, so a planner stuck on a bad value stops the
+                // rover after `drive_timeout_s`.
+                let l = &self.ctl.config().limits;
+                if finite(&[m.forward_velocity, m.yaw_rate])
+                    && m.forward_velocity.abs() <= l.max_forward_mps
+                    && m.yaw_rate.abs() <= l.max_yaw_rate
+                {
                     self.drive = Some((at, m.clone()));
                 } else {
                     self.reject();
@@ -165,7 +235,8 @@ impl Supervisor {
                 None
             }
             Input::WheelState(at, ref m) => {
-                if finite(&m.velocity) {
+                let max = 2.0 * self.safety.max_speed_mps;
+                if finite(&m.velocity) && m.velocity.iter().all(|v| v.abs() <= max) {
                     self.wheels = Some((at, m.velocity));
                 } else {
                     self.reject();
@@ -184,7 +255,40 @@ impl Supervisor {
                 self.last_tick_us = Some(us);
                 Some(self.step(now, us))
             }
+            Input::Watchdog(now) => self.watchdog(now),
         }
+    }
+
+    /// When the watchdog is next due (ns on the arrival clock), in sensor
+    /// mode: once the IMU has been quiet for `stale_s`, and a watchdog
+    /// period after the last step (at once when there is neither).
+    pub fn watchdog_due(&self) -> Option<i64> {
+        if self.trigger.mode != TriggerMode::Sensor {
+            return None;
+        }
+        let period = (1e9 / self.safety.watchdog_hz) as i64;
+        let next = self.out_at.map_or(i64::MIN, |t| t + period);
+        let stale = self.imu.as_ref().map_or(i64::MIN, |(t, _)| {
+            t + (self.safety.stale_s * 1e9) as i64 + 1
+        });
+        Some(next.max(stale))
+    }
+
+    /// A step on the daemon's own clock, when the IMU has gone quiet.
+    fn watchdog(&mut self, now: i64) -> Option<Step> {
+        let due = self.watchdog_due()?;
+        let quiet =
+            !matches!(&self.imu, Some((t, _)) if (now - t) as f64 * NS <= self.safety.stale_s);
+        if now < due || !quiet {
+            return None;
+        }
+        // Sample time moves on with the arrival clock from the last step.
+        let utime = match (self.out_utime, self.out_at) {
+            (Some(u), Some(t)) => u + ((now - t) / 1000).max(1),
+            _ => now / 1000,
+        };
+        self.pending_flags |= flags::WATCHDOG;
+        Some(self.step(now, utime))
     }
 
     /// Is `utime` after the current IMU timeline? A run of `resync_after`
@@ -227,13 +331,30 @@ impl Supervisor {
             .imu
             .as_ref()
             .is_some_and(|(t, _)| (at - t) as f64 * NS <= self.safety.stale_s);
+        let utime = self.last_imu_utime.unwrap_or(utime).max(utime);
         if fresh {
-            let f = flags::INPUT_REJECTED | std::mem::take(&mut self.pending_flags);
-            let mut s = self.publish(utime, self.ctl.last_command(), f);
-            s.cmd.source_utime = self.imu.as_ref().map_or(utime, |(_, m)| m.utime);
-            return Some(s);
+            let mut f = flags::INPUT_REJECTED | std::mem::take(&mut self.pending_flags);
+            // Hold the last command while the drive command still asks for
+            // motion; an explicit zero, or none, ramps to zero (on the
+            // arrival clock, in the guard).
+            let moving = match &self.drive {
+                Some((t, d)) => {
+                    (self.safety.drive_timeout_s <= 0.0
+                        || (at - t) as f64 * NS <= self.safety.drive_timeout_s)
+                        && (d.forward_velocity != 0.0 || d.yaw_rate != 0.0)
+                }
+                None => false,
+            };
+            let cmd = if moving {
+                self.ctl.last_command()
+            } else {
+                self.ctl.reset();
+                f |= flags::STOPPED;
+                [0.0; WHEELS]
+            };
+            return Some(self.publish(at, utime, cmd, f));
         }
-        Some(self.step(at, self.last_imu_utime.unwrap_or(utime).max(utime)))
+        Some(self.step(at, utime))
     }
 
     /// One step at arrival time `now` (ns) and sample time `utime` (µs).
@@ -249,8 +370,8 @@ impl Supervisor {
             }
             _ => {
                 f |= flags::COMMAND_TIMEOUT;
-                let cmd = self.ctl.ramp_to_zero(utime);
-                return self.publish(utime, cmd, f | flags::STOPPED);
+                self.ctl.reset();
+                return self.publish(now, utime, [0.0; WHEELS], f | flags::STOPPED);
             }
         };
         let imu_age = self.imu.as_ref().map_or(f64::INFINITY, |(at, _)| age(*at));
@@ -274,12 +395,15 @@ impl Supervisor {
         }
         let worst = imu_age.max(rocker_age);
         if worst > self.safety.stop_s {
-            let cmd = self.ctl.ramp_to_zero(utime);
-            return self.publish(utime, cmd, f | flags::STOPPED);
+            self.ctl.reset();
+            return self.publish(now, utime, [0.0; WHEELS], f | flags::STOPPED);
         }
         if worst > self.safety.stale_s {
-            let cmd = self.ctl.command_base(utime, forward, yaw_rate);
-            return self.publish(utime, cmd, f | flags::UNCOMPENSATED);
+            // The sensor history is dropped: no old sample is ever used for
+            // compensation.
+            self.ctl.reset();
+            let base = base_speeds(&self.ctl.config().geometry, forward, yaw_rate);
+            return self.publish(now, utime, base, f | flags::UNCOMPENSATED);
         }
         if let Some((at, v)) = self.wheels {
             if self.safety.wheel_state_max_age_s > 0.0
@@ -309,7 +433,7 @@ impl Supervisor {
         };
         match out {
             Ok(o) => {
-                let mut s = self.publish(utime, o.wheel_velocity, f | o.flags);
+                let mut s = self.publish(now, utime, o.wheel_velocity, f | o.flags);
                 s.status.kinematic_height = o.kinematic_height;
                 s.status.pseudo_height = o.pseudo_height;
                 s.status.vertical_velocity = o.vertical_velocity;
@@ -322,12 +446,55 @@ impl Supervisor {
                 // the last command for this step and flag it.
                 self.reject();
                 let f = f | std::mem::take(&mut self.pending_flags);
-                self.publish(utime, self.ctl.last_command(), f)
+                let last = self.ctl.last_command();
+                self.publish(now, utime, last, f)
             }
         }
     }
 
-    fn publish(&self, utime: i64, cmd: [f64; WHEELS], flags: u32) -> Step {
+    /// The output guard, then the step: every command finite, within
+    /// `max_speed_mps`, and changing by at most `max_accel_mps2` times the
+    /// time since the last one. That time is the larger of the arrival
+    /// clock's and the samples' `utime`'s, so the guard never acts where
+    /// the controller's own limit (on `utime`) already did, and a replay
+    /// gives the same commands; a repeated or frozen `utime` cannot stop a
+    /// ramp. A non-finite command ramps every wheel to zero.
+    fn publish(&mut self, now: i64, utime: i64, cmd: [f64; WHEELS], mut flags: u32) -> Step {
+        let dt_arrival = self.out_at.map_or(0.0, |t| (now - t) as f64 * NS);
+        let dt_sample = self.out_utime.map_or(0.0, |u| (utime - u) as f64 * 1e-6);
+        let dt = dt_arrival.max(dt_sample).max(0.0);
+        let max_step = self.safety.max_accel_mps2 * dt;
+        let bad = !finite(&cmd);
+        let mut out = [0.0; WHEELS];
+        let mut acted = bad;
+        for i in 0..WHEELS {
+            let target = if bad { 0.0 } else { cmd[i] };
+            let (v, hit) = limit(
+                target,
+                self.out_prev[i],
+                self.safety.max_speed_mps,
+                max_step,
+            );
+            out[i] = v;
+            acted |= hit;
+        }
+        if acted {
+            flags |= flags::GUARDED;
+        }
+        if bad {
+            flags |= flags::STOPPED;
+            self.ctl.reset();
+        }
+        if out != self.ctl.last_command() {
+            self.ctl.sync_command(out, utime);
+        }
+        self.out_prev = out;
+        self.out_at = Some(now);
+        self.out_utime = Some(utime);
+        self.make_step(utime, out, flags)
+    }
+
+    fn make_step(&self, utime: i64, cmd: [f64; WHEELS], flags: u32) -> Step {
         let source = self.imu.as_ref().map_or(utime, |(_, m)| m.utime);
         Step {
             cmd: WheelCmdT {
@@ -348,6 +515,6 @@ impl Supervisor {
 
     /// The command to send when shutting down: zero, flagged stopped.
     pub fn final_zero(&self, utime: i64) -> Step {
-        self.publish(utime, [0.0; WHEELS], flags::STOPPED)
+        self.make_step(utime, [0.0; WHEELS], flags::STOPPED)
     }
 }
