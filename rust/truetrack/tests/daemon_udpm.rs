@@ -335,3 +335,36 @@ fn bad_messages_are_survived_counted_and_shutdown_ends_on_zero() {
         rt_futex.join("\n")
     );
 }
+
+#[test]
+fn a_timer_trigger_config_replays_its_ticks() {
+    let dir = tmp("timer-replay");
+    let cfg = dir.join("timer.toml");
+    std::fs::write(&cfg, "[trigger]\nmode = \"timer\"\nrate_hz = 50.0\n").unwrap();
+    let out = dir.join("replayed.lcmlog");
+    let o = Command::new(env!("CARGO_BIN_EXE_truetrack"))
+        .args(["replay", "--log"])
+        .arg(golden())
+        .arg("--out")
+        .arg(&out)
+        .arg("--config")
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let n = commands(&out).len();
+    // Ticks at 50 Hz on the log's clock, from its first input to its last.
+    let span_s = {
+        let ts: Vec<i64> = EventLog::open(&golden(), Mode::Read)
+            .unwrap()
+            .filter(|e| !e.channel.starts_with("ROVER_WHEEL_CMD") && e.channel != "ROVER_FF_STATUS")
+            .map(|e| e.timestamp)
+            .collect();
+        (ts[ts.len() - 1] - ts[0]) as f64 * 1e-6
+    };
+    let want = span_s * 50.0;
+    assert!(
+        (n as f64 - want).abs() <= 2.0,
+        "{n} ticks replayed over {span_s:.2} s at 50 Hz"
+    );
+}

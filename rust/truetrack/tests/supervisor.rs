@@ -418,3 +418,132 @@ fn bad_configs_name_the_file_key_and_reason() {
         truetrack_core::ControllerConfig::paper().estimator
     );
 }
+
+#[test]
+fn a_latched_imu_and_a_zero_drive_command_ramp_to_zero_on_the_arrival_clock() {
+    let mut r = Rig::new(&DaemonConfig::default());
+    for _ in 0..40 {
+        r.period();
+    }
+    // The IMU repeats its last `utime` (a latched driver) and the planner
+    // says stop: each step may change a wheel by at most 2 m/s² x 50 ms.
+    let mut prev = 0.13;
+    let mut zero_after = None;
+    for k in 0..10 {
+        r.t += 50 * MS;
+        r.drive(0.0);
+        r.rocker();
+        let s = r.imu(0.02);
+        let v = s.cmd.velocity[0];
+        assert!(has(&s, flags::INPUT_REJECTED), "{:?}", s.status);
+        assert!(
+            (prev - v) <= 2.0 * 0.05 + 1e-12 && v <= prev,
+            "{prev} -> {v}"
+        );
+        prev = v;
+        if v == 0.0 && zero_after.is_none() {
+            zero_after = Some(k + 1);
+        }
+    }
+    assert_eq!(
+        zero_after,
+        Some(2),
+        "0.13 m/s at 2 m/s² takes two 50 ms steps"
+    );
+}
+
+#[test]
+fn the_guard_holds_every_profile_to_the_limits() {
+    // The paper profile has no acceleration limit of its own; the daemon's
+    // guard applies one, and a non-finite output would ramp to zero.
+    let cfg = DaemonConfig::for_profile(truetrack_core::Profile::Paper);
+    let mut r = Rig::new(&cfg);
+    let mut prev = [0.0f64; 4];
+    for _ in 0..60 {
+        let s = r.period();
+        for (v, p) in s.cmd.velocity.iter().zip(prev) {
+            assert!(v.abs() <= cfg.safety.max_speed_mps);
+            assert!((v - p).abs() <= cfg.safety.max_accel_mps2 * 0.05 + 1e-12);
+        }
+        prev = s.cmd.velocity;
+    }
+    assert!(prev.iter().all(|v| (v - 0.13).abs() < 0.01), "{prev:?}");
+}
+
+#[test]
+fn the_watchdog_steps_when_the_imu_goes_quiet() {
+    let mut r = Rig::new(&DaemonConfig::default());
+    for _ in 0..40 {
+        r.period();
+    }
+    let last_imu = r.t;
+    // Not due while the IMU is fresh.
+    assert!(r.sup.input(&Input::Watchdog(last_imu + 100 * MS)).is_none());
+    let due = r.sup.watchdog_due().unwrap();
+    assert_eq!(due, last_imu + 200 * MS + 1);
+    let mut seen = Vec::new();
+    let mut t = due;
+    while t < last_imu + 1_500 * MS {
+        r.drive(0.13);
+        if let Some(s) = r.sup.input(&Input::Watchdog(t)) {
+            seen.push((t, s));
+        }
+        r.t = t;
+        t += 10 * MS;
+    }
+    // 20 Hz from 0.2 s: base speeds, then a stop after 1 s.
+    let first = &seen[0].1;
+    assert!(has(first, flags::WATCHDOG) && has(first, flags::STALE_IMU));
+    assert!(has(first, flags::UNCOMPENSATED));
+    let stopped = seen
+        .iter()
+        .find(|(_, s)| has(s, flags::STOPPED))
+        .expect("stopped");
+    assert!(stopped.0 > last_imu + 1_000 * MS && stopped.0 <= last_imu + 1_060 * MS);
+    let gaps: Vec<i64> = seen.windows(2).map(|w| w[1].0 - w[0].0).collect();
+    assert!(gaps.iter().all(|g| *g == 50 * MS), "{gaps:?}");
+    // Sample times go on increasing.
+    assert!(seen.windows(2).all(|w| w[1].1.cmd.utime > w[0].1.cmd.utime));
+}
+
+#[test]
+fn out_of_range_drive_commands_refresh_no_timeout() {
+    let mut r = Rig::new(&DaemonConfig::default());
+    for _ in 0..20 {
+        r.period();
+    }
+    let mut last = None;
+    for _ in 0..20 {
+        r.t += 50 * MS;
+        r.utime += 50_000;
+        r.drive(5.0);
+        r.rocker();
+        last = Some(r.imu(0.02));
+    }
+    let s = last.unwrap();
+    assert!(has(&s, flags::COMMAND_TIMEOUT) && has(&s, flags::STOPPED));
+    assert_eq!(s.cmd.velocity, [0.0; 4]);
+    assert!(s.status.rejected_inputs >= 20);
+}
+
+#[test]
+fn a_late_sample_is_absorbed_without_a_step() {
+    let mut r = Rig::new(&DaemonConfig::default());
+    for _ in 0..20 {
+        r.period();
+    }
+    let old = Input::Imu(
+        r.t + 10 * MS,
+        ImuT {
+            utime: r.utime + 10_000,
+            roll: 0.0,
+            pitch: 0.0,
+            yaw: 0.0,
+        },
+    );
+    assert!(r.sup.is_late(&old, r.t + 500 * MS));
+    assert!(!r.sup.is_late(&old, r.t + 100 * MS));
+    let merged = r.sup.merged();
+    r.sup.absorb(&old);
+    assert_eq!(r.sup.merged(), merged + 1);
+}

@@ -297,9 +297,17 @@ pub fn run(cfg: DaemonConfig) -> Result<()> {
     // thread prints them.
     let started: Arc<std::sync::OnceLock<(i64, Vec<String>)>> = Arc::default();
     let st = started.clone();
+    // Cleared, and this thread woken, when the RT thread ends for any
+    // reason (a panic included: the guard drops while it unwinds).
+    let rt_alive = Arc::new(AtomicBool::new(true));
+    let guard = RtGuard {
+        alive: rt_alive.clone(),
+        wake: wake_io.clone(),
+    };
     let rt_thread = std::thread::Builder::new()
         .name("truetrack-rt".into())
         .spawn(move || {
+            let _guard = guard;
             // Set once at start, before steady state.
             let warnings = apply_rt(rtc.priority, rtc.cpu, rtc.mlockall);
             // SAFETY: gettid has no preconditions.
@@ -388,7 +396,7 @@ pub fn run(cfg: DaemonConfig) -> Result<()> {
         if sig {
             break;
         }
-        if rt_thread.is_finished() {
+        if !rt_alive.load(Ordering::Acquire) || rt_thread.is_finished() {
             failure = Some("the RT thread stopped".into());
             break;
         }
@@ -431,9 +439,34 @@ pub fn run(cfg: DaemonConfig) -> Result<()> {
     }
 }
 
+/// Marks the RT thread gone and wakes the I/O thread, on drop.
+struct RtGuard {
+    alive: Arc<AtomicBool>,
+    wake: Arc<Wake>,
+}
+
+impl Drop for RtGuard {
+    fn drop(&mut self) {
+        self.alive.store(false, Ordering::Release);
+        self.wake.notify();
+    }
+}
+
 fn panic_text(p: &Box<dyn std::any::Any + Send>) -> String {
     p.downcast_ref::<&str>()
         .map(|s| s.to_string())
         .or_else(|| p.downcast_ref::<String>().cloned())
         .unwrap_or_else(|| "unknown panic".into())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::exact_pattern;
+
+    #[test]
+    fn channel_names_are_escaped_for_the_regex_subscribe() {
+        assert_eq!(exact_pattern("ROVER_IMU"), "^ROVER_IMU$");
+        assert_eq!(exact_pattern("a.b*c"), "^a\\.b\\*c$");
+        assert_eq!(exact_pattern("x(y)|[z]"), "^x\\(y\\)\\|\\[z\\]$");
+    }
 }

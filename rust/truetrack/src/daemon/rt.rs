@@ -139,7 +139,9 @@ impl RtLoop {
         self.sup.count_rejected(overflow as i64);
         while let Ok(input) = self.rx.try_recv() {
             let t0 = monotonic_ns();
-            if let Some(step) = self.sup.input(&input) {
+            if self.sup.is_late(&input, t0) {
+                self.sup.absorb(&input);
+            } else if let Some(step) = self.sup.input(&input) {
                 self.send(step, t0);
             }
         }

@@ -15,7 +15,6 @@ use anyhow::Result;
 use clap::Args;
 use lcm::{Channel, Lcm, DEFAULT_QUEUE};
 use truetrack_core::geometry::Geometry;
-use truetrack_msgs::channels;
 use truetrack_msgs::truetrack::{DriveCmdT, ImuT, RockerT, WheelCmdT, WheelStateT};
 use truetrack_sim::{Scenario, Sim};
 
@@ -33,9 +32,13 @@ pub struct SimNodeArgs {
     /// Do not publish ROVER_DRIVE (someone else is the operator).
     #[arg(long)]
     pub no_drive: bool,
-    /// LCM URL.
+    /// LCM URL (overrides the config file's).
     #[arg(long)]
     pub lcm_url: Option<String>,
+    /// A daemon config file (as `truetrack run --config`): its LCM URL and
+    /// channel names are used, so the sim node talks to that daemon.
+    #[arg(long)]
+    pub config: Option<std::path::PathBuf>,
     /// Seed for noise and random terrain.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -61,28 +64,36 @@ pub fn run(a: SimNodeArgs) -> Result<()> {
     );
     let sc = Scenario::load(&a.scenario)?;
     let mut sim = Sim::new(&sc, Geometry::ORYX2, a.seed)?;
-    let mut lcm = Lcm::new(a.lcm_url.as_deref())?;
+    let cfg = match &a.config {
+        Some(p) => super::config::DaemonConfig::load(p)?,
+        None => super::config::DaemonConfig::default(),
+    };
+    let ch = &cfg.channels;
+    let url = a.lcm_url.clone().or(cfg.lcm_url.clone());
+    let mut lcm = Lcm::new(url.as_deref())?;
     let latest: Rc<Cell<Option<[f64; 4]>>> = Rc::default();
     let l = latest.clone();
     if a.wheel_state {
-        lcm.subscribe::<WheelStateT, _>(channels::WHEEL_STATE, DEFAULT_QUEUE, move |_, m| {
+        let pattern = super::io::exact_pattern(&ch.wheel_state);
+        lcm.subscribe::<WheelStateT, _>(&pattern, DEFAULT_QUEUE, move |_, m| {
             if let Ok(m) = m {
                 l.set(Some(m.velocity));
             }
         })?;
     } else {
-        lcm.subscribe::<WheelCmdT, _>(channels::WHEEL_CMD, DEFAULT_QUEUE, move |_, m| {
+        let pattern = super::io::exact_pattern(&ch.wheel_cmd);
+        lcm.subscribe::<WheelCmdT, _>(&pattern, DEFAULT_QUEUE, move |_, m| {
             if let Ok(m) = m {
                 l.set(Some(m.velocity));
             }
         })?;
     }
     let (imu_ch, rocker_ch, drive_ch) = (
-        Channel::new(channels::IMU)?,
-        Channel::new(channels::ROCKER)?,
-        Channel::new(channels::DRIVE)?,
+        Channel::new(&ch.imu)?,
+        Channel::new(&ch.rocker)?,
+        Channel::new(&ch.drive)?,
     );
-    let state_ch = Channel::new(channels::WHEEL_STATE)?;
+    let state_ch = Channel::new(&ch.wheel_state)?;
     let rate = sc.sensor_hz();
     let dt = 1.0 / f64::from(rate);
     let steps = (sc.duration_s * f64::from(rate)).round() as u64;
@@ -91,7 +102,7 @@ pub fn run(a: SimNodeArgs) -> Result<()> {
     let epoch_us = 1_000_000;
     let mut deadline = monotonic_ns() + (a.lead_in * 1e9) as i64;
     // Before the lead-in ends, let subscribers see the operator's command.
-    let cmd_ch = Channel::new(channels::WHEEL_CMD)?;
+    let cmd_ch = Channel::new(&ch.wheel_cmd)?;
     let drive = |utime: i64| DriveCmdT {
         utime,
         forward_velocity: sc.forward_mps,

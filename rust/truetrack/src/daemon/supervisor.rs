@@ -141,9 +141,31 @@ impl Supervisor {
         })
     }
 
-    /// IMU samples merged so far (they came faster than `max_rate_hz`).
+    /// IMU samples merged so far (they came faster than `max_rate_hz`, or
+    /// too late to step on).
     pub fn merged(&self) -> u64 {
         self.merged
+    }
+
+    /// Whether `input` is an IMU sample that arrived more than `stale_s`
+    /// before `now` (ns): the daemon was held up (a stall, a paused
+    /// process), and a step on it would publish a command for a moment
+    /// long gone. The live RT thread then calls [`Supervisor::absorb`]
+    /// instead of [`Supervisor::input`]; a replay never does, since it
+    /// handles every input at its arrival time.
+    pub fn is_late(&self, input: &Input, now: i64) -> bool {
+        matches!(input, Input::Imu(at, _) if (now - at) as f64 * NS > self.safety.stale_s)
+    }
+
+    /// Take a late IMU sample as the newest one, without a step (counted
+    /// as merged); rejected as `input` would reject it.
+    pub fn absorb(&mut self, input: &Input) {
+        let saved = self.trigger.mode;
+        // Timer mode stores the sample and never steps on it.
+        self.trigger.mode = TriggerMode::Timer;
+        let _ = self.input(input);
+        self.trigger.mode = saved;
+        self.merged += 1;
     }
 
     /// Take a step from the rate cap's bucket at arrival time `at` (ns);
