@@ -527,9 +527,12 @@ impl Controller {
         let at = |x: f64| (x, plane[trail] + grad * (x - xt));
         let ramp = |i: usize| {
             let p = (track[i] - plane[i]).abs();
+            // max then min, not clamp: clamp panics if the bounds cross (a
+            // wheelbase under 6.7 cells), this takes the upper one.
             dir * (2.0 * cfg.geometry.wheel_radius_m * p)
                 .sqrt()
-                .clamp(2.0 * cfg.preview.cell_m, 0.3 * span.abs())
+                .max(2.0 * cfg.preview.cell_m)
+                .min(0.3 * span.abs())
         };
         let x0 = xt - dir * (cfg.preview.baseline_m + 3.0 * cfg.preview.cell_m);
         let mut pts = [(0.0, 0.0); 6];
