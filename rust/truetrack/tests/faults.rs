@@ -291,42 +291,56 @@ fn stuck_imu_with_a_drive_command_of_zero_stops() {
     );
 }
 
+/// A sensor goes silent while the rover drives: checks the base-speed and
+/// stop tiers by their flags, and returns the seconds to base speeds, the
+/// seconds to zero, and the commands seen after the fault.
+fn silence(
+    r: &mut Rig,
+    stale_flag: u32,
+    period: impl FnMut(&Rig, usize) -> Period,
+) -> (f64, f64, Vec<Seen>) {
+    r.drive_normally();
+    let t = Instant::now();
+    r.feed(40, period);
+    r.check_invariants();
+    let v: Vec<Seen> = r.seen().into_iter().filter(|s| s.t >= t).collect();
+    let base = v
+        .iter()
+        .find(|s| s.flags & stale_flag != 0 && s.flags & flags::UNCOMPENSATED != 0)
+        .expect("base speeds");
+    let (dt, z) = r.time_to_zero(t).expect("never stopped");
+    assert!(
+        z.flags & flags::STOPPED != 0 && z.flags & stale_flag != 0,
+        "{z:?}"
+    );
+    assert!((0.9..1.4).contains(&dt), "{dt} s");
+    (base.t.duration_since(t).as_secs_f64(), dt, v)
+}
+
 #[test]
 fn silent_imu_steps_on_the_watchdog_to_a_stop() {
     if isolate("silent_imu_steps_on_the_watchdog_to_a_stop") {
         return;
     }
     let mut r = Rig::new(&[]);
-    r.drive_normally();
-    let t = Instant::now();
-    r.feed(40, |_, _| Period {
+    let (base, zero, v) = silence(&mut r, flags::STALE_IMU, |_, _| Period {
         imu: None,
         rocker: true,
         drive: Some(V),
     });
-    r.check_invariants();
-    let v: Vec<Seen> = r.seen().into_iter().filter(|s| s.t >= t).collect();
-    let base = v
+    // Every step after the IMU fell silent came from the watchdog, and it
+    // went on publishing zeros.
+    let late: Vec<&Seen> = v
         .iter()
-        .find(|s| s.flags & flags::WATCHDOG != 0 && s.flags & flags::UNCOMPENSATED != 0)
-        .expect("base speeds from the watchdog");
-    let (dt, z) = r.time_to_zero(t).expect("never stopped");
-    assert!(
-        z.flags & flags::STOPPED != 0 && z.flags & flags::STALE_IMU != 0,
-        "{z:?}"
-    );
-    assert!((0.9..1.4).contains(&dt), "{dt} s");
-    let zeros = v.iter().filter(|s| s.t > z.t).count();
-    assert!(zeros >= 10, "the watchdog kept publishing: {zeros}");
+        .filter(|s| s.flags & flags::STALE_IMU != 0)
+        .collect();
+    assert!(late.iter().all(|s| s.flags & flags::WATCHDOG != 0));
+    assert!(late.iter().filter(|s| s.zero()).count() >= 10);
     r.finish();
     row(
         "silent IMU (rocker and drive go on)",
         "watchdog steps at 20 Hz: base speeds after `stale_s` (0.2 s), zero after `stop_s` (1 s), zeros published on; `stale-imu`, `watchdog`",
-        &format!(
-            "base speeds at {}, zero at {}",
-            ms(base.t.duration_since(t).as_secs_f64()),
-            ms(dt)
-        ),
+        &format!("base speeds at {}, zero at {}", ms(base), ms(zero)),
     );
 }
 
@@ -336,30 +350,15 @@ fn silent_rocker_goes_to_base_speeds_then_stops() {
         return;
     }
     let mut r = Rig::new(&[]);
-    r.drive_normally();
-    let t = Instant::now();
-    r.feed(40, |r, _| Period {
+    let (base, zero, _) = silence(&mut r, flags::STALE_ROCKER, |r, _| Period {
         rocker: false,
         ..r.normal()
     });
-    r.check_invariants();
-    let v: Vec<Seen> = r.seen().into_iter().filter(|s| s.t >= t).collect();
-    let base = v
-        .iter()
-        .find(|s| s.flags & flags::STALE_ROCKER != 0 && s.flags & flags::UNCOMPENSATED != 0)
-        .expect("base speeds");
-    let (dt, z) = r.time_to_zero(t).expect("never stopped");
-    assert!(z.flags & flags::STOPPED != 0 && z.flags & flags::STALE_ROCKER != 0);
-    assert!((0.9..1.4).contains(&dt), "{dt} s");
     r.finish();
     row(
         "silent rocker encoder",
         "base speeds as soon as the newest rocker sample is more than `max_skew_s` (50 ms) from the IMU's, zero after `stop_s`; `stale-rocker`",
-        &format!(
-            "base speeds at {}, zero at {}",
-            ms(base.t.duration_since(t).as_secs_f64()),
-            ms(dt)
-        ),
+        &format!("base speeds at {}, zero at {}", ms(base), ms(zero)),
     );
 }
 
