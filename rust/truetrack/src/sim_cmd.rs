@@ -29,6 +29,13 @@ pub struct SimArgs {
     /// Write the paper-style plots (PNG) into this folder.
     #[arg(long)]
     plot: Option<PathBuf>,
+    /// Write the scenario's ground profile (CSV `x_m,left_m,right_m`, every
+    /// 2 mm from 1.5 m behind the start to 1.5 m past the end of the run)
+    /// and its figures' inputs (`forward_mps`, `duration_s`, `control_hz`)
+    /// as a JSON header line, then exit: the terrain as data for another
+    /// simulator.
+    #[arg(long)]
+    export_terrain: Option<PathBuf>,
 }
 
 /// Parse a controller name with a clear error.
@@ -41,6 +48,32 @@ pub fn controller(name: &str) -> Result<ControllerChoice> {
 
 pub fn run(a: SimArgs) -> Result<()> {
     let scenario = Scenario::load(&a.scenario)?;
+    if let Some(path) = &a.export_terrain {
+        let x0 = -1.5;
+        let x1 = scenario.forward_mps.abs() * scenario.duration_s + 1.5;
+        let g = scenario.terrain.sample(x0, x1, a.seed)?;
+        let mut w = std::io::BufWriter::new(
+            std::fs::File::create(path).with_context(|| format!("writing {}", path.display()))?,
+        );
+        writeln!(
+            w,
+            "# {}",
+            serde_json::json!({
+                "scenario": scenario.name,
+                "seed": a.seed,
+                "forward_mps": scenario.forward_mps,
+                "yaw_rate": scenario.yaw_rate,
+                "duration_s": scenario.duration_s,
+                "control_hz": scenario.control_hz,
+            })
+        )?;
+        writeln!(w, "x_m,left_m,right_m")?;
+        for k in 0..g.left.len() {
+            let x = g.x0 + k as f64 * truetrack_sim::terrain::DX;
+            writeln!(w, "{x:.4},{:.6},{:.6}", g.left[k], g.right[k])?;
+        }
+        return Ok(());
+    }
     let choice = controller(&a.controller)?;
     let record = a.csv.is_some() || a.plot.is_some();
     let opts = RunOptions {

@@ -94,11 +94,16 @@ pub struct Supervisor {
     pending_flags: u32,
     /// Time of the last tick (timer mode), µs.
     last_tick_us: Option<i64>,
-    /// The output guard: the last command published, its arrival time (ns)
-    /// and its `utime`.
+    /// The output guard: the last command published, when (ns, arrival
+    /// clock; not set by the watchdog's steps before any sample), and its
+    /// `utime` if a sample made it (None after a watchdog step).
     out_prev: [f64; WHEELS],
     out_at: Option<i64>,
     out_utime: Option<i64>,
+    /// The last step of any kind: when (for the watchdog's schedule), and
+    /// its `utime` (for the watchdog's sample times).
+    last_step_at: Option<i64>,
+    last_step_utime: Option<i64>,
     /// IMU samples merged because they came faster than `max_rate_hz`.
     merged: u64,
     /// The step-rate cap: a token bucket refilled at `max_rate_hz` on the
@@ -135,6 +140,8 @@ impl Supervisor {
             out_prev: [0.0; WHEELS],
             out_at: None,
             out_utime: None,
+            last_step_at: None,
+            last_step_utime: None,
             merged: 0,
             tokens: RATE_BURST,
             tokens_at: None,
@@ -289,7 +296,7 @@ impl Supervisor {
             return None;
         }
         let period = (1e9 / self.safety.watchdog_hz) as i64;
-        let next = self.out_at.map_or(i64::MIN, |t| t + period);
+        let next = self.last_step_at.map_or(i64::MIN, |t| t + period);
         let stale = self.imu.as_ref().map_or(i64::MIN, |(t, _)| {
             t + (self.safety.stale_s * 1e9) as i64 + 1
         });
@@ -305,7 +312,7 @@ impl Supervisor {
             return None;
         }
         // Sample time moves on with the arrival clock from the last step.
-        let utime = match (self.out_utime, self.out_at) {
+        let utime = match (self.last_step_utime, self.last_step_at) {
             (Some(u), Some(t)) => u + ((now - t) / 1000).max(1),
             _ => now / 1000,
         };
@@ -476,15 +483,20 @@ impl Supervisor {
 
     /// The output guard, then the step: every command finite, within
     /// `max_speed_mps`, and changing by at most `max_accel_mps2` times the
-    /// time since the last one. That time is the larger of the arrival
-    /// clock's and the samples' `utime`'s, so the guard never acts where
-    /// the controller's own limit (on `utime`) already did, and a replay
-    /// gives the same commands; a repeated or frozen `utime` cannot stop a
-    /// ramp. A non-finite command ramps every wheel to zero.
+    /// time since the last one. Between two steps made by samples whose
+    /// `utime` advances, that time is the samples' (as the controller's own
+    /// limit, so the guard never acts where that one did, and a replay or a
+    /// lockstep simulation gives the same commands); otherwise (a repeated
+    /// or frozen `utime`, a step of the watchdog) it is the arrival clock's,
+    /// so nothing can hold a speed. A non-finite command ramps every wheel
+    /// to zero.
     fn publish(&mut self, now: i64, utime: i64, cmd: [f64; WHEELS], mut flags: u32) -> Step {
-        let dt_arrival = self.out_at.map_or(0.0, |t| (now - t) as f64 * NS);
-        let dt_sample = self.out_utime.map_or(0.0, |u| (utime - u) as f64 * 1e-6);
-        let dt = dt_arrival.max(dt_sample).max(0.0);
+        let watchdog = flags & flags::WATCHDOG != 0;
+        let dt = match (self.out_utime, self.out_at) {
+            (Some(u), _) if !watchdog && utime > u => (utime - u) as f64 * 1e-6,
+            (_, Some(t)) => ((now - t) as f64 * NS).max(0.0),
+            _ => 0.0,
+        };
         let max_step = self.safety.max_accel_mps2 * dt;
         let bad = !finite(&cmd);
         let mut out = [0.0; WHEELS];
@@ -511,8 +523,15 @@ impl Supervisor {
             self.ctl.sync_command(out, utime);
         }
         self.out_prev = out;
-        self.out_at = Some(now);
-        self.out_utime = Some(utime);
+        // The watchdog's zeros before any sample do not start the guard's
+        // clock: the first sample's step starts from standstill, as the
+        // controller's does.
+        if !(watchdog && self.last_imu_utime.is_none()) {
+            self.out_at = Some(now);
+        }
+        self.out_utime = if watchdog { None } else { Some(utime) };
+        self.last_step_at = Some(now);
+        self.last_step_utime = Some(utime);
         self.make_step(utime, out, flags)
     }
 

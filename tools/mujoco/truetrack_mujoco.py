@@ -1,0 +1,470 @@
+#!/usr/bin/env python3
+"""ORYX 2.0 in MuJoCo: an independent rigid-body simulation of the rover,
+as an LCM node that drives `truetrack run` unchanged.
+
+The model is built here, from `config/rover-oryx2.toml` (a geometry file
+of its own, not the controller's): a chassis on a free joint, two rockers
+on hinges whose angles a joint equality keeps opposite (the averaging
+differential), four cylinder wheels at their true lateral positions on
+hinges with velocity servos and torque limits (the drives' velocity loop),
+and the ground as a height field. Contact, friction, pose and slip are
+MuJoCo's; the only thing taken from the project is the terrain profile, as
+data (`truetrack sim --scenario NAME --export-terrain FILE`).
+
+Controllers:
+  off      every wheel at v_d (no daemon)
+  oracle   each wheel at v_d times the true path length per metre of its
+           centre over the coming step (no daemon): the floor for any
+           estimator that commands speeds
+  daemon   lockstep with `truetrack run` over LCM: the node publishes
+           ROVER_DRIVE, ROVER_ROCKER, ROVER_WHEEL_STATE and then ROVER_IMU
+           with the simulated time in `utime`, waits for the ROVER_WHEEL_CMD
+           whose `source_utime` is that sample's, and applies it for the next
+           control period. Deterministic, and faster than real time.
+
+Prints the figures as JSON (as `truetrack sim --json`, plus per-wheel slip
+and the tractive energy).
+"""
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+import tomllib
+
+import mujoco
+import numpy as np
+
+WHEELS = ("fl", "fr", "rl", "rr")
+
+
+def load_rover(path):
+    with open(path, "rb") as f:
+        return tomllib.load(f)
+
+
+def load_terrain(path):
+    """The exported profile: a JSON header line, then x_m,left_m,right_m."""
+    with open(path) as f:
+        header = json.loads(f.readline().lstrip("# "))
+        f.readline()
+        rows = np.loadtxt(f, delimiter=",")
+    return header, rows[:, 0], rows[:, 1], rows[:, 2]
+
+
+def mjcf(rv, friction, timestep, ground):
+    """The model, as MJCF text."""
+    r = rv["rover"]
+    d = rv["drive"]
+    arm, phi = r["arm_m"], math.radians(r["arm_angle_deg"])
+    wx, wz = arm * math.cos(phi), -arm * math.sin(phi)
+    py = r["pivot_spacing_m"] / 2
+    wy = r["wheel_track_m"] / 2
+    rad, half_w = r["wheel_radius_m"], r["wheel_width_m"] / 2
+    # Start with the wheels resting on level ground.
+    z0 = rad - wz + 0.002
+    cx, cy, cz = r["chassis_size_m"]
+    m = r["chassis_mass_kg"]
+    ixx, iyy, izz = (m / 12 * (b * b + c * c) for b, c in ((cy, cz), (cx, cz), (cx, cy)))
+    mw, mr = r["wheel_mass_kg"], r["rocker_mass_kg"]
+    iw_axle = 0.5 * mw * rad * rad
+    iw_cross = mw * (3 * rad * rad + 4 * half_w * half_w) / 12
+    asset, ground_geoms = ground
+
+    def wheel(side, fore, y):
+        name = f"{'f' if fore > 0 else 'r'}{side}"
+        return f"""
+        <body name="wheel_{name}" pos="{fore * wx:.5f} {y:.5f} {wz:.5f}">
+          <joint name="wheel_{name}" type="hinge" axis="0 1 0" damping="0.01"/>
+          <inertial pos="0 0 0" mass="{mw}" diaginertia="{iw_cross:.6f} {iw_axle:.6f} {iw_cross:.6f}"/>
+          <geom name="wheel_{name}" type="cylinder" size="{rad} {half_w}" euler="90 0 0"
+                friction="{friction} 0.005 0.0001" condim="3"/>
+        </body>"""
+
+    def rocker(side, y_pivot, y_wheel):
+        return f"""
+      <body name="rocker_{side}" pos="0 {y_pivot:.5f} 0">
+        <joint name="rocker_{side}" type="hinge" axis="0 -1 0" range="-40 40" limited="true"/>
+        <inertial pos="0 0 {wz / 2:.4f}" mass="{mr}" diaginertia="0.05 0.05 0.005"/>
+        {wheel(side, 1, y_wheel)}
+        {wheel(side, -1, y_wheel)}
+      </body>"""
+
+    return f"""
+<mujoco model="oryx2">
+  <compiler angle="degree" autolimits="true"/>
+  <option timestep="{timestep}" integrator="implicitfast" gravity="0 0 -9.81"/>
+  <asset>{asset}</asset>
+  <worldbody>
+    {ground_geoms}
+    <body name="chassis" pos="0 0 {z0:.5f}">
+      <freejoint name="chassis"/>
+      <inertial pos="0 0 0" mass="{m}" diaginertia="{ixx:.4f} {iyy:.4f} {izz:.4f}"/>
+      <geom name="chassis" type="box" size="{cx / 2} {cy / 2} {cz / 2}" contype="0" conaffinity="0"/>
+      {rocker("l", py, -(py - wy))}
+      {rocker("r", -py, py - wy)}
+    </body>
+  </worldbody>
+  <equality>
+    <joint name="differential" joint1="rocker_l" joint2="rocker_r" polycoef="0 -1 0 0 0"/>
+  </equality>
+  <actuator>
+    {"".join(f'<velocity name="{w}" joint="wheel_{w}" kv="{d["servo_gain_nm_per_rad_s"]}" '
+             f'forcerange="-{d["max_torque_nm"]} {d["max_torque_nm"]}"/>' for w in WHEELS)}
+  </actuator>
+</mujoco>"""
+
+
+def segments(xs, zs, tol=0.0005):
+    """The profile as a polyline within `tol` (m) of every sample
+    (Douglas-Peucker): its vertices, as indices."""
+    keep = {0, len(xs) - 1}
+    stack = [(0, len(xs) - 1)]
+    while stack:
+        a, b = stack.pop()
+        if b <= a + 1:
+            continue
+        t = (xs[a + 1:b] - xs[a]) / (xs[b] - xs[a])
+        line = zs[a] + t * (zs[b] - zs[a])
+        err = np.abs(zs[a + 1:b] - line)
+        k = int(np.argmax(err))
+        if err[k] > tol:
+            m = a + 1 + k
+            keep.add(m)
+            stack += [(a, m), (m, b)]
+    return sorted(keep)
+
+
+def ground_boxes(xs, left, right, friction, thickness=0.05):
+    """The ground as one box per segment of each side's profile, its top
+    face on the segment: exact corners for piecewise-linear terrain."""
+    out = []
+    for side, zs, y in (("l", left, 0.5), ("r", right, -0.5)):
+        idx = segments(xs, zs)
+        for n, (a, b) in enumerate(zip(idx[:-1], idx[1:])):
+            xa, za, xb, zb = xs[a], zs[a], xs[b], zs[b]
+            length = math.hypot(xb - xa, zb - za)
+            ang = math.atan2(zb - za, xb - xa)
+            # Centre below the segment's middle, along its normal.
+            nx, nz = -math.sin(ang), math.cos(ang)
+            cx = (xa + xb) / 2 - nx * thickness
+            cz = (za + zb) / 2 - nz * thickness
+            out.append(
+                f'<geom name="ground_{side}{n}" type="box" size="{length / 2:.5f} 0.5 {thickness}" '
+                f'pos="{cx:.5f} {y} {cz:.5f}" euler="0 {-math.degrees(ang):.5f} 0" '
+                f'friction="{friction} 0.005 0.0001" condim="3"/>'
+            )
+    return "\n    ".join(out)
+
+
+def centre_path(xs, ground, radius):
+    """Height of a rolling wheel's centre over `ground` (every x of `xs`):
+    the highest point of circles of `radius` resting on the profile."""
+    dx = xs[1] - xs[0]
+    k = int(math.ceil(radius / dx))
+    offs = np.arange(-k, k + 1) * dx
+    lift = np.sqrt(np.maximum(radius * radius - offs * offs, 0.0))
+    padded = np.pad(ground, k, mode="edge")
+    c = np.full_like(ground, -np.inf)
+    for j, o in enumerate(lift):
+        c = np.maximum(c, padded[j:j + len(ground)] + o)
+    return c
+
+
+class Rover:
+    def __init__(self, rv, terrain, friction, timestep, dx_field=0.01, ground="boxes"):
+        self.rv = rv
+        header, xs, left, right = terrain
+        self.header = header
+        # The profile's centre path (for the oracle) on its own 2 mm grid;
+        # the height field every `dx_field` m along the track and 10 cm
+        # across: a cylinder meets every cell under it, and finer cells
+        # cost contacts without changing a run (see --convergence).
+        self.xs = xs
+        self.radius = rv["rover"]["wheel_radius_m"]
+        self.path = {
+            "l": centre_path(xs, left, self.radius),
+            "r": centre_path(xs, right, self.radius),
+        }
+        if ground == "boxes":
+            model = mjcf(rv, friction, timestep, ("", ground_boxes(xs, left, right, friction)))
+            self.model = mujoco.MjModel.from_xml_string(model)
+        else:
+            step = max(1, int(round(dx_field / (xs[1] - xs[0]))))
+            hx, hl, hr = xs[::step], left[::step], right[::step]
+            y_half, nrow = 1.0, 21
+            zmin = min(hl.min(), hr.min(), 0.0)
+            elev = max(hl.max(), hr.max(), 0.0) - zmin + 0.01
+            asset = (f'<hfield name="ground" nrow="{nrow}" ncol="{len(hx)}" '
+                     f'size="{(hx[-1] - hx[0]) / 2:.4f} {y_half} {elev:.4f} 0.1"/>')
+            geom = (f'<geom name="ground" type="hfield" hfield="ground" '
+                    f'pos="{(hx[0] + hx[-1]) / 2:.4f} 0 {zmin:.5f}" '
+                    f'friction="{friction} 0.005 0.0001" condim="3"/>')
+            self.model = mujoco.MjModel.from_xml_string(mjcf(rv, friction, timestep, (asset, geom)))
+            ys = np.linspace(-y_half, y_half, nrow)
+            data = np.where(ys[:, None] > 0, hl[None, :], hr[None, :])
+            self.model.hfield_data[:] = ((data - zmin) / elev).ravel()
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self.chassis = m.body("chassis").id
+        self.wheel_body = [m.body(f"wheel_{w}").id for w in WHEELS]
+        self.wheel_dof = [m.jnt_dofadr[m.joint(f"wheel_{w}").id] for w in WHEELS]
+        self.rocker_q = m.jnt_qposadr[m.joint("rocker_r").id]
+        self.t = 0.0
+
+    def settle(self, seconds=1.0):
+        self.data.ctrl[:] = 0.0
+        n = int(seconds / self.model.opt.timestep)
+        for _ in range(n):
+            mujoco.mj_step(self.model, self.data)
+
+    def attitude(self):
+        """ZYX Euler angles of the chassis, REP-103 signs (roll: left side
+        up; pitch: nose down; yaw: counter-clockwise), rad."""
+        w, x, y, z = self.data.xquat[self.chassis]
+        roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+        pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        return roll, pitch, yaw
+
+    def rocker(self):
+        """The right rocker's angle, positive raising the front-right wheel
+        (rocker_t's convention), rad."""
+        return float(self.data.qpos[self.rocker_q])
+
+    def wheel_speeds(self):
+        """Wheel surface speeds from the joints, m/s."""
+        return [float(self.data.qvel[d]) * self.radius for d in self.wheel_dof]
+
+    def wheel_centres(self):
+        return [self.data.xpos[b].copy() for b in self.wheel_body]
+
+    def oracle(self, v, dt):
+        """v times each wheel centre's path length per metre, over the
+        coming step."""
+        out = []
+        for i, w in enumerate(WHEELS):
+            x = self.data.xpos[self.wheel_body[i]][0]
+            path = self.path["l" if w[1] == "l" else "r"]
+            a, b = x, x + v * dt
+            xa = np.linspace(a, b, 9)
+            za = np.interp(xa, self.xs, path)
+            length = np.sum(np.hypot(np.diff(xa), np.diff(za)))
+            out.append(v * length / max(b - a, 1e-9))
+        return out
+
+    def run(self, command, dt):
+        """Hold wheel speeds `command` (m/s) for `dt` s of physics; returns
+        the tractive work of the period, J (motoring, and absolute)."""
+        self.data.ctrl[:] = [c / self.radius for c in command]
+        n = int(round(dt / self.model.opt.timestep))
+        h = self.model.opt.timestep
+        work = absw = 0.0
+        for _ in range(n):
+            mujoco.mj_step(self.model, self.data)
+            p = self.data.actuator_force * np.array([self.data.qvel[d] for d in self.wheel_dof])
+            work += float(np.sum(np.maximum(p, 0.0))) * h
+            absw += float(np.sum(np.abs(p))) * h
+        self.t += n * h
+        return work, absw
+
+
+def lcm_types(repo):
+    sys.path.insert(0, os.path.join(repo, "target", "lcmtypes", "python"))
+    from truetrack import drive_cmd_t, imu_t, rocker_t, wheel_cmd_t, wheel_state_t
+
+    return drive_cmd_t, imu_t, rocker_t, wheel_cmd_t, wheel_state_t
+
+
+class Daemon:
+    """Lockstep with `truetrack run` over LCM."""
+
+    def __init__(self, repo, url):
+        import lcm
+
+        (self.drive_t, self.imu_t, self.rocker_t, self.cmd_t, self.state_t) = lcm_types(repo)
+        self.lc = lcm.LCM(url) if url else lcm.LCM()
+        self.want = None
+        self.got = None
+        self.lc.subscribe("ROVER_WHEEL_CMD", self._on_cmd)
+
+    def _on_cmd(self, _channel, data):
+        m = self.cmd_t.decode(data)
+        if self.want is not None and m.source_utime == self.want:
+            self.got = list(m.velocity)
+
+    def step(self, utime, v, yaw_rate, roll, pitch, yaw, rocker, speeds, timeout_s=5.0):
+        d = self.drive_t()
+        d.utime, d.forward_velocity, d.yaw_rate = utime, v, yaw_rate
+        self.lc.publish("ROVER_DRIVE", d.encode())
+        r = self.rocker_t()
+        r.utime, r.angle = utime, rocker
+        self.lc.publish("ROVER_ROCKER", r.encode())
+        s = self.state_t()
+        s.utime = utime
+        s.velocity = speeds
+        s.current = [0.0] * 4
+        s.position = [0] * 4
+        s.statusword = [0x0237] * 4
+        self.lc.publish("ROVER_WHEEL_STATE", s.encode())
+        self.want, self.got = utime, None
+        m = self.imu_t()
+        m.utime, m.roll, m.pitch, m.yaw = utime, roll, pitch, yaw
+        self.lc.publish("ROVER_IMU", m.encode())
+        until = time.monotonic() + timeout_s
+        while self.got is None:
+            if time.monotonic() > until:
+                raise SystemExit(
+                    f"no ROVER_WHEEL_CMD for the sample at utime {utime} within {timeout_s} s: "
+                    "is `truetrack run` up on this LCM URL (with trigger.max_rate_hz above the "
+                    "lockstep rate)?"
+                )
+            self.lc.handle_timeout(50)
+        return self.got
+
+
+def simulate(args):
+    repo = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
+    rv = load_rover(args.rover or os.path.join(repo, "config", "rover-oryx2.toml"))
+    friction = args.friction if args.friction is not None else rv["contact"]["friction"]
+    terrain = load_terrain(args.terrain)
+    rover = Rover(rv, terrain, friction, args.dt, args.field_dx, args.ground)
+    h = rover.header
+    v, yaw_rate, hz = h["forward_mps"], h["yaw_rate"], h["control_hz"]
+    dt = 1.0 / hz
+    steps = int(round(h["duration_s"] * hz))
+    rng = np.random.default_rng(args.seed)
+    daemon = Daemon(repo, args.lcm_url) if args.controller == "daemon" else None
+    rover.settle(1.0)
+    x_start = float(rover.data.xpos[rover.chassis][0])
+    y_start = float(rover.data.xpos[rover.chassis][1])
+    _, _, yaw0 = rover.attitude()
+    max_yaw = 0.0
+    work = absw = 0.0
+    rolled = [0.0] * 4
+    moved = [0.0] * 4
+    prev = rover.wheel_centres()
+    cmd = [0.0] * 4
+    for k in range(steps):
+        utime = 1_000_000 + k * int(round(dt * 1e6))
+        roll, pitch, yaw = rover.attitude()
+        noise = args.imu_noise_deg * math.pi / 180
+        roll_m = roll + noise * rng.standard_normal()
+        pitch_m = pitch + noise * rng.standard_normal()
+        if args.controller == "off":
+            cmd = [v] * 4
+        elif args.controller == "oracle":
+            cmd = rover.oracle(v, dt)
+        else:
+            cmd = daemon.step(utime, v, yaw_rate, roll_m, pitch_m, yaw, rover.rocker(),
+                              rover.wheel_speeds())
+        w, a = rover.run(cmd, dt)
+        work += w
+        absw += a
+        now = rover.wheel_centres()
+        for i in range(4):
+            moved[i] += float(np.linalg.norm(now[i] - prev[i]))
+            rolled[i] += abs(float(rover.data.qvel[rover.wheel_dof[i]])) * rover.radius * dt
+        prev = now
+        max_yaw = max(max_yaw, abs(yaw - yaw0))
+    _, _, yaw_end = rover.attitude()
+    x_end = float(rover.data.xpos[rover.chassis][0])
+    y_end = float(rover.data.xpos[rover.chassis][1])
+    return {
+        "simulator": "mujoco",
+        "scenario": h["scenario"],
+        "controller": args.label or args.controller,
+        "friction": friction,
+        "dt_s": args.dt,
+        "ground": args.ground,
+        "field_dx_m": args.field_dx if args.ground == "hfield" else None,
+        "end_yaw_deg": math.degrees(yaw_end - yaw0),
+        "max_abs_yaw_deg": math.degrees(max_yaw),
+        "lateral_offset_m": y_end - y_start,
+        "distance_m": x_end - x_start,
+        "steps": steps,
+        # Slip: 1 - the distance each wheel centre moved over the distance
+        # its surface rolled.
+        "slip": {w: 1.0 - moved[i] / rolled[i] if rolled[i] > 0 else 0.0
+                 for i, w in enumerate(WHEELS)},
+        "tractive_energy_j": work,
+        "absolute_wheel_work_j": absw,
+    }
+
+
+def self_test(rv):
+    """The published conventions against the lcmtypes' comments, on
+    blocks and ramps under the parked rover. Returns the failures."""
+    xs = np.arange(-1.5, 2.0, 0.002)
+    flat = np.zeros_like(xs)
+    block = np.where((xs > 0.15) & (xs < 0.50), 0.04, 0.0)  # under a front wheel
+    ramp = np.clip((xs - 0.0) * 0.2, 0.0, 0.2)  # the ground rises ahead
+    header = {"scenario": "self-test", "forward_mps": 0.0, "yaw_rate": 0.0,
+              "duration_s": 0.0, "control_hz": 20}
+    cases = [
+        # name, left, right, checks on (roll, pitch, rocker)
+        ("block under FR", flat, block,
+         [("rocker > 0 (raises the front-right wheel)", lambda r, p, q: q > 0.01),
+          ("roll < 0 (right side up)", lambda r, p, q: r < -0.005),
+          ("pitch < 0 (nose up)", lambda r, p, q: p < -0.002)]),
+        ("block under FL", block, flat,
+         [("rocker < 0 (the left rocker raises FL)", lambda r, p, q: q < -0.01),
+          ("roll > 0 (left side up)", lambda r, p, q: r > 0.005)]),
+        ("left side 4 cm up", flat + 0.04, flat,
+         [("roll > 0 (left side up)", lambda r, p, q: r > 0.02),
+          ("rocker ~ 0", lambda r, p, q: abs(q) < 0.005)]),
+        ("ground rising ahead", ramp, ramp,
+         [("pitch < 0 (nose up)", lambda r, p, q: p < -0.02),
+          ("roll ~ 0", lambda r, p, q: abs(r) < 0.002)]),
+    ]
+    failures = []
+    for name, left, right, checks in cases:
+        rover = Rover(rv, (header, xs, left, right), 1.0, 0.00025)
+        rover.settle(1.5)
+        roll, pitch, _ = rover.attitude()
+        q = rover.rocker()
+        for what, ok in checks:
+            good = ok(roll, pitch, q)
+            print(f"self-test: {name}: {what}: roll {math.degrees(roll):+.2f}°, pitch "
+                  f"{math.degrees(pitch):+.2f}°, rocker {math.degrees(q):+.2f}°: "
+                  f"{'ok' if good else 'FAIL'}", file=sys.stderr)
+            if not good:
+                failures.append(f"{name}: {what}")
+    return failures
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--self-test", action="store_true",
+                   help="check the published signs against the lcmtypes' conventions, and exit")
+    p.add_argument("--terrain",
+                   help="a profile from `truetrack sim --scenario NAME --export-terrain FILE`")
+    p.add_argument("--controller", choices=["off", "oracle", "daemon"], default="off")
+    p.add_argument("--label", help="the controller's name in the figures (e.g. the daemon's profile)")
+    p.add_argument("--friction", type=float, help="wheel on ground (default: the rover file's)")
+    p.add_argument("--dt", type=float, default=0.00025, help="physics step, s")
+    p.add_argument("--ground", choices=["boxes", "hfield"], default="boxes",
+                   help="the terrain as one box per segment of its profile (exact corners), "
+                        "or as a height field")
+    p.add_argument("--field-dx", type=float, default=0.01,
+                   help="height-field cell along the track, m (--ground hfield)")
+    p.add_argument("--rover", help="rover geometry (default config/rover-oryx2.toml)")
+    p.add_argument("--lcm-url", help="LCM URL (daemon controller)")
+    p.add_argument("--imu-noise-deg", type=float, default=0.0, help="RMS roll and pitch noise")
+    p.add_argument("--seed", type=int, default=0)
+    args = p.parse_args()
+    if args.self_test:
+        repo = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
+        rv = load_rover(args.rover or os.path.join(repo, "config", "rover-oryx2.toml"))
+        failures = self_test(rv)
+        print(json.dumps({"self_test": "fail" if failures else "ok", "failures": failures}))
+        sys.exit(1 if failures else 0)
+    if not args.terrain:
+        p.error("--terrain is required")
+    print(json.dumps(simulate(args)))
+
+
+if __name__ == "__main__":
+    main()
