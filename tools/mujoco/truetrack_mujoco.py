@@ -45,13 +45,40 @@ def load_rover(path):
         return tomllib.load(f)
 
 
-def load_terrain(path):
-    """The exported profile: a JSON header line, then x_m,left_m,right_m."""
+def load_terrain(path, speed=None, duration=None):
+    """A profile from `truetrack sim --export-terrain` (a JSON header line,
+    then `x_m,left_m,right_m`), or a plain CSV with that header (then the
+    run is at `speed`, 0.13 m/s, for `duration`, until the front wheels
+    are 0.5 m from the profile's end; the rover starts at x = 0)."""
     with open(path) as f:
-        header = json.loads(f.readline().lstrip("# "))
-        f.readline()
-        rows = np.loadtxt(f, delimiter=",")
-    return header, rows[:, 0], rows[:, 1], rows[:, 2]
+        first = f.readline()
+        if first.startswith("#"):
+            header = json.loads(first.lstrip("# "))
+            f.readline()
+        else:
+            if first.strip().replace(" ", "") != "x_m,left_m,right_m":
+                raise SystemExit(f"{path}: expected the header x_m,left_m,right_m")
+            header = None
+        rows = np.loadtxt(f, delimiter=",", ndmin=2)
+    xs = rows[:, 0]
+    if len(xs) < 2 or np.any(np.diff(xs) <= 0):
+        raise SystemExit(f"{path}: x_m must increase")
+    if header is None:
+        v = speed or 0.13
+        header = {"scenario": os.path.basename(path), "forward_mps": v, "yaw_rate": 0.0,
+                  # The rover starts at x = 0: until its front wheels are
+                  # 0.5 m from the profile's end.
+                  "duration_s": duration or max(0.0, (xs[-1] - 0.33 - 0.5) / v),
+                  "control_hz": 20}
+    if speed is not None:
+        header["forward_mps"] = speed
+    if duration is not None:
+        header["duration_s"] = duration
+    if xs[1] - xs[0] > 0.0021:
+        # Resample on the 2 mm grid the centre path and the boxes expect.
+        fine = np.arange(xs[0], xs[-1], 0.002)
+        return header, fine, np.interp(fine, xs, rows[:, 1]), np.interp(fine, xs, rows[:, 2])
+    return header, xs, rows[:, 1], rows[:, 2]
 
 
 def mjcf(rv, friction, timestep, ground):
@@ -285,10 +312,21 @@ class Daemon:
         import lcm
 
         (self.drive_t, self.imu_t, self.rocker_t, self.cmd_t, self.state_t) = lcm_types(repo)
+        sys.path.insert(0, os.path.join(repo, "target", "lcmtypes", "python"))
+        from truetrack import ff_status_t
+
+        self.status_t = ff_status_t
         self.lc = lcm.LCM(url) if url else lcm.LCM()
         self.want = None
         self.got = None
+        self.heights = None
         self.lc.subscribe("ROVER_WHEEL_CMD", self._on_cmd)
+        self.lc.subscribe("ROVER_FF_STATUS", self._on_status)
+
+    def _on_status(self, _channel, data):
+        m = self.status_t.decode(data)
+        if self.want is not None and m.utime == self.want:
+            self.heights = list(m.kinematic_height)
 
     def _on_cmd(self, _channel, data):
         m = self.cmd_t.decode(data)
@@ -309,7 +347,7 @@ class Daemon:
         s.position = [0] * 4
         s.statusword = [0x0237] * 4
         self.lc.publish("ROVER_WHEEL_STATE", s.encode())
-        self.want, self.got = utime, None
+        self.want, self.got, self.heights = utime, None, None
         m = self.imu_t()
         m.utime, m.roll, m.pitch, m.yaw = utime, roll, pitch, yaw
         self.lc.publish("ROVER_IMU", m.encode())
@@ -322,6 +360,10 @@ class Daemon:
                     "lockstep rate)?"
                 )
             self.lc.handle_timeout(50)
+        # Its status follows at once (the heights the daemon computed).
+        until = time.monotonic() + 0.5
+        while self.heights is None and time.monotonic() < until:
+            self.lc.handle_timeout(10)
         return self.got
 
 
@@ -329,13 +371,19 @@ def simulate(args):
     repo = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
     rv = load_rover(args.rover or os.path.join(repo, "config", "rover-oryx2.toml"))
     friction = args.friction if args.friction is not None else rv["contact"]["friction"]
-    terrain = load_terrain(args.terrain)
+    terrain = load_terrain(args.terrain, args.speed, args.duration)
     rover = Rover(rv, terrain, friction, args.dt, args.field_dx, args.ground)
     h = rover.header
     v, yaw_rate, hz = h["forward_mps"], h["yaw_rate"], h["control_hz"]
     dt = 1.0 / hz
     steps = int(round(h["duration_s"] * hz))
     rng = np.random.default_rng(args.seed)
+    # Sensor realism, applied here: noise, a constant bias, a quantised
+    # rocker encoder, and a delay of whole control periods.
+    bias = [math.radians(b) for b in args.imu_bias_deg]
+    quantum = 2 * math.pi / (1 << args.rocker_bits) if args.rocker_bits else 0.0
+    delayed = []
+    height_err = 0.0
     daemon = Daemon(repo, args.lcm_url) if args.controller == "daemon" else None
     rover.settle(1.0)
     x_start = float(rover.data.xpos[rover.chassis][0])
@@ -351,15 +399,30 @@ def simulate(args):
         utime = 1_000_000 + k * int(round(dt * 1e6))
         roll, pitch, yaw = rover.attitude()
         noise = args.imu_noise_deg * math.pi / 180
-        roll_m = roll + noise * rng.standard_normal()
-        pitch_m = pitch + noise * rng.standard_normal()
+        q = rover.rocker()
+        sample = (roll + bias[0] + noise * rng.standard_normal(),
+                  pitch + bias[1] + noise * rng.standard_normal(),
+                  yaw,
+                  round(q / quantum) * quantum if quantum else q)
+        delayed.append(sample)
+        roll_m, pitch_m, yaw_m, rocker_m = delayed.pop(0) if len(delayed) > args.delay_steps \
+            else delayed[0]
+        # The wheel centres' heights above the chassis origin, now.
+        zc = rover.data.xpos[rover.chassis][2]
+        true_h = [c[2] - zc for c in rover.wheel_centres()]
         if args.controller == "off":
             cmd = [v] * 4
         elif args.controller == "oracle":
             cmd = rover.oracle(v, dt)
         else:
-            cmd = daemon.step(utime, v, yaw_rate, roll_m, pitch_m, yaw, rover.rocker(),
+            cmd = daemon.step(utime, v, yaw_rate, roll_m, pitch_m, yaw_m, rocker_m,
                               rover.wheel_speeds())
+            if daemon.heights is not None and k > 0:
+                # Heights relative to their mean: the daemon's kinematic
+                # model against the physics (references cancel).
+                dm = np.array(daemon.heights) - np.mean(daemon.heights)
+                tm = np.array(true_h) - np.mean(true_h)
+                height_err = max(height_err, float(np.max(np.abs(dm - tm))))
         w, a = rover.run(cmd, dt)
         work += w
         absw += a
@@ -391,6 +454,9 @@ def simulate(args):
                  for i, w in enumerate(WHEELS)},
         "tractive_energy_j": work,
         "absolute_wheel_work_j": absw,
+        # The daemon's ROVER_FF_STATUS wheel heights against the physics,
+        # the largest difference over the run, m (daemon runs only).
+        "max_height_error_m": height_err if daemon else None,
     }
 
 
@@ -453,6 +519,13 @@ def main():
     p.add_argument("--rover", help="rover geometry (default config/rover-oryx2.toml)")
     p.add_argument("--lcm-url", help="LCM URL (daemon controller)")
     p.add_argument("--imu-noise-deg", type=float, default=0.0, help="RMS roll and pitch noise")
+    p.add_argument("--imu-bias-deg", type=float, nargs=2, default=[0.0, 0.0],
+                   metavar=("ROLL", "PITCH"), help="constant IMU bias")
+    p.add_argument("--rocker-bits", type=int, default=0, help="rocker encoder bits per turn (0: exact)")
+    p.add_argument("--delay-steps", type=int, default=0,
+                   help="sensor samples reach the controller this many control periods late")
+    p.add_argument("--speed", type=float, help="v_d, m/s (default: the terrain file's)")
+    p.add_argument("--duration", type=float, help="run length, s (default: the terrain file's)")
     p.add_argument("--seed", type=int, default=0)
     args = p.parse_args()
     if args.self_test:
