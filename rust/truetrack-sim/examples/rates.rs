@@ -1,5 +1,5 @@
 //! The controllers at other control rates: `cargo run --release -p
-//! truetrack-sim --example rates`. The issue asks for 20 Hz or faster; the
+//! truetrack-sim --example rates`. The paper asks for 20 Hz or faster; the
 //! sensors are sampled at the control rate, and the realistic scenario's
 //! transport delay stays one step.
 

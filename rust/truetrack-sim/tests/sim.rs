@@ -179,7 +179,7 @@ fn realism_is_applied() {
     assert!((sim.wheel_speeds()[0] - 0.3).abs() < 1e-12);
 }
 
-/// The figures the issue asks for. Each bound is the measured figure with a
+/// The headline figures. Each bound is the measured figure with a
 /// small margin, so a regression fails here.
 #[test]
 fn paper_trapezoid_figures() {
@@ -192,7 +192,7 @@ fn paper_trapezoid_figures() {
     let tt = end_yaw("paper-trapezoid", TT, 0).abs();
     println!("paper-trapezoid: off {off:.3}°, paper {paper:.3}°, truetrack {tt:.3}°");
     assert!(paper < 0.1 * off, "paper {paper}");
-    // The issue's figure for truetrack; the literal paper's 0.57° is
+    // The target figure for truetrack; the literal paper's 0.57° is
     // assumption 3 meeting the rocker's swing (README), not met here.
     assert!(tt <= 0.2, "truetrack {tt}");
     assert!(tt < paper);
