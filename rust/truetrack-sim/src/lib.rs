@@ -8,6 +8,7 @@
 //! Deterministic for a given seed.
 #![warn(missing_docs)]
 
+pub mod body;
 pub mod pose;
 pub mod rng;
 pub mod scenario;

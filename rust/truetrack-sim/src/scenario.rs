@@ -46,6 +46,11 @@ pub struct Scenario {
     /// Imperfections.
     #[serde(default)]
     pub realism: Realism,
+    /// The simulated rover's geometry where it differs from the
+    /// controller's (by default the rover is exactly what the controller
+    /// assumes).
+    #[serde(default)]
+    pub truth: crate::body::Truth,
 }
 
 fn default_speed() -> f64 {
@@ -90,6 +95,7 @@ fn base(name: &str, duration_s: f64, terrain: TerrainSpec) -> Scenario {
         duration_s,
         terrain,
         realism: Realism::default(),
+        truth: crate::body::Truth::default(),
     }
 }
 

@@ -6,6 +6,7 @@
 use truetrack_core::geometry::{Geometry, WHEELS};
 use truetrack_core::{Controller, ControllerConfig, Profile, Sample};
 
+use crate::body::Body;
 use crate::pose::{solve, Pose};
 use crate::rng::Rng;
 use crate::scenario::Scenario;
@@ -34,7 +35,10 @@ pub struct SensorSample {
 #[derive(Debug, Clone)]
 pub struct Sim {
     scenario: Scenario,
+    /// The controller's geometry (its skid-steer track).
     geometry: Geometry,
+    /// The simulated rover's own body.
+    body: Body,
     paths: [CentrePath; 2],
     rng: Rng,
     /// Position of the rover centre, m, and heading, rad.
@@ -73,15 +77,20 @@ impl Sim {
         })?;
         // Terrain only where the rover can go: its wheels start within a
         // wheelbase of the origin, and it cannot outrun its fastest wheel.
+        let body = Body::assumed_by(&geometry).with(&scenario.truth);
+        body.check().map_err(|key| SimError::Scenario {
+            key,
+            reason: "must be a positive length or a small angle".into(),
+        })?;
         let travel = scenario.forward_mps.abs() * scenario.duration_s * 1.5;
-        let margin = 2.0 * geometry.arm_m + 2.0 * geometry.wheel_radius_m + 0.5;
+        let margin = 2.0 * body.arm_m + 2.0 * body.wheel_radius_m + 0.5;
         let (lo, hi) = if scenario.forward_mps >= 0.0 {
             (-margin, travel + margin)
         } else {
             (-travel - margin, margin)
         };
         let ground = scenario.terrain.sample(lo, hi, seed)?;
-        let r = geometry.wheel_radius_m;
+        let r = body.wheel_radius_m;
         let paths = [
             CentrePath::new(ground.x0, &ground.left, r),
             CentrePath::new(ground.x0, &ground.right, r),
@@ -92,19 +101,21 @@ impl Sim {
             scenario.yaw_rate,
         );
         let (pose, wheel_x) = solve(
-            &geometry,
+            &body,
             &paths,
             0.0,
             0.0,
             Pose {
-                z: r + geometry.arm_m * geometry.phi_rad().sin(),
+                z: r + body.arm_m * body.arm_angle_rad.sin(),
                 ..Pose::default()
             },
         );
+        let level = body.wheels_level(pose.roll, pose.pitch, pose.rocker);
         let bias = scenario.realism.imu_bias_deg.map(f64::to_radians);
         Ok(Sim {
             scenario: scenario.clone(),
             geometry,
+            body,
             paths,
             rng: Rng::new(seed),
             x: 0.0,
@@ -120,20 +131,8 @@ impl Sim {
             max_abs_yaw_err: 0.0,
             bias,
             wheel_x_rate: [0.0; WHEELS],
-            body_x: truetrack_core::kinematics::exact_z_x(
-                &geometry,
-                pose.roll,
-                pose.pitch,
-                pose.rocker,
-            )
-            .1,
-            body_y: truetrack_core::kinematics::exact_jacobian(
-                &geometry,
-                pose.roll,
-                pose.pitch,
-                pose.rocker,
-            )
-            .1,
+            body_x: level.map(|w| w[0]),
+            body_y: level.map(|w| w[1]),
         })
     }
 
@@ -182,11 +181,13 @@ impl Sim {
         } else {
             (0.0, 0.0)
         };
+        // The encoder reads the true angle plus its zero offset.
+        let read = p.rocker + self.body.rocker_zero_rad;
         let rocker = if re.rocker_bits > 0 {
             let q = std::f64::consts::TAU / f64::from(1u32 << re.rocker_bits);
-            (p.rocker / q).round() * q
+            (read / q).round() * q
         } else {
-            p.rocker
+            read
         };
         SensorSample {
             utime: self.t_us,
@@ -286,25 +287,22 @@ impl Sim {
                 yaw += w * h;
             }
             (self.x, self.y, self.yaw, self.wheel_speed) = (x, y, yaw, speed);
-            let (pose, wx) = solve(&self.geometry, &self.paths, x, yaw, pose0);
+            let (pose, wx) = solve(&self.body, &self.paths, x, yaw, pose0);
             self.pose = pose;
             self.wheel_x = wx;
-            let (_, ax1) = truetrack_core::kinematics::exact_z_x(
-                &self.geometry,
-                pose.roll,
-                pose.pitch,
-                pose.rocker,
-            );
+            let ax1 = self
+                .body
+                .wheels_level(pose.roll, pose.pitch, pose.rocker)
+                .map(|w| w[0]);
             for i in 0..WHEELS {
                 rate[i] = (ax1[i] - ax0[i]) / dt;
             }
         }
         self.wheel_x_rate = rate;
         let p = self.pose;
-        self.body_x =
-            truetrack_core::kinematics::exact_z_x(&self.geometry, p.roll, p.pitch, p.rocker).1;
-        self.body_y =
-            truetrack_core::kinematics::exact_jacobian(&self.geometry, p.roll, p.pitch, p.rocker).1;
+        let level = self.body.wheels_level(p.roll, p.pitch, p.rocker);
+        self.body_x = level.map(|w| w[0]);
+        self.body_y = level.map(|w| w[1]);
         self.t_us += (dt * 1e6).round() as i64;
         let err = self.yaw_error().abs();
         if err > self.max_abs_yaw_err {

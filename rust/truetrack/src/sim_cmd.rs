@@ -17,6 +17,11 @@ pub struct SimArgs {
     /// off, paper or truetrack.
     #[arg(long, default_value = "truetrack")]
     controller: String,
+    /// A daemon config file (as `truetrack run --config`): simulate its
+    /// controller (its profile and `[controller]` overrides) instead of a
+    /// built-in profile.
+    #[arg(long, conflicts_with = "controller")]
+    config: Option<PathBuf>,
     /// Seed for sensor noise and random terrain.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -74,7 +79,13 @@ pub fn run(a: SimArgs) -> Result<()> {
         }
         return Ok(());
     }
-    let choice = controller(&a.controller)?;
+    let choice = match &a.config {
+        Some(p) => {
+            let cfg = crate::daemon::config::DaemonConfig::load(p)?;
+            ControllerChoice::Custom("config", cfg.controller)
+        }
+        None => controller(&a.controller)?,
+    };
     let record = a.csv.is_some() || a.plot.is_some();
     let opts = RunOptions {
         seed: a.seed,

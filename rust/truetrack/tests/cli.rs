@@ -89,3 +89,112 @@ fn bad_arguments_fail_clearly() {
     let out = truetrack(&["sim", "--scenario", "pit", "--controller", "magic"]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown controller `magic`"));
 }
+
+fn end_yaw(args: &[&str]) -> f64 {
+    let out = truetrack(args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    v["end_yaw_deg"].as_f64().unwrap()
+}
+
+#[test]
+fn sim_runs_a_daemon_config() {
+    let repo = concat!(env!("CARGO_MANIFEST_DIR"), "/../..");
+    let cfg = format!("{repo}/config/paper.toml");
+    let with_config = end_yaw(&[
+        "sim",
+        "--scenario",
+        "paper-trapezoid",
+        "--config",
+        &cfg,
+        "--json",
+    ]);
+    let paper = end_yaw(&[
+        "sim",
+        "--scenario",
+        "paper-trapezoid",
+        "--controller",
+        "paper",
+        "--json",
+    ]);
+    assert_eq!(with_config.to_bits(), paper.to_bits());
+    // A config's [controller] override changes what is simulated.
+    let dir = std::env::temp_dir().join(format!("truetrack-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let own = dir.join("slow-limit.toml");
+    std::fs::write(
+        &own,
+        "profile = \"truetrack\"\n[controller.compensation]\nmax_accel_mps2 = 0.2\n",
+    )
+    .unwrap();
+    let limited = end_yaw(&[
+        "sim",
+        "--scenario",
+        "paper-trapezoid",
+        "--config",
+        own.to_str().unwrap(),
+        "--json",
+    ]);
+    let default = end_yaw(&["sim", "--scenario", "paper-trapezoid", "--json"]);
+    assert_ne!(limited.to_bits(), default.to_bits());
+}
+
+#[test]
+fn a_scenario_truth_is_a_rover_other_than_the_controller_assumes() {
+    let dir = std::env::temp_dir().join(format!("truetrack-truth-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let scenario = |truth: &str| {
+        let p = dir.join(format!("s{}.toml", truth.len()));
+        std::fs::write(
+            &p,
+            format!(
+                "name = \"t\"\nduration_s = 14.0\n[terrain]\nkind = \"trapezoid\"\nside = \"right\"\n\
+                 start_m = 0.5\nheight_m = 0.18\nramp_deg = 45.0\ntop_m = 0.33\n{truth}"
+            ),
+        )
+        .unwrap();
+        p
+    };
+    let same = scenario("");
+    let args = |p: &std::path::Path| {
+        vec![
+            "sim".to_string(),
+            "--scenario".into(),
+            p.to_str().unwrap().into(),
+            "--controller".into(),
+            "off".into(),
+            "--json".into(),
+        ]
+    };
+    let run = |p: &std::path::Path| {
+        let a = args(p);
+        end_yaw(&a.iter().map(String::as_str).collect::<Vec<_>>())
+    };
+    // No [truth]: the built-in scenario's figure.
+    let builtin = end_yaw(&[
+        "sim",
+        "--scenario",
+        "paper-trapezoid",
+        "--controller",
+        "off",
+        "--json",
+    ]);
+    assert_eq!(run(&same).to_bits(), builtin.to_bits());
+    // The wheels on their true 0.76 m track: another rover, another yaw.
+    let track = scenario("[truth]\nwheel_track_m = 0.76\n");
+    assert!(
+        (run(&track) - builtin).abs() > 0.05,
+        "{} vs {builtin}",
+        run(&track)
+    );
+    // A truth that is no rover is refused with its key.
+    let bad = scenario("[truth]\narm_m = -0.3\n");
+    let a = args(&bad);
+    let out = truetrack(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("truth.arm_m"));
+}

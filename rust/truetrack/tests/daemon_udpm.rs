@@ -323,7 +323,7 @@ fn bad_messages_are_survived_counted_and_shutdown_ends_on_zero() {
     let text = std::fs::read_to_string(&trace).unwrap();
     let rt_futex: Vec<&str> = text
         .lines()
-        .filter(|l| l.starts_with(&format!("{tid} ")))
+        .filter(|l| l.starts_with(&format!("{tid} ")) && l.contains("futex("))
         .collect();
     assert!(
         text.lines().count() > 0,

@@ -31,7 +31,7 @@ use truetrack_core::flags;
 use truetrack_msgs::truetrack::{DriveCmdT, FfStatusT, ImuT, RockerT, WheelCmdT, WheelStateT};
 
 use super::config::DaemonConfig;
-use super::os::{apply_rt, arrival_ns, monotonic_ns, poll_readable, Wake};
+use super::os::{apply_rt, arrival_ns, block_stop_signals, monotonic_ns, poll_readable, Wake};
 use super::rt::{Counters, Inject, Latest, Outgoing, RtLoop};
 use super::supervisor::{Input, Source, Step, Supervisor};
 
@@ -308,6 +308,8 @@ pub fn run(cfg: DaemonConfig) -> Result<()> {
         .name("truetrack-rt".into())
         .spawn(move || {
             let _guard = guard;
+            // SIGINT and SIGTERM are the I/O thread's to handle.
+            block_stop_signals();
             // Set once at start, before steady state.
             let warnings = apply_rt(rtc.priority, rtc.cpu, rtc.mlockall);
             // SAFETY: gettid has no preconditions.

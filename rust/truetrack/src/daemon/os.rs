@@ -134,6 +134,21 @@ pub fn poll_readable<const N: usize>(fds: [RawFd; N], timeout_ms: i32) -> [bool;
     p.map(|x| x.revents & (libc::POLLIN | libc::POLLERR | libc::POLLHUP) != 0)
 }
 
+/// Block SIGINT and SIGTERM on the calling thread, so that the process's
+/// signals go to another thread (the I/O thread handles them) and never
+/// interrupt this one.
+pub fn block_stop_signals() {
+    // SAFETY: a zeroed sigset_t is valid to initialise with sigemptyset;
+    // pthread_sigmask reads the set and changes only this thread's mask.
+    unsafe {
+        let mut set: libc::sigset_t = std::mem::zeroed();
+        libc::sigemptyset(&mut set);
+        libc::sigaddset(&mut set, libc::SIGINT);
+        libc::sigaddset(&mut set, libc::SIGTERM);
+        libc::pthread_sigmask(libc::SIG_BLOCK, &set, std::ptr::null_mut());
+    }
+}
+
 /// Apply the real-time settings to the calling thread, once, at start.
 /// Returns one warning per setting that could not be applied.
 pub fn apply_rt(priority: i32, cpu: Option<usize>, lock_memory: bool) -> Vec<String> {
