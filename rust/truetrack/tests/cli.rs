@@ -9,9 +9,20 @@ fn truetrack(args: &[&str]) -> std::process::Output {
         .expect("runs")
 }
 
+/// Run `truetrack ARGS`, which must succeed and print one JSON object.
+fn json(args: &[&str]) -> serde_json::Value {
+    let out = truetrack(args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("one JSON object")
+}
+
 #[test]
 fn sim_json_has_the_fixed_fields() {
-    let out = truetrack(&[
+    let v = json(&[
         "sim",
         "--scenario",
         "paper-trapezoid",
@@ -19,12 +30,6 @@ fn sim_json_has_the_fixed_fields() {
         "off",
         "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
     for key in [
         "scenario",
         "controller",
@@ -91,14 +96,7 @@ fn bad_arguments_fail_clearly() {
 }
 
 fn end_yaw(args: &[&str]) -> f64 {
-    let out = truetrack(args);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    v["end_yaw_deg"].as_f64().unwrap()
+    json(args)["end_yaw_deg"].as_f64().unwrap()
 }
 
 #[test]
