@@ -479,7 +479,21 @@ fn an_imu_flood_is_capped_at_the_step_rate() {
     assert!(last.v.iter().all(|x| (x - V).abs() < 0.02), "{last:?}");
     let (st, err) = r.finish();
     assert!(st.success());
-    assert!(rate <= 250.0 + 10.0 / (flood_s + 0.05) + 20.0, "{rate} Hz");
+    // The token bucket's allowance over the window: its burst of 10 (full
+    // after driving at 20 Hz), then 250 a second; a step or two whose
+    // sample arrived just before the window may be seen inside it.
+    let allowance = 10.0 + 250.0 * (flood_s + 0.05) + 2.0;
+    let rejected_steps = r
+        .seen()
+        .iter()
+        .filter(|s| s.t >= t && s.t <= t + Duration::from_secs_f64(flood_s + 0.05))
+        .filter(|s| s.flags & flags::INPUT_REJECTED != 0)
+        .count();
+    assert!(
+        during as f64 <= allowance,
+        "{during} steps in {:.0} ms, allowance {allowance:.0} ({rejected_steps} flagged input-rejected)",
+        (flood_s + 0.05) * 1000.0
+    );
     assert!(r.seen().len() > n0);
     let merged = err
         .split(" IMU samples merged")
@@ -490,7 +504,10 @@ fn an_imu_flood_is_capped_at_the_step_rate() {
     row(
         "20,000 IMU samples as fast as they can be sent",
         "steps capped at `trigger.max_rate_hz` (250 Hz, a burst of 10), the rest merged and counted; the daemon drives on",
-        &format!("{:.0} ms of flood, {rate:.0} steps/s, {merged} merged", flood_s * 1000.0),
+        &format!(
+            "{:.0} ms of flood: {during} steps ({rate:.0}/s, within the bucket's {allowance:.0}), {merged} merged",
+            flood_s * 1000.0
+        ),
     );
 }
 

@@ -547,3 +547,33 @@ fn a_late_sample_is_absorbed_without_a_step() {
     r.sup.absorb(&old);
     assert_eq!(r.sup.merged(), merged + 1);
 }
+
+#[test]
+fn the_rate_cap_counts_no_interval_twice_when_arrivals_jitter() {
+    // 2,000 samples over 0.2 s of arrival time whose stamps step back and
+    // forth by 80 µs (a receive clock that is not strictly monotone): the
+    // bucket lets through its burst of 10 and 250 a second, no more.
+    let mut r = Rig::new(&DaemonConfig::default());
+    r.drive(0.13);
+    r.rocker();
+    let t0 = r.t;
+    let mut steps = 0;
+    for k in 0..2_000i64 {
+        let jitter = if k % 2 == 0 { 80_000 } else { -80_000 };
+        let at = t0 + k * 100_000 + jitter;
+        let s = r.sup.input(&Input::Imu(
+            at,
+            ImuT {
+                utime: r.utime + k * 100,
+                roll: 0.0,
+                pitch: 0.0,
+                yaw: 0.0,
+            },
+        ));
+        steps += s.is_some() as usize;
+    }
+    let allowance = 10.0 + 250.0 * 0.2 + 1.0;
+    assert!(steps as f64 <= allowance, "{steps} steps");
+    assert!(steps >= 50, "{steps} steps");
+    assert!(r.sup.merged() as usize >= 2_000 - steps);
+}

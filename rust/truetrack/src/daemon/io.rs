@@ -145,9 +145,7 @@ fn subscribe<M: Message + 'static>(
             // Full: a sample is dropped and counted (the RT thread adds the
             // count to `rejected_inputs`); a command waits in its slot.
             match &sink.overflow {
-                Some(slot) => {
-                    slot.put(e.into_inner());
-                }
+                Some(slot) => slot.put(e.into_inner()),
                 None => {
                     counters.input_overflow.fetch_add(1, Ordering::Relaxed);
                 }

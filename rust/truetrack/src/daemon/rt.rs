@@ -88,18 +88,16 @@ impl<T> Default for Latest<T> {
 }
 
 impl<T> Latest<T> {
-    /// Store `v`, replacing a value not yet taken. Returns whether one was
-    /// replaced.
-    pub fn put(&self, mut v: T) -> bool {
-        let mut replaced = false;
+    /// Store `v`, replacing a value not yet taken.
+    pub fn put(&self, mut v: T) {
         loop {
             match self.tx.try_send(v) {
-                Ok(()) => return replaced,
+                Ok(()) => return,
                 Err(TrySendError::Full(back)) => {
-                    replaced |= self.rx.try_recv().is_ok();
+                    let _ = self.rx.try_recv();
                     v = back;
                 }
-                Err(TrySendError::Disconnected(_)) => return replaced,
+                Err(TrySendError::Disconnected(_)) => return,
             }
         }
     }

@@ -167,22 +167,41 @@ impl Supervisor {
     /// Take a late IMU sample as the newest one, without a step (counted
     /// as merged); rejected as `input` would reject it.
     pub fn absorb(&mut self, input: &Input) {
-        let saved = self.trigger.mode;
-        // Timer mode stores the sample and never steps on it.
-        self.trigger.mode = TriggerMode::Timer;
-        let _ = self.input(input);
-        self.trigger.mode = saved;
-        self.merged += 1;
+        if let Input::Imu(at, m) = input {
+            self.accept_imu(*at, m);
+            self.merged += 1;
+        }
+    }
+
+    /// Check an IMU sample (finite, in range, on the timeline) and keep it
+    /// as the newest; false, counted as rejected, if it is not taken.
+    fn accept_imu(&mut self, at: i64, m: &ImuT) -> bool {
+        let l = &self.ctl.config().limits;
+        let in_range = m.roll.abs().to_degrees() <= l.max_roll_deg
+            && m.pitch.abs().to_degrees() <= l.max_pitch_deg;
+        if !finite(&[m.roll, m.pitch, m.yaw]) || !in_range || !self.accept_imu_time(m.utime) {
+            self.reject();
+            return false;
+        }
+        self.imu = Some((at, m.clone()));
+        true
     }
 
     /// Take a step from the rate cap's bucket at arrival time `at` (ns);
     /// false when it is empty.
     fn take_token(&mut self, at: i64) -> bool {
-        if let Some(t) = self.tokens_at {
-            let refill = (at - t).max(0) as f64 * NS * self.trigger.max_rate_hz;
-            self.tokens = (self.tokens + refill).min(RATE_BURST);
+        // The bucket's clock only moves forward: an arrival stamped a
+        // little before the last one (the receive times are not strictly
+        // monotone) refills nothing, and the interval is not counted twice.
+        match self.tokens_at {
+            Some(t) if at > t => {
+                let refill = (at - t) as f64 * NS * self.trigger.max_rate_hz;
+                self.tokens = (self.tokens + refill).min(RATE_BURST);
+                self.tokens_at = Some(at);
+            }
+            Some(_) => {}
+            None => self.tokens_at = Some(at),
         }
-        self.tokens_at = Some(at);
         if self.tokens >= 1.0 {
             self.tokens -= 1.0;
             true
@@ -213,18 +232,9 @@ impl Supervisor {
     pub fn input(&mut self, input: &Input) -> Option<Step> {
         match *input {
             Input::Imu(at, ref m) => {
-                let l = &self.ctl.config().limits;
-                let in_range = m.roll.abs().to_degrees() <= l.max_roll_deg
-                    && m.pitch.abs().to_degrees() <= l.max_pitch_deg;
-                if !finite(&[m.roll, m.pitch, m.yaw]) || !in_range {
-                    self.reject();
+                if !self.accept_imu(at, m) {
                     return self.fallback_on_trigger(at, m.utime);
                 }
-                if !self.accept_imu_time(m.utime) {
-                    self.reject();
-                    return self.fallback_on_trigger(at, m.utime);
-                }
-                self.imu = Some((at, m.clone()));
                 match self.trigger.mode {
                     TriggerMode::Sensor => {
                         if !self.take_token(at) {
