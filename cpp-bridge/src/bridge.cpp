@@ -530,8 +530,12 @@ void Bridge::sdo_write(int i, uint16_t index, uint8_t sub, uint32_t value, uint8
                retries < 0 ? c_.sdo_retries : retries);
 }
 
+void Bridge::sdo_write(int i, const SdoWrite& w, int retries) {
+  sdo_write(i, w.index, w.sub, w.value, w.len, retries);
+}
+
 void Bridge::expect_state(int i, DriveState want, uint16_t word) {
-  sdo_write(i, 0x6040, 0, word, 2);
+  sdo_write(i, controlword_write(word));
   const double until = now() + c_.state_ms / 1000.0;
   DriveState s = DriveState::kUnknown;
   uint32_t sw = 0;
@@ -628,12 +632,12 @@ void Bridge::init_node(int i, bool reset_fault) {
       std::fprintf(stderr, "bridge: %s: resetting as asked\n", b);
     }
     pump(now() + 0.02);  // let a fault reaction finish
-    sdo_write(i, 0x6040, 0, 0, 2);
+    sdo_write(i, controlword_write(cw::kDisableVoltage));
     expect_state(i, DriveState::kSwitchOnDisabled, cw::kFaultReset);
   }
   // 4. PDOs, mode, limits and heartbeats; the PDO mappings read back.
   const std::vector<SdoWrite> writes = configuration_writes(c_, id);
-  for (const SdoWrite& x : writes) sdo_write(i, x.index, x.sub, x.value, x.len);
+  for (const SdoWrite& x : writes) sdo_write(i, x);
   for (size_t k = 0; k < writes.size(); ++k) {
     const SdoWrite& x = writes[k];
     if (!is_mapping(x)) continue;
@@ -677,7 +681,7 @@ void Bridge::start(int reset_mask, int which) {
   }
   // Errors from here on are this run's.
   for (int i = 0; i < kWheels; ++i)
-    if ((which >> i) & 1) sdo_write(i, 0x1003, 0, 0, 1);
+    if ((which >> i) & 1) sdo_write(i, clear_errors_write());
   mode_ = Mode::kRunning;
   last_cmd_at_ = now();
   status_dirty_ = true;
@@ -729,7 +733,7 @@ void Bridge::stop() {
   int disarmed = 0;
   for (int i = 0; i < kWheels; ++i) {
     try {
-      sdo_write(i, 0x1016, 1, 0, 4, 0);
+      sdo_write(i, disarm_heartbeat_write(), 0);
       ++disarmed;
     } catch (const StartupError& e) {
       std::fprintf(stderr, "bridge: %s (its heartbeat consumer stays armed)\n", e.what());

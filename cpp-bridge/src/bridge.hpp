@@ -13,6 +13,7 @@
 #include "config.hpp"
 #include "heartbeat.hpp"
 #include "lcm_node.hpp"
+#include "startup.hpp"
 
 namespace tt {
 
@@ -118,6 +119,7 @@ class Bridge {
   uint32_t sdo_read(int wheel, uint16_t index, uint8_t sub);
   void sdo_write(int wheel, uint16_t index, uint8_t sub, uint32_t value, uint8_t len,
                  int retries = -1);
+  void sdo_write(int wheel, const SdoWrite& w, int retries = -1);
   void init_node(int wheel, bool reset_fault);
   std::vector<uint32_t> read_errors(int wheel);
   void expect_state(int wheel, canopen::DriveState want, uint16_t cw);

@@ -71,12 +71,21 @@ std::vector<SdoWrite> configuration_writes(const Config& c, uint8_t node) {
   return w;
 }
 
-std::vector<SdoWrite> other_writes(const Config&, uint8_t) {
-  return {
-      {0x6040, 0, canopen::controlword::kShutdown, 2},  // and every other controlword
-      {0x1003, 0, 0, 1},                                // clear the error history
-      {0x1016, 1, 0, 4},                                // disarm the heartbeat consumer
-  };
+SdoWrite controlword_write(uint16_t controlword) {
+  return {0x6040, 0, controlword, 2};
+}
+
+SdoWrite clear_errors_write() {
+  return {0x1003, 0, 0, 1};
+}
+
+SdoWrite disarm_heartbeat_write() {
+  return {0x1016, 1, 0, 4};
+}
+
+std::vector<SdoWrite> other_writes() {
+  return {controlword_write(canopen::controlword::kShutdown), clear_errors_write(),
+          disarm_heartbeat_write()};
 }
 
 bool is_mapping(const SdoWrite& w) {

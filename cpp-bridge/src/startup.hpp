@@ -30,10 +30,15 @@ struct SdoWrite {
 /// heartbeat and its consumer on the bridge's heartbeat.
 std::vector<SdoWrite> configuration_writes(const Config& c, uint8_t node);
 
-/// Writes the bridge makes outside configuration_writes: the controlword
-/// (the CiA 402 state machine), clearing the error history after a start,
-/// and disarming the heartbeat consumer on a clean exit.
-std::vector<SdoWrite> other_writes(const Config& c, uint8_t node);
+/// The controlword (0x6040), for each step of the CiA 402 state machine.
+SdoWrite controlword_write(uint16_t controlword);
+/// Clearing the error history (0x1003:0 = 0), after each successful start.
+SdoWrite clear_errors_write();
+/// Disarming the heartbeat consumer (0x1016:1 = 0), on a clean exit.
+SdoWrite disarm_heartbeat_write();
+/// Every write the bridge makes outside configuration_writes (the three
+/// above), for the test against the dictionary.
+std::vector<SdoWrite> other_writes();
 
 /// Whether a write configures a PDO mapping, so that the bridge reads it
 /// back.

@@ -119,7 +119,7 @@ int check_writes_against(const std::map<std::pair<int, int>, EdsEntry>& od, cons
   int checked = 0;
   for (uint8_t node : c.node_id) {
     auto writes = tt::configuration_writes(c, node);
-    const auto more = tt::other_writes(c, node);
+    const auto more = tt::other_writes();
     writes.insert(writes.end(), more.begin(), more.end());
     for (const auto& w : writes) {
       const auto it = od.find({w.index, w.sub});
