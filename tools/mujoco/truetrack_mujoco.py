@@ -27,6 +27,7 @@ and the tractive energy).
 """
 
 import argparse
+import collections
 import json
 import math
 import os
@@ -38,6 +39,17 @@ import mujoco
 import numpy as np
 
 WHEELS = ("fl", "fr", "rl", "rr")
+
+# The node's sensor realism options, as `truetrack-sim`'s `Realism` names
+# them.
+REALISM = ("imu_noise_deg", "imu_bias_deg", "imu_lowpass_s", "imu_latency_s",
+           "imu_noise_corr_s", "imu_bias_walk_deg", "rocker_bits", "delay_steps",
+           "wheel_speed_noise_mps")
+
+
+def wrap(a):
+    """An angle in (-pi, pi], rad."""
+    return math.atan2(math.sin(a), math.cos(a))
 
 
 def load_rover(path):
@@ -268,34 +280,107 @@ class Rover:
     def wheel_centres(self):
         return [self.data.xpos[b].copy() for b in self.wheel_body]
 
-    def oracle(self, v, dt):
-        """v times each wheel centre's path length per metre, over the
-        coming step."""
+    def base(self, v, yaw_rate):
+        """The wheels' speeds for v_d and a yaw rate, m/s: the yaw rate
+        spread over `drive.skid_track_m` (as the controller's base speeds:
+        its track times the ICR expansion)."""
+        half = 0.5 * yaw_rate * self.rv["drive"]["skid_track_m"]
+        return [v + (half if w[1] == "r" else -half) for w in WHEELS]
+
+    def oracle(self, v, yaw_rate, dt):
+        """Each wheel's base speed times its centre's path length per
+        metre along the heading, over the coming step. The ground is a
+        profile along world x under each half-plane (left y > 0, right
+        y < 0), so along a heading `yaw` the slope is dz/dx · cos(yaw)."""
+        _, _, yaw = self.attitude()
+        c = math.cos(yaw)
         out = []
-        for i, w in enumerate(WHEELS):
+        for i, (w, u) in enumerate(zip(WHEELS, self.base(v, yaw_rate))):
             x = self.data.xpos[self.wheel_body[i]][0]
             path = self.path["l" if w[1] == "l" else "r"]
-            a, b = x, x + v * dt
-            xa = np.linspace(a, b, 9)
-            za = np.interp(xa, self.xs, path)
-            length = np.sum(np.hypot(np.diff(xa), np.diff(za)))
-            out.append(v * length / max(b - a, 1e-9))
+            run = u * dt
+            s = np.linspace(0.0, run, 9)
+            za = np.interp(x + s * c, self.xs, path)
+            length = np.sum(np.hypot(np.diff(s), np.diff(za)))
+            out.append(u * length / abs(run) if abs(run) > 1e-12 else u)
         return out
 
-    def run(self, command, dt):
+    def run(self, command, dt, imu=None):
         """Hold wheel speeds `command` (m/s) for `dt` s of physics; returns
-        the tractive work of the period, J (motoring, and absolute)."""
+        the tractive work of the period, J (motoring, and absolute). An
+        `imu` that needs the attitude between samples observes it every
+        millisecond of physics."""
         self.data.ctrl[:] = [c / self.radius for c in command]
         n = int(round(dt / self.model.opt.timestep))
         h = self.model.opt.timestep
+        every = max(1, int(round(0.001 / h))) if imu is not None and imu.continuous else 0
         work = absw = 0.0
-        for _ in range(n):
+        for k in range(n):
             mujoco.mj_step(self.model, self.data)
             p = self.data.actuator_force * np.array([self.data.qvel[d] for d in self.wheel_dof])
             work += float(np.sum(np.maximum(p, 0.0))) * h
             absw += float(np.sum(np.abs(p))) * h
+            if every and (k + 1) % every == 0:
+                imu.observe(self.t + (k + 1) * h, every * h, *self.attitude())
         self.t += n * h
         return work, absw
+
+
+class Imu:
+    """The IMU's errors, applied in the node as `truetrack-sim` defines
+    them (`Realism`): an AHRS low-pass on roll and pitch (first-order,
+    `tau` s), latency (`latency` s), white or first-order Gauss-Markov
+    noise of RMS `sigma`, and a constant bias plus a random walk. Times
+    in s, angles in rad."""
+
+    def __init__(self, args, rng, t, roll, pitch, yaw):
+        self.rng = rng
+        self.tau = args.imu_lowpass_s
+        self.latency = args.imu_latency_s
+        self.sigma = math.radians(args.imu_noise_deg)
+        self.corr = args.imu_noise_corr_s
+        self.walk = math.radians(args.imu_bias_walk_deg)
+        self.bias = [math.radians(b) for b in args.imu_bias_deg]
+        self.continuous = self.tau > 0 or self.latency > 0 or self.walk > 0
+        self.out = [roll, pitch, yaw]
+        self.history = collections.deque([(t, roll, pitch, yaw)])
+        self.noise = [0.0, 0.0]
+        self.noise_t = None
+
+    def observe(self, t, h, roll, pitch, yaw):
+        """The true attitude at `t`, `h` s after the last."""
+        k = 1.0 - math.exp(-h / self.tau) if self.tau > 0 else 1.0
+        self.out[0] += k * (roll - self.out[0])
+        self.out[1] += k * (pitch - self.out[1])
+        self.out[2] = yaw
+        if self.walk > 0:
+            for j in range(2):
+                self.bias[j] += self.walk * math.sqrt(h) * self.rng.standard_normal()
+        if self.latency > 0:
+            self.history.append((t, *self.out))
+
+    def sample(self, t, roll, pitch, yaw):
+        """What the IMU reports at `t`, given the true attitude then."""
+        if not self.continuous:
+            self.out = [roll, pitch, yaw]
+        r, p, y = self.out
+        if self.latency > 0:
+            when = t - self.latency
+            while len(self.history) > 1 and self.history[1][0] <= when:
+                self.history.popleft()
+            a = self.history[0]
+            if len(self.history) > 1:
+                b = self.history[1]
+                u = min(1.0, max(0.0, (when - a[0]) / (b[0] - a[0])))
+                r, p, y = (a[j] + (b[j] - a[j]) * u for j in (1, 2, 3))
+            else:
+                r, p, y = a[1:]
+        fresh = [self.sigma * self.rng.standard_normal() for _ in range(2)]
+        a = math.exp(-(t - self.noise_t) / self.corr) if self.corr > 0 and self.noise_t is not None \
+            else 0.0
+        self.noise = [a * self.noise[j] + math.sqrt(1 - a * a) * fresh[j] for j in range(2)]
+        self.noise_t = t
+        return r + self.bias[0] + self.noise[0], p + self.bias[1] + self.noise[1], y
 
 
 def lcm_types(repo):
@@ -367,6 +452,30 @@ class Daemon:
         return self.got
 
 
+def flat_reference(rv, terrain, friction, args, steps, dt):
+    """The path the rover drives with the base speeds on level ground: its
+    heading change after each control period, and its end position in the
+    start's frame. A skid-steer rover turns less than its base speeds say
+    (how much less is the ground's and the tyres', not the controller's),
+    so a turning run is measured against this path: what the terrain did
+    to it."""
+    header, xs, _, _ = terrain
+    level = (header, xs, np.zeros_like(xs), np.zeros_like(xs))
+    rover = Rover(rv, level, friction, args.dt, args.field_dx, args.ground)
+    rover.settle(1.0)
+    x0, y0 = (float(c) for c in rover.data.xpos[rover.chassis][:2])
+    _, _, yaw0 = rover.attitude()
+    base = rover.base(header["forward_mps"], header["yaw_rate"])
+    yaws = []
+    for _ in range(steps):
+        rover.run(base, dt)
+        yaws.append(wrap(rover.attitude()[2] - yaw0))
+    x1, y1 = (float(c) for c in rover.data.xpos[rover.chassis][:2])
+    c0, s0 = math.cos(yaw0), math.sin(yaw0)
+    end = (c0 * (x1 - x0) + s0 * (y1 - y0), -s0 * (x1 - x0) + c0 * (y1 - y0))
+    return yaws, end
+
+
 def simulate(args):
     repo = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
     rv = load_rover(args.rover or os.path.join(repo, "config", "rover-oryx2.toml"))
@@ -378,17 +487,24 @@ def simulate(args):
     dt = 1.0 / hz
     steps = int(round(h["duration_s"] * hz))
     rng = np.random.default_rng(args.seed)
-    # Sensor realism, applied here: noise, a constant bias, a quantised
-    # rocker encoder, and a delay of whole control periods.
-    bias = [math.radians(b) for b in args.imu_bias_deg]
+    # Sensor realism, applied here: the IMU's errors (`Imu`), a quantised
+    # rocker encoder, wheel-speed noise, and a delay of whole control
+    # periods.
     quantum = 2 * math.pi / (1 << args.rocker_bits) if args.rocker_bits else 0.0
     delayed = []
     height_err = 0.0
     daemon = Daemon(repo, args.lcm_url) if args.controller == "daemon" else None
     rover.settle(1.0)
+    imu = Imu(args, rng, rover.t, *rover.attitude())
     x_start = float(rover.data.xpos[rover.chassis][0])
     y_start = float(rover.data.xpos[rover.chassis][1])
     _, _, yaw0 = rover.attitude()
+    # The heading error from the path the rover would drive on level
+    # ground: straight ahead, or when turning the flat reference's.
+    if yaw_rate != 0.0:
+        ref_yaw, ref_end = flat_reference(rv, terrain, friction, args, steps, dt)
+    else:
+        ref_yaw, ref_end = [0.0] * steps, (v * steps * dt, 0.0)
     max_yaw = 0.0
     work = absw = 0.0
     rolled = [0.0] * 4
@@ -398,11 +514,8 @@ def simulate(args):
     for k in range(steps):
         utime = 1_000_000 + k * int(round(dt * 1e6))
         roll, pitch, yaw = rover.attitude()
-        noise = args.imu_noise_deg * math.pi / 180
         q = rover.rocker()
-        sample = (roll + bias[0] + noise * rng.standard_normal(),
-                  pitch + bias[1] + noise * rng.standard_normal(),
-                  yaw,
+        sample = (*imu.sample(rover.t, roll, pitch, yaw),
                   round(q / quantum) * quantum if quantum else q)
         delayed.append(sample)
         roll_m, pitch_m, yaw_m, rocker_m = delayed.pop(0) if len(delayed) > args.delay_steps \
@@ -411,19 +524,20 @@ def simulate(args):
         zc = rover.data.xpos[rover.chassis][2]
         true_h = [c[2] - zc for c in rover.wheel_centres()]
         if args.controller == "off":
-            cmd = [v] * 4
+            cmd = rover.base(v, yaw_rate)
         elif args.controller == "oracle":
-            cmd = rover.oracle(v, dt)
+            cmd = rover.oracle(v, yaw_rate, dt)
         else:
-            cmd = daemon.step(utime, v, yaw_rate, roll_m, pitch_m, yaw_m, rocker_m,
-                              rover.wheel_speeds())
+            speeds = [s + args.wheel_speed_noise_mps * rng.standard_normal()
+                      if args.wheel_speed_noise_mps > 0 else s for s in rover.wheel_speeds()]
+            cmd = daemon.step(utime, v, yaw_rate, roll_m, pitch_m, yaw_m, rocker_m, speeds)
             if daemon.heights is not None and k > 0:
                 # Heights relative to their mean: the daemon's kinematic
                 # model against the physics (references cancel).
                 dm = np.array(daemon.heights) - np.mean(daemon.heights)
                 tm = np.array(true_h) - np.mean(true_h)
                 height_err = max(height_err, float(np.max(np.abs(dm - tm))))
-        w, a = rover.run(cmd, dt)
+        w, a = rover.run(cmd, dt, imu)
         work += w
         absw += a
         now = rover.wheel_centres()
@@ -431,23 +545,37 @@ def simulate(args):
             moved[i] += float(np.linalg.norm(now[i] - prev[i]))
             rolled[i] += abs(float(rover.data.qvel[rover.wheel_dof[i]])) * rover.radius * dt
         prev = now
-        max_yaw = max(max_yaw, abs(yaw - yaw0))
+        _, _, yaw_now = rover.attitude()
+        max_yaw = max(max_yaw, abs(wrap(yaw_now - yaw0 - ref_yaw[k])))
     _, _, yaw_end = rover.attitude()
     x_end = float(rover.data.xpos[rover.chassis][0])
     y_end = float(rover.data.xpos[rover.chassis][1])
+    # Against the reference path from the start pose, in the start's frame.
+    psi = ref_yaw[-1] if steps else 0.0
+    xi, yi = ref_end
+    c0, s0 = math.cos(yaw0), math.sin(yaw0)
+    fx = c0 * (x_end - x_start) + s0 * (y_end - y_start)
+    fy = -s0 * (x_end - x_start) + c0 * (y_end - y_start)
+    lateral = -math.sin(psi) * (fx - xi) + math.cos(psi) * (fy - yi)
     return {
         "simulator": "mujoco",
         "scenario": h["scenario"],
         "controller": args.label or args.controller,
         "friction": friction,
+        "seed": args.seed,
+        # The sensor realism switches of this run (all zero: ideal sensors).
+        "realism": {k: getattr(args, k) for k in REALISM},
         "dt_s": args.dt,
         "ground": args.ground,
         "field_dx_m": args.field_dx if args.ground == "hfield" else None,
-        "end_yaw_deg": math.degrees(yaw_end - yaw0),
+        "end_yaw_deg": math.degrees(wrap(yaw_end - yaw0 - psi)),
         "max_abs_yaw_deg": math.degrees(max_yaw),
-        "lateral_offset_m": y_end - y_start,
-        "distance_m": x_end - x_start,
+        "lateral_offset_m": lateral,
+        "distance_m": math.hypot(fx, fy),
         "steps": steps,
+        # The path the figures are measured against: straight, or (turning)
+        # the base speeds' path on level ground, which turned by this much.
+        "reference_turn_deg": math.degrees(psi),
         # Slip: 1 - the distance each wheel centre moved over the distance
         # its surface rolled.
         "slip": {w: 1.0 - moved[i] / rolled[i] if rolled[i] > 0 else 0.0
@@ -521,6 +649,16 @@ def main():
     p.add_argument("--imu-noise-deg", type=float, default=0.0, help="RMS roll and pitch noise")
     p.add_argument("--imu-bias-deg", type=float, nargs=2, default=[0.0, 0.0],
                    metavar=("ROLL", "PITCH"), help="constant IMU bias")
+    p.add_argument("--imu-lowpass-s", type=float, default=0.0,
+                   help="time constant of the IMU's attitude filter (AHRS low-pass), s")
+    p.add_argument("--imu-latency-s", type=float, default=0.0,
+                   help="age of the attitude an IMU sample reports, s")
+    p.add_argument("--imu-noise-corr-s", type=float, default=0.0,
+                   help="correlation time of the IMU noise (0: white), s")
+    p.add_argument("--imu-bias-walk-deg", type=float, default=0.0,
+                   help="random walk of the IMU bias, degrees per sqrt(s)")
+    p.add_argument("--wheel-speed-noise-mps", type=float, default=0.0,
+                   help="RMS noise on the published wheel speeds, m/s")
     p.add_argument("--rocker-bits", type=int, default=0, help="rocker encoder bits per turn (0: exact)")
     p.add_argument("--delay-steps", type=int, default=0,
                    help="sensor samples reach the controller this many control periods late")

@@ -1,12 +1,19 @@
 //! The truetrack profile with and without the anchored preview, per
 //! estimator, on the demo's figures:
-//! `cargo run --release -p truetrack-sim --example anchor`.
+//! `cargo run --release -p truetrack-sim --example anchor`. A tuning study:
+//! it runs on the tuning seeds.
 
 use truetrack_core::{ControllerConfig, EstimatorKind};
+use truetrack_sim::seeds::TUNING;
 use truetrack_sim::{mean_abs_end_yaw, ControllerChoice, Scenario};
 
 fn mean(name: &str, c: ControllerChoice, seeds: u64) -> f64 {
-    mean_abs_end_yaw(&Scenario::builtin(name).unwrap(), c, 0..seeds).unwrap()
+    mean_abs_end_yaw(
+        &Scenario::builtin(name).unwrap(),
+        c,
+        TUNING.start..TUNING.start + seeds,
+    )
+    .unwrap()
 }
 
 fn main() {

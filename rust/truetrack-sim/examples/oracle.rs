@@ -2,9 +2,11 @@
 //! knows the true slope under every wheel (`Sim::oracle_command`), at the
 //! scenario's control rate and at 1 kHz, next to `off` and the
 //! truetrack profile: `cargo run --release -p truetrack-sim --example oracle`.
+//! Noisy and random scenarios run over the first 20 evaluation seeds.
 
 use truetrack_core::geometry::Geometry;
 use truetrack_core::Profile;
+use truetrack_sim::seeds::evaluation;
 use truetrack_sim::{mean_abs_end_yaw, ControllerChoice, Scenario, Sim};
 
 fn oracle(sc: &Scenario, seed: u64, every_physics_step: bool) -> f64 {
@@ -33,16 +35,16 @@ fn main() {
     );
     for (name, seeds) in [
         ("paper-trapezoid", 1u64),
-        ("paper-trapezoid-realistic", 10),
+        ("paper-trapezoid-realistic", 20),
         ("pit", 1),
         ("bumps", 1),
         ("step", 1),
-        ("rough", 10),
+        ("rough", 20),
         ("turning-trapezoid", 1),
     ] {
         let sc = Scenario::builtin(name).unwrap();
-        let mean = |f: &dyn Fn(u64) -> f64| (0..seeds).map(f).sum::<f64>() / seeds as f64;
-        let by = |c: ControllerChoice| mean_abs_end_yaw(&sc, c, 0..seeds).unwrap();
+        let mean = |f: &dyn Fn(u64) -> f64| evaluation(seeds).map(f).sum::<f64>() / seeds as f64;
+        let by = |c: ControllerChoice| mean_abs_end_yaw(&sc, c, evaluation(seeds)).unwrap();
         let off = by(ControllerChoice::Off);
         let tt = by(ControllerChoice::Profile(Profile::Truetrack));
         let o20 = mean(&|s| oracle(&sc, s, false));

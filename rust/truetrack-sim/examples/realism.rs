@@ -1,44 +1,94 @@
-//! Which part of the realistic trapezoid costs a controller what: each
-//! realism switch alone, for the truetrack profile with and without the
-//! anchored preview: `cargo run --release -p truetrack-sim --example realism`.
+//! What each realism switch costs each controller on the paper's trapezoid:
+//! the ideal run, each switch of `paper-trapezoid-realistic` and of
+//! `paper-trapezoid-field` alone on the ideal run, and both scenarios
+//! whole. Mean |end yaw| (± one standard error) over the evaluation seeds:
+//! `cargo run --release -p truetrack-sim --example realism [-- SEEDS]`.
 
-use truetrack_core::ControllerConfig;
-use truetrack_sim::{mean_abs_end_yaw, ControllerChoice, Scenario};
+use truetrack_sim::scenario::FIELD;
+use truetrack_sim::seeds::{evaluation, Spread};
+use truetrack_sim::{run, ControllerChoice, Realism, RunOptions, Scenario};
+
+fn spread(sc: &Scenario, c: ControllerChoice, seeds: std::ops::Range<u64>) -> Spread {
+    let v: Vec<f64> = seeds
+        .map(|seed| {
+            let o = RunOptions {
+                seed,
+                ..Default::default()
+            };
+            run(sc, c, o).unwrap().metrics.end_yaw_deg.abs()
+        })
+        .collect();
+    Spread::of(&v)
+}
 
 fn main() {
-    let full = Scenario::builtin("paper-trapezoid-realistic").unwrap();
+    let n: u64 = std::env::args()
+        .nth(1)
+        .map_or(100, |s| s.parse().expect("a seed count"));
     let ideal = Scenario::builtin("paper-trapezoid").unwrap();
-    let mut cases: Vec<(&str, Scenario)> = vec![("ideal", ideal.clone()), ("all", full.clone())];
-    let mut one = |name, f: &dyn Fn(&mut Scenario)| {
+    let f = FIELD;
+    type Switch = (&'static str, fn(&mut Realism, &Realism));
+    let switches: [Switch; 13] = [
+        ("imu noise 0.1°", |r, _| r.imu_noise_deg = 0.1),
+        ("imu noise 0.3°", |r, f| r.imu_noise_deg = f.imu_noise_deg),
+        ("noise 0.3°, 50 ms corr.", |r, f| {
+            r.imu_noise_deg = f.imu_noise_deg;
+            r.imu_noise_corr_s = f.imu_noise_corr_s
+        }),
+        ("imu bias 0.2°/-0.1°", |r, f| {
+            r.imu_bias_deg = f.imu_bias_deg
+        }),
+        ("bias walk 0.05°/√s", |r, f| {
+            r.imu_bias_walk_deg = f.imu_bias_walk_deg
+        }),
+        ("ahrs low-pass 30 ms", |r, f| {
+            r.imu_lowpass_s = f.imu_lowpass_s
+        }),
+        ("imu latency 20 ms", |r, f| {
+            r.imu_latency_s = f.imu_latency_s
+        }),
+        ("rocker 12 bit", |r, f| r.rocker_bits = f.rocker_bits),
+        ("drive lag 0.1 s", |r, f| {
+            r.actuator_tau_s = f.actuator_tau_s
+        }),
+        ("delay 1 step", |r, f| r.delay_steps = f.delay_steps),
+        ("wheel speed noise", |r, f| {
+            r.wheel_speed_noise_mps = f.wheel_speed_noise_mps
+        }),
+        ("slip, friction 1.0", |r, f| {
+            r.friction = f.friction;
+            r.slip_at_half_traction = f.slip_at_half_traction;
+            r.slip_load_sharing = f.slip_load_sharing
+        }),
+        ("slip, friction 0.8", |r, f| {
+            r.friction = 0.8;
+            r.slip_at_half_traction = f.slip_at_half_traction;
+            r.slip_load_sharing = f.slip_load_sharing
+        }),
+    ];
+    let mut cases = vec![("ideal".to_string(), ideal.clone())];
+    for (name, set) in switches {
         let mut s = ideal.clone();
-        f(&mut s);
-        cases.push((name, s));
-    };
-    one("imu noise", &|s| {
-        s.realism.imu_noise_deg = full.realism.imu_noise_deg
-    });
-    one("imu bias", &|s| {
-        s.realism.imu_bias_deg = full.realism.imu_bias_deg
-    });
-    one("encoder", &|s| {
-        s.realism.rocker_bits = full.realism.rocker_bits
-    });
-    one("lag", &|s| {
-        s.realism.actuator_tau_s = full.realism.actuator_tau_s
-    });
-    one("delay", &|s| {
-        s.realism.delay_steps = full.realism.delay_steps
-    });
+        set(&mut s.realism, &f);
+        cases.push((name.to_string(), s));
+    }
+    for name in ["paper-trapezoid-realistic", "paper-trapezoid-field"] {
+        cases.push((name.to_string(), Scenario::builtin(name).unwrap()));
+    }
     println!(
-        "{:<10} {:>9} {:>9}   (mean |end yaw| over 10 seeds)",
-        "realism", "plain", "anchored"
+        "mean |end yaw|, degrees ± standard error, over {n} evaluation seeds (from {})",
+        evaluation(n).start
+    );
+    println!(
+        "{:<27} {:>14} {:>14} {:>14}",
+        "realism", "off", "paper", "truetrack"
     );
     for (name, sc) in cases {
-        let m = |anchor: bool| {
-            let mut c = ControllerConfig::truetrack();
-            c.preview.anchor = anchor;
-            mean_abs_end_yaw(&sc, ControllerChoice::Custom("x", c), 0..10).unwrap()
-        };
-        println!("{name:<10} {:8.3}° {:8.3}°", m(false), m(true));
+        print!("{name:<27}");
+        for c in ["off", "paper", "truetrack"] {
+            let s = spread(&sc, ControllerChoice::from_name(c).unwrap(), evaluation(n));
+            print!(" {:>7.3} ±{:<5.3}", s.mean, s.standard_error());
+        }
+        println!();
     }
 }

@@ -2,13 +2,20 @@
 //! `cargo run --release -p truetrack-sim --example sweep`. Prints one line a
 //! setting, sorted by the realistic trapezoid's mean |end yaw|. This is how
 //! the profile's defaults were chosen; expect no setting to win everywhere.
+//! It runs on the tuning seeds (`truetrack_sim::seeds::TUNING`); judge a
+//! chosen setting again on the evaluation seeds (the demo, `tests/sim.rs`).
 
 use truetrack_core::{ControllerConfig, EstimatorKind};
+use truetrack_sim::seeds::TUNING;
 use truetrack_sim::{ControllerChoice, Scenario};
 
 fn mean_abs_end_yaw(name: &str, c: ControllerChoice, seeds: u64) -> f64 {
-    truetrack_sim::mean_abs_end_yaw(&Scenario::builtin(name).expect("built-in"), c, 0..seeds)
-        .unwrap()
+    truetrack_sim::mean_abs_end_yaw(
+        &Scenario::builtin(name).expect("built-in"),
+        c,
+        TUNING.start..TUNING.start + seeds,
+    )
+    .unwrap()
 }
 
 fn main() {

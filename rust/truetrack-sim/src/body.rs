@@ -6,7 +6,10 @@
 //! encoder whose zero is off.
 
 use serde::{Deserialize, Serialize};
-use truetrack_core::geometry::{Geometry, WHEELS};
+use truetrack_core::geometry::Geometry;
+
+/// Wheels, in the order FL, FR, RL, RR.
+pub const WHEELS: usize = 4;
 
 /// The simulated rover's geometry. Lengths in m, angles in rad.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -23,6 +26,13 @@ pub struct Body {
     pub wheel_lateral_m: f64,
     /// What the rocker encoder reads at a true angle of zero.
     pub rocker_zero_rad: f64,
+    /// The track the rover turns with when its sides' speeds differ: the
+    /// wheel track widened by the skid-steer losses, m.
+    pub skid_track_m: f64,
+    /// How far the rear wheels run to the side of the front wheels'
+    /// tracks, m (positive: outboard). Features narrower than the offset
+    /// are then met by one wheel of a side only.
+    pub rear_track_offset_m: f64,
 }
 
 /// A scenario's `[truth]`: the simulated rover's geometry where it differs
@@ -42,6 +52,11 @@ pub struct Truth {
     pub wheel_track_m: Option<f64>,
     /// Rocker encoder zero offset, degrees.
     pub rocker_zero_deg: Option<f64>,
+    /// The track the rover turns with under skid steering, m (the
+    /// controller's `geometry.track_m × icr_expansion` by default).
+    pub skid_track_m: Option<f64>,
+    /// Rear wheels' tracks to the side of the front wheels', m.
+    pub rear_track_offset_m: Option<f64>,
 }
 
 impl Body {
@@ -55,6 +70,8 @@ impl Body {
             wheel_radius_m: g.wheel_radius_m,
             wheel_lateral_m: 0.5 * g.rho_m,
             rocker_zero_rad: 0.0,
+            skid_track_m: g.icr_expansion * g.track_m,
+            rear_track_offset_m: 0.0,
         }
     }
 
@@ -77,6 +94,12 @@ impl Body {
         }
         if let Some(v) = t.rocker_zero_deg {
             self.rocker_zero_rad = v.to_radians();
+        }
+        if let Some(v) = t.skid_track_m {
+            self.skid_track_m = v;
+        }
+        if let Some(v) = t.rear_track_offset_m {
+            self.rear_track_offset_m = v;
         }
         self
     }
@@ -102,6 +125,12 @@ impl Body {
         }
         if !(self.rocker_zero_rad.is_finite() && self.rocker_zero_rad.abs() < 0.2) {
             return Err("truth.rocker_zero_deg");
+        }
+        if !ok(self.skid_track_m) {
+            return Err("truth.skid_track_m");
+        }
+        if !(self.rear_track_offset_m.is_finite() && self.rear_track_offset_m.abs() < 0.5) {
+            return Err("truth.rear_track_offset_m");
         }
         Ok(())
     }

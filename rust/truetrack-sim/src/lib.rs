@@ -2,20 +2,25 @@
 //!
 //! A quasi-static simulator of a 4-wheel skid-steer rover with an averaging
 //! suspension, for testing and comparing truetrack's controllers without
-//! hardware: terrain under each side, rolling-circle wheel contact, a Newton
-//! pose solver using the core's kinematic model in reverse, no-slip wheels,
-//! skid-steer motion, and switchable sensor and drive imperfections.
-//! Deterministic for a given seed.
+//! hardware: terrain under each wheel's track, rolling-circle wheel contact,
+//! the rover's own body and a Newton pose solver (not the controller's
+//! kinematic model), skid-steer motion, and switchable imperfections of the
+//! sensors (noise, correlated noise, drifting bias, AHRS low-pass, latency,
+//! quantisation), the drives (lag, delay, measurement noise) and the ground
+//! (slip that grows with slope and torque demand). Deterministic for a
+//! given seed.
 #![warn(missing_docs)]
 
 pub mod body;
 pub mod pose;
 pub mod rng;
 pub mod scenario;
+pub mod seeds;
 pub mod sim;
 pub mod terrain;
 
 pub use scenario::{Realism, Scenario};
+pub use seeds::Spread;
 pub use sim::{
     mean_abs_end_yaw, run, run_sim, ControllerChoice, Metrics, RunOptions, RunResult, SensorSample,
     Sim, TraceRow,

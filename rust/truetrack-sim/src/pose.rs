@@ -9,11 +9,9 @@
 //! per step; the wheels' along-track positions are refreshed each
 //! iteration.
 
-use nalgebra::{Matrix4, Vector4};
-use truetrack_core::geometry::WHEELS;
-
-use crate::body::Body;
+use crate::body::{Body, WHEELS};
 use crate::terrain::CentrePath;
+use nalgebra::{Matrix4, Vector4};
 
 /// Chassis pose. Angles in rad with the conventions of the messages (pitch
 /// positive nose down, roll positive left up, rocker positive raises FR),
@@ -41,10 +39,11 @@ pub fn wheel_x(b: &Body, x: f64, yaw: f64, pose: &Pose) -> [f64; WHEELS] {
 }
 
 /// Solve the pose at `x`, heading `yaw`, from the guess `p`. Returns the
-/// pose and the wheel centres' world x. `paths` is left, right.
+/// pose and the wheel centres' world x. `paths` is each wheel's (FL, FR,
+/// RL, RR).
 pub fn solve(
     b: &Body,
-    paths: &[CentrePath; 2],
+    paths: &[CentrePath; WHEELS],
     x: f64,
     yaw: f64,
     mut p: Pose,
@@ -63,7 +62,7 @@ pub fn solve(
         };
         let (dpitch, droll, drocker) = (d(H, 0.0, 0.0), d(0.0, H, 0.0), d(0.0, 0.0, H));
         for i in 0..WHEELS {
-            let (target, _) = paths[i % 2].at(wx[i]);
+            let (target, _) = paths[i].at(wx[i]);
             a[(i, 0)] = 1.0;
             a[(i, 1)] = dpitch[i];
             a[(i, 2)] = droll[i];

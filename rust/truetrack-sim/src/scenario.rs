@@ -22,6 +22,29 @@ pub struct Realism {
     pub delay_steps: usize,
     /// IMU and rocker sample rate, Hz (0 = the control rate).
     pub sensor_hz: u32,
+    /// Time constant of the IMU's attitude filter (an AHRS low-pass on
+    /// roll and pitch), s (0 = none).
+    pub imu_lowpass_s: f64,
+    /// Age of the attitude an IMU sample reports, s (0 = current).
+    pub imu_latency_s: f64,
+    /// Random walk of the IMU's roll and pitch bias, degrees per √s
+    /// (0 = a constant bias).
+    pub imu_bias_walk_deg: f64,
+    /// Correlation time of the IMU's angle noise (first-order Gauss-Markov,
+    /// the RMS stays `imu_noise_deg`), s (0 = white).
+    pub imu_noise_corr_s: f64,
+    /// RMS white noise on the drives' measured wheel speeds, m/s.
+    pub wheel_speed_noise_mps: f64,
+    /// Friction coefficient of wheel on ground for the slip model (0 = the
+    /// wheels roll without slip).
+    pub friction: f64,
+    /// Longitudinal slip ratio of a wheel that asks for half the traction
+    /// friction allows; it grows as `ρ / (1 − |ρ|)` with the traction ratio
+    /// `ρ` (see [`crate::sim::slip_ratio`]).
+    pub slip_at_half_traction: f64,
+    /// Share of a wheel's climbing resistance the other wheels carry
+    /// through the chassis, 0 to 1 (0: each wheel climbs on its own).
+    pub slip_load_sharing: f64,
 }
 
 /// A scenario.
@@ -69,6 +92,34 @@ pub const REALISTIC: Realism = Realism {
     actuator_tau_s: 0.1,
     delay_steps: 1,
     sensor_hz: 0,
+    imu_lowpass_s: 0.0,
+    imu_latency_s: 0.0,
+    imu_bias_walk_deg: 0.0,
+    imu_noise_corr_s: 0.0,
+    wheel_speed_noise_mps: 0.0,
+    friction: 0.0,
+    slip_at_half_traction: 0.0,
+    slip_load_sharing: 0.0,
+};
+
+/// What a field rover's sensors and ground add to [`REALISTIC`], at levels
+/// the controller is not told: 0.3° IMU noise correlated over 50 ms, an
+/// AHRS low-pass of 30 ms, 20 ms of IMU latency, a bias of 0.2° and 0.1°
+/// drifting by 0.05°/√s, 5 mm/s of wheel-speed noise, and wheels that slip
+/// (friction 1.0, 5 % slip at half traction, half the climbing load shared).
+/// `paper-trapezoid-field` runs it.
+pub const FIELD: Realism = Realism {
+    imu_noise_deg: 0.3,
+    imu_bias_deg: [0.2, -0.1],
+    imu_lowpass_s: 0.03,
+    imu_latency_s: 0.02,
+    imu_bias_walk_deg: 0.05,
+    imu_noise_corr_s: 0.05,
+    wheel_speed_noise_mps: 0.005,
+    friction: 1.0,
+    slip_at_half_traction: 0.05,
+    slip_load_sharing: 0.5,
+    ..REALISTIC
 };
 
 /// The paper's trapezoid (Figs. 6-7): 45° ramps, 0.18 m high, 0.33 m flat
@@ -100,9 +151,10 @@ fn base(name: &str, duration_s: f64, terrain: TerrainSpec) -> Scenario {
 }
 
 /// Names of the built-in scenarios.
-pub const BUILTIN: [&str; 8] = [
+pub const BUILTIN: [&str; 9] = [
     "paper-trapezoid",
     "paper-trapezoid-realistic",
+    "paper-trapezoid-field",
     "pit",
     "bumps",
     "step",
@@ -111,7 +163,8 @@ pub const BUILTIN: [&str; 8] = [
     "flat",
 ];
 
-/// The suite (besides the two paper scenarios); `rough` runs over ten seeds.
+/// The suite (besides the paper scenarios); `rough` runs over the
+/// evaluation seeds.
 pub const SUITE: [&str; 5] = ["pit", "bumps", "step", "rough", "turning-trapezoid"];
 
 impl Scenario {
@@ -121,6 +174,10 @@ impl Scenario {
             "paper-trapezoid" => base(name, 14.0, paper_trapezoid(Side::Right)),
             "paper-trapezoid-realistic" => Scenario {
                 realism: REALISTIC,
+                ..base(name, 14.0, paper_trapezoid(Side::Right))
+            },
+            "paper-trapezoid-field" => Scenario {
+                realism: FIELD,
                 ..base(name, 14.0, paper_trapezoid(Side::Right))
             },
             "pit" => base(
@@ -249,6 +306,41 @@ impl Scenario {
         }
         if r.sensor_hz > 10_000 {
             return bad("realism.sensor_hz", "must be at most 10 kHz");
+        }
+        if !r
+            .imu_bias_deg
+            .iter()
+            .all(|b| b.is_finite() && b.abs() < 10.0)
+        {
+            return bad("realism.imu_bias_deg", "must be in (-10, 10)");
+        }
+        let span = |v: f64, hi: f64| v.is_finite() && (0.0..hi).contains(&v);
+        if !span(r.imu_lowpass_s, 2.0) {
+            return bad("realism.imu_lowpass_s", "must be in [0, 2) s");
+        }
+        if !span(r.imu_latency_s, 0.5) {
+            return bad("realism.imu_latency_s", "must be in [0, 0.5) s");
+        }
+        if !span(r.imu_bias_walk_deg, 5.0) {
+            return bad("realism.imu_bias_walk_deg", "must be in [0, 5) °/√s");
+        }
+        if !span(r.imu_noise_corr_s, 10.0) {
+            return bad("realism.imu_noise_corr_s", "must be in [0, 10) s");
+        }
+        if !span(r.wheel_speed_noise_mps, 1.0) {
+            return bad("realism.wheel_speed_noise_mps", "must be in [0, 1) m/s");
+        }
+        if !span(r.friction, 5.0) {
+            return bad("realism.friction", "must be in [0, 5)");
+        }
+        if r.friction > 0.0 && !(r.slip_at_half_traction > 0.0 && r.slip_at_half_traction < 0.5) {
+            return bad(
+                "realism.slip_at_half_traction",
+                "must be in (0, 0.5) when realism.friction is set",
+            );
+        }
+        if !(r.slip_load_sharing.is_finite() && (0.0..=1.0).contains(&r.slip_load_sharing)) {
+            return bad("realism.slip_load_sharing", "must be in [0, 1]");
         }
         Ok(())
     }

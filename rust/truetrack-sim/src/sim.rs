@@ -3,6 +3,8 @@
 //! imperfections. Stepwise, so that a daemon (the sim node) can drive it,
 //! and in a batch [`run`] for the command line and the tests.
 
+use std::collections::VecDeque;
+
 use truetrack_core::geometry::{Geometry, WHEELS};
 use truetrack_core::{Controller, ControllerConfig, Profile, Sample};
 
@@ -35,11 +37,12 @@ pub struct SensorSample {
 #[derive(Debug, Clone)]
 pub struct Sim {
     scenario: Scenario,
-    /// The controller's geometry (its skid-steer track).
+    /// The controller's geometry (for the base speeds `off` commands).
     geometry: Geometry,
     /// The simulated rover's own body.
     body: Body,
-    paths: [CentrePath; 2],
+    /// Each wheel's centre path, FL, FR, RL, RR.
+    paths: [CentrePath; WHEELS],
     rng: Rng,
     /// Position of the rover centre, m, and heading, rad.
     x: f64,
@@ -62,6 +65,32 @@ pub struct Sim {
     /// Wheel centres' body-frame x and y at the current pose, m.
     body_x: [f64; WHEELS],
     body_y: [f64; WHEELS],
+    /// The IMU's filtered roll and pitch (its AHRS output), rad.
+    ahrs: [f64; 2],
+    /// Past AHRS outputs (µs, roll, pitch, yaw) while the IMU has latency.
+    history: VecDeque<(i64, f64, f64, f64)>,
+    /// The IMU's angle noise now (correlated noise has a state), rad, and
+    /// when it was last drawn, µs.
+    noise: [f64; 2],
+    noise_utime: Option<i64>,
+    /// Each wheel's slip ratio over the last sub-step (positive: it made
+    /// less progress than it rolled).
+    slip: [f64; WHEELS],
+}
+
+/// Gravity, m/s².
+const G: f64 = 9.81;
+
+/// A wheel's longitudinal slip ratio for a traction ratio `rho` (the
+/// traction it must transmit over what friction allows, signed with its
+/// rolling direction): `s_half · ρ / (1 − |ρ|)`, which is `s_half` at half
+/// the available traction and grows without bound as the wheel approaches
+/// sliding. `|ρ|` is held below 0.95 and the ratio within ±0.9: past that
+/// a wheel spins (or skids) in place, and the rover's other wheels carry
+/// it.
+pub fn slip_ratio(rho: f64, s_half: f64) -> f64 {
+    let r = rho.clamp(-0.95, 0.95);
+    (s_half * r / (1.0 - r.abs())).clamp(-0.9, 0.9)
 }
 
 /// Longest physics sub-step, s (see [`Sim::advance`]).
@@ -89,17 +118,27 @@ impl Sim {
         } else {
             (-travel - margin, margin)
         };
-        let ground = scenario.terrain.sample(lo, hi, seed)?;
+        let ground = scenario
+            .terrain
+            .sample_tracks(lo, hi, seed, body.rear_track_offset_m)?;
         let r = body.wheel_radius_m;
-        let paths = [
+        let (left, right) = (
             CentrePath::new(ground.x0, &ground.left, r),
             CentrePath::new(ground.x0, &ground.right, r),
-        ];
-        let base = truetrack_core::compensation::base_speeds(
-            &geometry,
-            scenario.forward_mps,
-            scenario.yaw_rate,
         );
+        let (rear_left, rear_right) = match &ground.rear {
+            Some((rl, rr)) => (
+                CentrePath::new(ground.x0, rl, r),
+                CentrePath::new(ground.x0, rr, r),
+            ),
+            None => (left.clone(), right.clone()),
+        };
+        let paths = [left, right, rear_left, rear_right];
+        // The rover starts at the commanded speeds, turning over its own
+        // skid-steer track.
+        let half = 0.5 * scenario.yaw_rate * body.skid_track_m;
+        let (vl, vr) = (scenario.forward_mps - half, scenario.forward_mps + half);
+        let base = [vl, vr, vl, vr];
         let (pose, wheel_x) = solve(
             &body,
             &paths,
@@ -112,6 +151,10 @@ impl Sim {
         );
         let level = body.wheels_level(pose.roll, pose.pitch, pose.rocker);
         let bias = scenario.realism.imu_bias_deg.map(f64::to_radians);
+        let mut history = VecDeque::new();
+        if scenario.realism.imu_latency_s > 0.0 {
+            history.push_back((0, pose.roll, pose.pitch, 0.0));
+        }
         Ok(Sim {
             scenario: scenario.clone(),
             geometry,
@@ -133,6 +176,11 @@ impl Sim {
             wheel_x_rate: [0.0; WHEELS],
             body_x: level.map(|w| w[0]),
             body_y: level.map(|w| w[1]),
+            ahrs: [pose.roll, pose.pitch],
+            history,
+            noise: [0.0; 2],
+            noise_utime: None,
+            slip: [0.0; WHEELS],
         })
     }
 
@@ -161,23 +209,78 @@ impl Sim {
         self.wheel_speed
     }
 
+    /// What the drives' encoders report: the wheels' rolling speeds, m/s,
+    /// with the scenario's measurement noise.
+    pub fn measured_wheel_speeds(&mut self) -> [f64; WHEELS] {
+        let sigma = self.scenario.realism.wheel_speed_noise_mps;
+        let mut v = self.wheel_speed;
+        if sigma > 0.0 {
+            for x in &mut v {
+                *x += sigma * self.rng.normal();
+            }
+        }
+        v
+    }
+
+    /// Each wheel's longitudinal slip ratio over the last sub-step, FL,
+    /// FR, RL, RR (0 without the slip model).
+    pub fn slip(&self) -> [f64; WHEELS] {
+        self.slip
+    }
+
+    /// The simulated rover's own body.
+    pub fn body(&self) -> &Body {
+        &self.body
+    }
+
     /// True wheel-centre heights, m (world z).
     pub fn wheel_centre_heights(&self) -> [f64; WHEELS] {
         let mut h = [0.0; WHEELS];
         for i in 0..WHEELS {
-            h[i] = self.paths[i % 2].at(self.wheel_x[i]).0;
+            h[i] = self.paths[i].at(self.wheel_x[i]).0;
         }
         h
+    }
+
+    /// The IMU's attitude output (roll, pitch, yaw) as of `imu_latency_s`
+    /// ago, interpolated between physics steps, before noise and bias.
+    fn imu_attitude(&mut self) -> (f64, f64, f64) {
+        let lat = self.scenario.realism.imu_latency_s;
+        if lat <= 0.0 {
+            return (self.ahrs[0], self.ahrs[1], self.yaw);
+        }
+        let t = self.t_us as f64 - lat * 1e6;
+        // Keep one entry at or before `t`.
+        while self.history.len() > 1 && (self.history[1].0 as f64) <= t {
+            self.history.pop_front();
+        }
+        let a = self.history[0];
+        let Some(&b) = self.history.get(1) else {
+            return (a.1, a.2, a.3);
+        };
+        let u = ((t - a.0 as f64) / (b.0 - a.0) as f64).clamp(0.0, 1.0);
+        let mix = |p: f64, q: f64| p + (q - p) * u;
+        (mix(a.1, b.1), mix(a.2, b.2), mix(a.3, b.3))
     }
 
     /// Read the sensors now.
     pub fn sense(&mut self) -> SensorSample {
         let p = self.pose;
-        let (roll, pitch, yaw) = (p.roll, p.pitch, self.yaw);
-        let re = &self.scenario.realism;
+        let (roll, pitch, yaw) = self.imu_attitude();
+        let re = self.scenario.realism;
         let sigma = re.imu_noise_deg.to_radians();
         let (nr, np) = if sigma > 0.0 {
-            (sigma * self.rng.normal(), sigma * self.rng.normal())
+            let fresh = [sigma * self.rng.normal(), sigma * self.rng.normal()];
+            // Gauss-Markov: the noise keeps `a` of itself over the interval
+            // since the last sample, and the RMS stays `sigma`.
+            let a = match (re.imu_noise_corr_s > 0.0, self.noise_utime) {
+                (true, Some(t0)) => (-((self.t_us - t0) as f64 * 1e-6) / re.imu_noise_corr_s).exp(),
+                _ => 0.0,
+            };
+            let k = (1.0 - a * a).sqrt();
+            self.noise = [0, 1].map(|j| a * self.noise[j] + k * fresh[j]);
+            self.noise_utime = Some(self.t_us);
+            (self.noise[0], self.noise[1])
         } else {
             (0.0, 0.0)
         };
@@ -208,7 +311,7 @@ impl Sim {
         self.queue_head = (self.queue_head + 1) % n;
     }
 
-    /// Set the wheels' actual speeds, m/s: the drives are real (or
+    /// Set the wheels' actual rolling speeds, m/s: the drives are real (or
     /// emulated) and report what they do, so the simulator's own drive
     /// model and delay are bypassed.
     pub fn set_wheel_speeds(&mut self, v: [f64; WHEELS]) {
@@ -244,6 +347,10 @@ impl Sim {
             (1.0, 1.0)
         };
         let (ax0, lat) = (self.body_x, self.body_y);
+        let re = self.scenario.realism;
+        let (friction, s_half, sharing) =
+            (re.friction, re.slip_at_half_traction, re.slip_load_sharing);
+        let mut slip = [0.0; WHEELS];
         // Skid steer: each side's wheels move over the ground at the mean
         // of their rolling speeds. As the rocker swings, the wheels also
         // move fore and aft relative to the chassis (up to 2.6 cm on the
@@ -270,17 +377,35 @@ impl Sim {
                 let (sy, cy) = rot(yaw - yaw0);
                 let ahead = 0.5 * u * h;
                 let mut hz = [0.0; WHEELS];
+                let mut climb = [0.0; WHEELS];
+                let mut accel = [0.0; WHEELS];
                 for i in 0..WHEELS {
                     let mean = speed[i] + m * (self.target[i] - speed[i]);
+                    let before = speed[i];
                     speed[i] += e * (self.target[i] - speed[i]);
+                    accel[i] = (speed[i] - before) / h;
                     let wx = x + cy * (ahead + ax0[i] + rate[i] * t) - sy * lat[i];
-                    let s = self.paths[i % 2].at(wx).1 * cy;
+                    let s = self.paths[i].at(wx).1 * cy;
                     hz[i] = mean / (1.0 + s * s).sqrt();
+                    // The slope's tangent in the wheel's rolling direction.
+                    climb[i] = if mean < 0.0 { -s } else { s };
+                }
+                if friction > 0.0 {
+                    let shared = climb.iter().sum::<f64>() / WHEELS as f64;
+                    for i in 0..WHEELS {
+                        let dir = if hz[i] < 0.0 { -1.0 } else { 1.0 };
+                        let rho =
+                            ((1.0 - sharing) * climb[i] + sharing * shared + dir * accel[i] / G)
+                                / friction;
+                        let sigma = slip_ratio(rho, s_half);
+                        hz[i] *= 1.0 - sigma;
+                        slip[i] = sigma;
+                    }
                 }
                 let left = 0.5 * (hz[0] + hz[2] - rate[0] - rate[2]);
                 let right = 0.5 * (hz[1] + hz[3] - rate[1] - rate[3]);
                 u = 0.5 * (left + right);
-                let w = (right - left) / self.geometry.effective_track_m();
+                let w = (right - left) / self.body.skid_track_m;
                 let (s, c) = rot(yaw + 0.5 * w * h - yaw0);
                 x += u * c * h;
                 y += u * s * h;
@@ -299,11 +424,30 @@ impl Sim {
             }
         }
         self.wheel_x_rate = rate;
+        self.slip = slip;
         let p = self.pose;
         let level = self.body.wheels_level(p.roll, p.pitch, p.rocker);
         self.body_x = level.map(|w| w[0]);
         self.body_y = level.map(|w| w[1]);
         self.t_us += (dt * 1e6).round() as i64;
+        // The IMU: its attitude filter, its bias's drift, its latency line.
+        let k = if re.imu_lowpass_s > 0.0 {
+            1.0 - (-dt / re.imu_lowpass_s).exp()
+        } else {
+            1.0
+        };
+        self.ahrs[0] += k * (p.roll - self.ahrs[0]);
+        self.ahrs[1] += k * (p.pitch - self.ahrs[1]);
+        if re.imu_bias_walk_deg > 0.0 {
+            let step = re.imu_bias_walk_deg.to_radians() * dt.sqrt();
+            for b in &mut self.bias {
+                *b += step * self.rng.normal();
+            }
+        }
+        if re.imu_latency_s > 0.0 {
+            self.history
+                .push_back((self.t_us, self.ahrs[0], self.ahrs[1], self.yaw));
+        }
         let err = self.yaw_error().abs();
         if err > self.max_abs_yaw_err {
             self.max_abs_yaw_err = err;
@@ -327,7 +471,7 @@ impl Sim {
             let mut stretch = 0.0;
             for k in 0..K {
                 let x = self.wheel_x[i] + along * cy * dt * (k as f64 + 0.5) / K as f64;
-                let s = self.paths[i % 2].at(x).1 * cy;
+                let s = self.paths[i].at(x).1 * cy;
                 stretch += (1.0 + s * s).sqrt();
             }
             v[i] = along * stretch / K as f64;
@@ -588,7 +732,7 @@ pub fn run_sim(
                 Some(c) if s.utime != used_utime => {
                     used_utime = s.utime;
                     if opts.measured_wheel_speed {
-                        c.set_measured_wheel_speeds(sim.wheel_speeds());
+                        c.set_measured_wheel_speeds(sim.measured_wheel_speeds());
                     }
                     let sample = Sample {
                         utime: s.utime,

@@ -120,6 +120,9 @@ pub struct Ground {
     pub left: Vec<f64>,
     /// Right side.
     pub right: Vec<f64>,
+    /// The rear wheels' own profiles (left, right) where their tracks meet
+    /// other ground than the front wheels'; `None`: the same ground.
+    pub rear: Option<(Vec<f64>, Vec<f64>)>,
 }
 
 fn trapezoid(x: f64, start: f64, h: f64, ramp_deg: f64, top: f64) -> f64 {
@@ -136,6 +139,17 @@ fn trapezoid(x: f64, start: f64, h: f64, ramp_deg: f64, top: f64) -> f64 {
     }
 }
 
+/// How much of a bump a track `d` m to the side of its crest meets: the
+/// bumps are round mounds with a cosine section across as along.
+fn across(d: f64, b: &Bump) -> f64 {
+    let u = d / (0.5 * b.width_m);
+    if u.abs() >= 1.0 {
+        0.0
+    } else {
+        0.5 * (1.0 + (std::f64::consts::PI * u).cos())
+    }
+}
+
 fn bump(x: f64, b: &Bump) -> f64 {
     let u = (x - b.at_m) / (0.5 * b.width_m);
     if u.abs() >= 1.0 {
@@ -146,14 +160,48 @@ fn bump(x: f64, b: &Bump) -> f64 {
 }
 
 impl TerrainSpec {
-    /// Sample this terrain from `x0` to `x1`, m. `seed` feeds `rough`.
+    /// Sample this terrain from `x0` to `x1`, m, under the front wheels'
+    /// tracks. `seed` feeds `rough`.
     pub fn sample(&self, x0: f64, x1: f64, seed: u64) -> Result<Ground, SimError> {
+        self.sample_tracks(x0, x1, seed, 0.0)
+    }
+
+    /// As [`TerrainSpec::sample`], with the rear wheels' tracks
+    /// `rear_offset_m` to the side of the front wheels'. Ramps, steps and
+    /// pits span a side, so both tracks meet them alike; bumps (and rough
+    /// ground's bumps) are round mounds centred on the front tracks, so an
+    /// offset rear wheel meets less of each, or none. A five-column CSV
+    /// gives the rear tracks itself.
+    pub fn sample_tracks(
+        &self,
+        x0: f64,
+        x1: f64,
+        seed: u64,
+        rear_offset_m: f64,
+    ) -> Result<Ground, SimError> {
         let n = ((x1 - x0) / DX).ceil() as usize + 1;
         let xs = |k: usize| x0 + k as f64 * DX;
         let per_side = |f: &dyn Fn(f64, bool) -> f64| Ground {
             x0,
             left: (0..n).map(|k| f(xs(k), true)).collect(),
             right: (0..n).map(|k| f(xs(k), false)).collect(),
+            rear: None,
+        };
+        let bumps = |left: &[Bump], right: &[Bump]| {
+            let mut g = per_side(&|x, l| {
+                let list = if l { left } else { right };
+                list.iter().map(|b| bump(x, b)).sum()
+            });
+            if rear_offset_m != 0.0 {
+                let rear = per_side(&|x, l| {
+                    let list = if l { left } else { right };
+                    list.iter()
+                        .map(|b| across(rear_offset_m, b) * bump(x, b))
+                        .sum()
+                });
+                g.rear = Some((rear.left, rear.right));
+            }
+            g
         };
         Ok(match self {
             TerrainSpec::Flat => per_side(&|_, _| 0.0),
@@ -214,10 +262,7 @@ impl TerrainSpec {
                 for b in left.iter().chain(right) {
                     check("terrain.width_m", b.width_m > 0.0, "must be positive")?;
                 }
-                per_side(&|x, l| {
-                    let list = if l { left } else { right };
-                    list.iter().map(|b| bump(x, b)).sum()
-                })
+                bumps(left, right)
             }
             TerrainSpec::Rough {
                 amplitude_m,
@@ -238,10 +283,7 @@ impl TerrainSpec {
                         .collect()
                 };
                 let (left, right) = (make(), make());
-                per_side(&|x, l| {
-                    let list = if l { &left } else { &right };
-                    list.iter().map(|b| bump(x, b)).sum()
-                })
+                bumps(&left, &right)
             }
             TerrainSpec::Csv { path } => load_csv(path, x0, x1)?,
         })
@@ -260,7 +302,9 @@ fn check(key: &'static str, ok: bool, why: &str) -> Result<(), SimError> {
 }
 
 /// Load `x_m,left_m,right_m` rows (sorted by x) and resample on the grid,
-/// holding the end values outside the file's range.
+/// holding the end values outside the file's range. Two more columns,
+/// `rear_left_m,rear_right_m`, give the rear wheels' tracks where they
+/// differ; every row then has five.
 pub fn load_csv(path: &str, x0: f64, x1: f64) -> Result<Ground, SimError> {
     let text = std::fs::read_to_string(path).map_err(|e| SimError::Io {
         path: path.to_string(),
@@ -271,7 +315,8 @@ pub fn load_csv(path: &str, x0: f64, x1: f64) -> Result<Ground, SimError> {
 
 /// Parse CSV text (see [`load_csv`]); `origin` names it in errors.
 pub fn parse_csv(text: &str, origin: &str, x0: f64, x1: f64) -> Result<Ground, SimError> {
-    let mut rows: Vec<[f64; 3]> = Vec::new();
+    let mut rows: Vec<[f64; 5]> = Vec::new();
+    let mut width = 0;
     for (n, line) in text.lines().enumerate() {
         let line = line.trim();
         if line.is_empty() || line.starts_with('#') || (n == 0 && line.starts_with('x')) {
@@ -283,10 +328,14 @@ pub fn parse_csv(text: &str, origin: &str, x0: f64, x1: f64) -> Result<Ground, S
             reason,
         };
         let f: Vec<&str> = line.split(',').map(str::trim).collect();
-        if f.len() != 3 {
-            return Err(bad(format!("{} fields; want x_m,left_m,right_m", f.len())));
+        if !(f.len() == 3 || f.len() == 5) || (width != 0 && f.len() != width) {
+            return Err(bad(format!(
+                "{} fields; want x_m,left_m,right_m (and rear_left_m,rear_right_m) on every row",
+                f.len()
+            )));
         }
-        let mut v = [0.0; 3];
+        width = f.len();
+        let mut v = [0.0; 5];
         for (i, s) in f.iter().enumerate() {
             v[i] = s
                 .parse::<f64>()
@@ -309,11 +358,7 @@ pub fn parse_csv(text: &str, origin: &str, x0: f64, x1: f64) -> Result<Ground, S
         });
     }
     let n = ((x1 - x0) / DX).ceil() as usize + 1;
-    let mut g = Ground {
-        x0,
-        left: Vec::with_capacity(n),
-        right: Vec::with_capacity(n),
-    };
+    let mut cols: [Vec<f64>; 4] = std::array::from_fn(|_| Vec::with_capacity(n));
     let mut j = 0;
     for k in 0..n {
         let x = x0 + k as f64 * DX;
@@ -322,10 +367,17 @@ pub fn parse_csv(text: &str, origin: &str, x0: f64, x1: f64) -> Result<Ground, S
         }
         let (a, b) = (rows[j], rows[j + 1]);
         let u = ((x - a[0]) / (b[0] - a[0])).clamp(0.0, 1.0);
-        g.left.push(a[1] + (b[1] - a[1]) * u);
-        g.right.push(a[2] + (b[2] - a[2]) * u);
+        for (c, col) in cols.iter_mut().enumerate().take(width - 1) {
+            col.push(a[c + 1] + (b[c + 1] - a[c + 1]) * u);
+        }
     }
-    Ok(g)
+    let [left, right, rear_left, rear_right] = cols;
+    Ok(Ground {
+        x0,
+        left,
+        right,
+        rear: (width == 5).then_some((rear_left, rear_right)),
+    })
 }
 
 /// The path of a rolling wheel centre over one side's profile, with its

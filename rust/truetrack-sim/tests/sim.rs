@@ -20,8 +20,56 @@ fn end_yaw(name: &str, c: ControllerChoice, seed: u64) -> f64 {
     .end_yaw_deg
 }
 
-fn mean_abs(name: &str, c: ControllerChoice) -> f64 {
-    mean_abs_end_yaw(&Scenario::builtin(name).unwrap(), c, 0..10).unwrap()
+/// |end yaw| of each of the first `n` evaluation seeds, in seed order.
+struct Runs(Vec<f64>);
+
+impl Runs {
+    fn spread(&self) -> Spread {
+        Spread::of(&self.0)
+    }
+    fn mean(&self) -> f64 {
+        self.spread().mean
+    }
+    fn se(&self) -> f64 {
+        self.spread().standard_error()
+    }
+}
+
+fn on_evaluation(sc: &Scenario, c: ControllerChoice, n: u64) -> Runs {
+    Runs(
+        seeds::evaluation(n)
+            .map(|seed| {
+                let o = RunOptions {
+                    seed,
+                    ..Default::default()
+                };
+                run(sc, c, o).unwrap().metrics.end_yaw_deg.abs()
+            })
+            .collect(),
+    )
+}
+
+fn builtin_on_evaluation(name: &str, c: ControllerChoice, n: u64) -> Runs {
+    on_evaluation(&Scenario::builtin(name).unwrap(), c, n)
+}
+
+/// Standard errors of margin a claim over seeds is held to: a change that
+/// is truly no worse than the claim fails it about once in 740 runs.
+const Z: f64 = 3.0;
+
+/// The claim "at most `bound`" holds over these seeds with `Z` standard
+/// errors to spare.
+fn at_most(r: &Runs, bound: f64) -> bool {
+    r.mean() + Z * r.se() <= bound
+}
+
+/// The claim "`a` is below `k` times `b`" holds with `Z` standard errors
+/// to spare. The runs are paired (the same seeds, so the same ground and
+/// noise), so the spread is that of the per-seed differences.
+fn below(a: &Runs, k: f64, b: &Runs) -> bool {
+    let d: Vec<f64> = a.0.iter().zip(&b.0).map(|(x, y)| x - k * y).collect();
+    let d = Spread::of(&d);
+    d.mean + Z * d.standard_error() <= 0.0
 }
 
 const OFF: ControllerChoice = ControllerChoice::Off;
@@ -179,8 +227,9 @@ fn realism_is_applied() {
     assert!((sim.wheel_speeds()[0] - 0.3).abs() < 1e-12);
 }
 
-/// The headline figures. Each bound is the measured figure with a
-/// small margin, so a regression fails here.
+/// The ideal trapezoid is noise-free: one run is the figure. Its bounds
+/// are the README's claims (the hardware's 7-9° for `off`), not the
+/// measured figures with a margin.
 #[test]
 fn paper_trapezoid_figures() {
     let off = end_yaw("paper-trapezoid", OFF, 0).abs();
@@ -198,17 +247,68 @@ fn paper_trapezoid_figures() {
     assert!(tt < paper);
 }
 
+/// The realistic trapezoid over all 200 evaluation seeds. Measured: off
+/// 8.789°, paper 1.949° ± 0.052, truetrack 0.200° ± 0.012 (± one standard
+/// error); the claims (truetrack within 0.25°, under an eighth of the
+/// paper's method) must hold by three standard errors.
 #[test]
 fn realistic_trapezoid_figures() {
-    let off = mean_abs("paper-trapezoid-realistic", OFF);
-    let paper = mean_abs("paper-trapezoid-realistic", PAPER);
-    let tt = mean_abs("paper-trapezoid-realistic", TT);
-    println!("realistic, mean of 10 seeds: off {off:.3}°, paper {paper:.3}°, truetrack {tt:.3}°");
-    assert!((7.0..=9.0).contains(&off));
-    assert!(tt <= 0.25, "truetrack {tt}");
-    assert!(tt < 0.25 * paper);
+    let n = 200;
+    let off = builtin_on_evaluation("paper-trapezoid-realistic", OFF, n);
+    let paper = builtin_on_evaluation("paper-trapezoid-realistic", PAPER, n);
+    let tt = builtin_on_evaluation("paper-trapezoid-realistic", TT, n);
+    println!(
+        "realistic, {n} evaluation seeds: off {:.3}°, paper {:.3}° ± {:.3}, truetrack {:.3}° ± {:.3}",
+        off.mean(),
+        paper.mean(),
+        paper.se(),
+        tt.mean(),
+        tt.se()
+    );
+    assert!((7.0..=9.0).contains(&off.mean()));
+    assert!(at_most(&tt, 0.25), "truetrack {:?}", tt.spread());
+    assert!(
+        below(&tt, 1.0 / 8.0, &paper),
+        "truetrack {:?} vs paper {:?}",
+        tt.spread(),
+        paper.spread()
+    );
 }
 
+/// The field trapezoid: noise three times what the controller is told,
+/// correlated, filtered, late and drifting, and wheels that slip.
+/// Measured over 200 evaluation seeds: off 8.822°, paper 3.95°, truetrack
+/// 0.981° ± 0.051. The claim here is only that truetrack stays far ahead of
+/// the paper's method and of `off`; the figures are the controller's to
+/// improve.
+#[test]
+fn field_trapezoid_figures() {
+    let n = 200;
+    let off = builtin_on_evaluation("paper-trapezoid-field", OFF, n);
+    let paper = builtin_on_evaluation("paper-trapezoid-field", PAPER, n);
+    let tt = builtin_on_evaluation("paper-trapezoid-field", TT, n);
+    println!(
+        "field, {n} evaluation seeds: off {:.3}°, paper {:.3}° ± {:.3}, truetrack {:.3}° ± {:.3}",
+        off.mean(),
+        paper.mean(),
+        paper.se(),
+        tt.mean(),
+        tt.se()
+    );
+    assert!(
+        below(&tt, 0.5, &paper),
+        "truetrack {:?} vs paper {:?}",
+        tt.spread(),
+        paper.spread()
+    );
+    assert!(below(&paper, 1.0, &off));
+}
+
+/// The deterministic suite (one run each: its ground has no seed) holds
+/// truetrack to a tenth of `off`; rough ground, over 200 evaluation seeds
+/// (measured: off 1.116° ± 0.063, truetrack 0.096° ± 0.007, 8.6 %), to
+/// an eighth of `off` by three standard errors of the paired differences:
+/// 10 % is within the spread of 200 seeds, so it is not claimed.
 #[test]
 fn suite_figures() {
     for name in ["pit", "bumps", "step", "turning-trapezoid"] {
@@ -220,10 +320,21 @@ fn suite_figures() {
         );
         assert!(tt <= 0.1 * off, "{name}: truetrack {tt}° vs off {off}°");
     }
-    let off = mean_abs("rough", OFF);
-    let tt = mean_abs("rough", TT);
-    println!("rough, mean of 10 seeds: off {off:.3}°, truetrack {tt:.3}°");
-    assert!(tt <= 0.1 * off, "rough: {tt} vs {off}");
+    let off = builtin_on_evaluation("rough", OFF, 200);
+    let tt = builtin_on_evaluation("rough", TT, 200);
+    println!(
+        "rough, 200 evaluation seeds: off {:.3}° ± {:.3}, truetrack {:.3}° ± {:.3}",
+        off.mean(),
+        off.se(),
+        tt.mean(),
+        tt.se()
+    );
+    assert!(
+        below(&tt, 0.125, &off),
+        "rough: {:?} vs off {:?}",
+        tt.spread(),
+        off.spread()
+    );
 }
 
 fn scenario_at(name: &str, hz: u32) -> Scenario {
@@ -311,9 +422,13 @@ fn truetrack_holds_at_higher_control_rates() {
     }
     for hz in [50, 100] {
         let sc = scenario_at("paper-trapezoid-realistic", hz);
-        let tt = mean_abs_end_yaw(&sc, TT, 0..10).unwrap();
-        println!("realistic at {hz} Hz: truetrack {tt:.3}°");
-        assert!(tt <= 0.25, "{hz} Hz realistic: {tt}°");
+        let tt = on_evaluation(&sc, TT, 50);
+        println!(
+            "realistic at {hz} Hz: truetrack {:.3}° ± {:.3}",
+            tt.mean(),
+            tt.se()
+        );
+        assert!(at_most(&tt, 0.25), "{hz} Hz realistic: {:?}", tt.spread());
     }
 }
 
@@ -401,13 +516,12 @@ imu_noise_deg = 0.05
     assert!(err.to_string().contains("x must increase"));
 }
 
-/// The demo's ten rough seeds are not what the defaults were fitted to:
-/// forty others hold the 10 % too, driving forward and in reverse (where the
-/// rear wheels lead and the preview runs the other way).
+/// Rough ground in reverse (the rear wheels lead and the preview runs the
+/// other way) holds what forward does: under an eighth of `off`, by three
+/// standard errors of the paired differences, over the evaluation seeds.
 #[test]
-fn rough_ground_holds_on_other_seeds_and_in_reverse() {
-    let forward = Scenario::builtin("rough").unwrap();
-    let reverse = Scenario {
+fn rough_ground_holds_in_reverse() {
+    let sc = Scenario {
         name: "rough-reverse".into(),
         forward_mps: -0.13,
         terrain: TerrainSpec::Rough {
@@ -416,18 +530,23 @@ fn rough_ground_holds_on_other_seeds_and_in_reverse() {
             to_m: -0.4,
             density_per_m: 3.0,
         },
-        ..forward.clone()
+        ..Scenario::builtin("rough").unwrap()
     };
-    for sc in [forward, reverse] {
-        let off = mean_abs_end_yaw(&sc, OFF, 100..140).unwrap();
-        let tt = mean_abs_end_yaw(&sc, TT, 100..140).unwrap();
-        println!(
-            "{}, seeds 100-139: off {off:.3}°, truetrack {tt:.3}° ({:.1} %)",
-            sc.name,
-            100.0 * tt / off
-        );
-        assert!(tt <= 0.1 * off, "{}: {tt}° vs off {off}°", sc.name);
-    }
+    let off = on_evaluation(&sc, OFF, 200);
+    let tt = on_evaluation(&sc, TT, 200);
+    println!(
+        "rough-reverse, 200 evaluation seeds: off {:.3}°, truetrack {:.3}° ± {:.3} ({:.1} %)",
+        off.mean(),
+        tt.mean(),
+        tt.se(),
+        100.0 * tt.mean() / off.mean()
+    );
+    assert!(
+        below(&tt, 0.125, &off),
+        "{:?} vs off {:?}",
+        tt.spread(),
+        off.spread()
+    );
 }
 
 /// The commands do not chatter on steep ground. With the vertical velocity

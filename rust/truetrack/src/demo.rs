@@ -8,6 +8,7 @@ use anyhow::Result;
 use clap::Args;
 use serde::Serialize;
 use truetrack_core::{ControllerConfig, EstimatorKind, Profile};
+use truetrack_sim::seeds::evaluation;
 use truetrack_sim::{run as sim_run, ControllerChoice, RunOptions, RunResult, Scenario};
 
 use crate::plot;
@@ -17,15 +18,17 @@ pub struct DemoArgs {
     /// Where the plots and summary.json go.
     #[arg(long, default_value = "out/demo")]
     out: PathBuf,
-    /// Seeds for the noisy and random scenarios.
-    #[arg(long, default_value_t = 10)]
+    /// How many evaluation seeds (from 1,000,000; no default was tuned on
+    /// them) the noisy and random scenarios run over, at most 200.
+    #[arg(long, default_value_t = 200)]
     seeds: u64,
 }
 
 /// Scenarios in the demo, and whether they run over all seeds.
-const ROWS: [(&str, bool); 7] = [
+const ROWS: [(&str, bool); 8] = [
     ("paper-trapezoid", false),
     ("paper-trapezoid-realistic", true),
+    ("paper-trapezoid-field", true),
     ("pit", false),
     ("bumps", false),
     ("step", false),
@@ -49,7 +52,7 @@ pub struct Row {
     pub lateral_offset_m: f64,
 }
 
-/// Run a scenario over `seeds` seeds and average.
+/// Run a scenario over the first `seeds` evaluation seeds and average.
 pub fn averaged(sc: &Scenario, choice: ControllerChoice, seeds: u64) -> Result<Row> {
     let mut row = Row {
         scenario: sc.name.clone(),
@@ -60,7 +63,9 @@ pub fn averaged(sc: &Scenario, choice: ControllerChoice, seeds: u64) -> Result<R
         max_abs_yaw_deg: 0.0,
         lateral_offset_m: 0.0,
     };
-    for seed in 0..seeds {
+    let seeds = evaluation(seeds);
+    row.runs = seeds.end - seeds.start;
+    for seed in seeds {
         let r = sim_run(
             sc,
             choice,
@@ -74,7 +79,7 @@ pub fn averaged(sc: &Scenario, choice: ControllerChoice, seeds: u64) -> Result<R
         row.max_abs_yaw_deg += r.metrics.max_abs_yaw_deg;
         row.lateral_offset_m += r.metrics.lateral_offset_m.abs();
     }
-    let n = seeds as f64;
+    let n = row.runs as f64;
     row.end_yaw_deg /= n;
     row.mean_end_yaw_deg /= n;
     row.max_abs_yaw_deg /= n;
@@ -97,7 +102,8 @@ struct Summary {
 
 pub fn run(a: DemoArgs) -> Result<()> {
     let seeds = a.seeds.max(1);
-    println!("truetrack demo: simulated ORYX 2.0, v_d = 0.13 m/s, 20 Hz; |end yaw| is the mean over seeds where runs > 1\n");
+    let start = std::time::Instant::now();
+    println!("truetrack demo: simulated ORYX 2.0, v_d = 0.13 m/s, 20 Hz; where runs > 1, the figures are means over that many evaluation seeds (from {}), which no default was tuned on\n", evaluation(1).start);
     println!(
         "{:<27} {:>4}  {:<10} {:>12} {:>12} {:>13} {:>8}",
         "scenario", "runs", "controller", "|end yaw| °", "max |yaw| °", "|lateral| m", "vs off"
@@ -148,8 +154,10 @@ pub fn run(a: DemoArgs) -> Result<()> {
     let mut plots = Vec::new();
     for name in ["paper-trapezoid", "paper-trapezoid-realistic"] {
         let sc = Scenario::builtin(name).expect("built-in");
+        // The plots show one run: the first evaluation seed.
         let opts = RunOptions {
             record: true,
+            seed: evaluation(1).start,
             ..RunOptions::default()
         };
         let runs: Vec<RunResult> = CONTROLLERS
@@ -176,6 +184,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
     for p in &plots {
         println!("  {}", p.display());
     }
+    println!("\n{} s.", start.elapsed().as_secs_f64().round());
     Ok(())
 }
 
@@ -183,6 +192,7 @@ fn short(name: &str) -> &str {
     match name {
         "paper-trapezoid" => "trapezoid",
         "paper-trapezoid-realistic" => "realistic",
+        "paper-trapezoid-field" => "field",
         "turning-trapezoid" => "turning",
         n => n,
     }

@@ -4,6 +4,7 @@
 
 pub mod daemon;
 pub mod demo;
+pub mod doctor;
 pub mod export;
 pub mod plot;
 pub mod plot_log;

@@ -1,7 +1,7 @@
-//! `truetrack`: one binary for the simulator, the demo and (with the daemon
-//! issue) the rover-side controller.
+//! `truetrack`: one binary for the rover-side controller (the daemon), its
+//! replay and analysis tools, the simulator and the demo.
 
-use truetrack::{daemon, demo, export, plot_log, sim_cmd};
+use truetrack::{daemon, demo, doctor, export, plot_log, sim_cmd};
 
 use std::path::PathBuf;
 
@@ -36,6 +36,41 @@ enum Cmd {
     Plot(PlotArgs),
     /// Export a log, one CSV or JSON file per channel.
     Export(ExportArgs),
+    /// Print the effective configuration (a file, a profile, the defaults)
+    /// as TOML, or every key with its value.
+    Config(ConfigArgs),
+    /// Check what stands between this machine and a running stack (the
+    /// LCM URL's route, round trip and buffer, RT limits, a CAN interface,
+    /// the LCM tools), each problem with its fix. Exit status 0 only if the
+    /// configured stack can run.
+    Doctor(DoctorArgs),
+}
+
+#[derive(clap::Args)]
+struct DoctorArgs {
+    /// Config file (TOML), as `truetrack run --config`.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// A CAN interface to check against the bridge's config.
+    #[arg(long)]
+    can: Option<String>,
+    /// The bridge's config (default: /etc/truetrack/can-bridge.toml, else
+    /// cpp-bridge/config/oryx2.toml).
+    #[arg(long)]
+    bridge_config: Option<PathBuf>,
+}
+
+#[derive(clap::Args)]
+struct ConfigArgs {
+    /// Config file (TOML).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Controller profile, overriding the config file's.
+    #[arg(long)]
+    profile: Option<String>,
+    /// One `key = value` line per key, dotted (`controller.derivative.window_s`).
+    #[arg(long)]
+    keys: bool,
 }
 
 #[derive(clap::Args)]
@@ -193,6 +228,37 @@ fn main() -> Result<()> {
             }
             for s in skipped {
                 println!("skipped {s}: no data in the log");
+            }
+            Ok(())
+        }
+        Cmd::Doctor(a) => {
+            let cfg = load_config(a.config.as_ref(), None)?;
+            let (url, from) = doctor::url_of(&cfg);
+            println!(
+                "truetrack doctor: {} ({} profile), LCM {url} ({from})",
+                a.config
+                    .as_ref()
+                    .map_or("the defaults".into(), |p| p.display().to_string()),
+                cfg.profile.name()
+            );
+            let bridge = a.bridge_config.or_else(doctor::default_bridge_config);
+            let findings = doctor::diagnose(&cfg, a.can.as_deref(), bridge.as_deref());
+            if doctor::report(&findings) > 0 {
+                std::process::exit(1);
+            }
+            Ok(())
+        }
+        Cmd::Config(a) => {
+            let cfg = load_config(a.config.as_ref(), a.profile.as_deref())?;
+            if a.keys {
+                for (k, v) in cfg.keys() {
+                    match v {
+                        Some(v) => println!("{k} = {v}"),
+                        None => println!("{k}  # unset"),
+                    }
+                }
+            } else {
+                print!("{}", toml::to_string(&cfg.to_table())?);
             }
             Ok(())
         }

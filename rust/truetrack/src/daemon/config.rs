@@ -291,6 +291,52 @@ impl DaemonConfig {
         Ok(cfg)
     }
 
+    /// The configuration as TOML, every key with its value (keys without
+    /// a value, `lcm_url` and `rt.cpu` when unset, are left out).
+    pub fn to_table(&self) -> toml::Table {
+        let mut t = toml::Table::new();
+        t.insert("profile".into(), self.profile.name().into());
+        if let Some(u) = &self.lcm_url {
+            t.insert("lcm_url".into(), u.clone().into());
+        }
+        let mut put = |k: &str, v: Result<toml::Value, toml::ser::Error>| {
+            t.insert(k.into(), v.expect("the config's types serialise to TOML"));
+        };
+        put("channels", toml::Value::try_from(&self.channels));
+        put("trigger", toml::Value::try_from(self.trigger));
+        put("safety", toml::Value::try_from(self.safety));
+        put("rt", toml::Value::try_from(self.rt));
+        put("controller", toml::Value::try_from(self.controller));
+        t
+    }
+
+    /// Every key, dotted (`controller.derivative.window_s`), with its value
+    /// in TOML; the optional keys that are unset have `None`.
+    pub fn keys(&self) -> Vec<(String, Option<String>)> {
+        fn walk(prefix: &str, t: &toml::Table, out: &mut Vec<(String, Option<String>)>) {
+            for (k, v) in t {
+                let key = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                match v {
+                    toml::Value::Table(sub) => walk(&key, sub, out),
+                    v => out.push((key, Some(v.to_string()))),
+                }
+            }
+        }
+        let mut out = Vec::new();
+        walk("", &self.to_table(), &mut out);
+        for key in ["lcm_url", "rt.cpu"] {
+            if !out.iter().any(|(k, _)| k == key) {
+                out.push((key.to_string(), None));
+            }
+        }
+        out.sort();
+        out
+    }
+
     /// Check every value; the message names the key.
     pub fn validate(&self) -> Result<(), String> {
         self.controller

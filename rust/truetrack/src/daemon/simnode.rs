@@ -130,7 +130,7 @@ pub fn run(a: SimNodeArgs) -> Result<()> {
         if !a.wheel_state {
             let state = WheelStateT {
                 utime,
-                velocity: sim.wheel_speeds(),
+                velocity: sim.measured_wheel_speeds(),
                 ..WheelStateT::default()
             };
             lcm.publish_message(&state_ch, &state)?;
