@@ -1,8 +1,11 @@
-//! `truetrack export LOG --csv DIR | --json DIR`: every message of a log,
-//! decoded by its fingerprint, one file per channel, for pandas or MATLAB.
-//! CSV columns are `log_time_us` and the message's fields, arrays
-//! flattened as `field_0`, `field_1`, ...; JSON is an array of objects.
-//! Messages of unknown types are counted and skipped.
+//! `truetrack export LOG --csv DIR | --json DIR | --parquet DIR`: every
+//! message of a log, decoded by its fingerprint, one file per channel, for
+//! pandas, polars, DuckDB or MATLAB. CSV columns are `log_time_us` and the
+//! message's fields, arrays flattened as `field_0`, `field_1`, ...; JSON is
+//! an array of objects; Parquet has the CSV's columns, typed (integers as
+//! Int64, reals as Float64, booleans, strings), plus `log_time`, the log's
+//! timestamp as a UTC timestamp in microseconds. Messages of unknown types
+//! are counted and skipped.
 
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -67,6 +70,124 @@ pub enum Format {
     Csv,
     /// One JSON file (an array) per channel.
     Json,
+    /// One Parquet file per channel, typed columns (snappy-compressed).
+    Parquet,
+}
+
+impl Format {
+    fn extension(self) -> &'static str {
+        match self {
+            Format::Csv => "csv",
+            Format::Json => "json",
+            Format::Parquet => "parquet",
+        }
+    }
+}
+
+/// A column's values, typed by the first message's field.
+enum Column {
+    Int(arrow_array::builder::Int64Builder),
+    Real(arrow_array::builder::Float64Builder),
+    Bool(arrow_array::builder::BooleanBuilder),
+    Text(arrow_array::builder::StringBuilder),
+}
+
+impl Column {
+    fn for_value(v: &Value, rows: usize) -> Column {
+        use arrow_array::builder::*;
+        match v {
+            Value::Number(n) if n.is_i64() || n.is_u64() => {
+                Column::Int(Int64Builder::with_capacity(rows))
+            }
+            Value::Number(_) => Column::Real(Float64Builder::with_capacity(rows)),
+            Value::Bool(_) => Column::Bool(BooleanBuilder::with_capacity(rows)),
+            _ => Column::Text(StringBuilder::with_capacity(rows, rows * 8)),
+        }
+    }
+
+    fn push(&mut self, v: &Value) -> Result<()> {
+        let bad = || anyhow::anyhow!("a field changed type between messages: {v}");
+        match self {
+            Column::Int(b) => b.append_value(v.as_i64().ok_or_else(bad)?),
+            Column::Real(b) => b.append_value(v.as_f64().ok_or_else(bad)?),
+            Column::Bool(b) => b.append_value(v.as_bool().ok_or_else(bad)?),
+            Column::Text(b) => match v {
+                Value::String(s) => b.append_value(s),
+                other => b.append_value(other.to_string()),
+            },
+        }
+        Ok(())
+    }
+
+    fn finish(self) -> (arrow_schema::DataType, arrow_array::ArrayRef) {
+        use arrow_schema::DataType;
+        use std::sync::Arc;
+        match self {
+            Column::Int(mut b) => (DataType::Int64, Arc::new(b.finish())),
+            Column::Real(mut b) => (DataType::Float64, Arc::new(b.finish())),
+            Column::Bool(mut b) => (DataType::Boolean, Arc::new(b.finish())),
+            Column::Text(mut b) => (DataType::Utf8, Arc::new(b.finish())),
+        }
+    }
+}
+
+/// One channel's messages as a Parquet file: `log_time` (UTC timestamp,
+/// µs), `log_time_us`, and the flattened fields.
+fn write_parquet(path: &Path, msgs: &[(i64, Value)]) -> Result<()> {
+    use arrow_array::{ArrayRef, Int64Array, RecordBatch, TimestampMicrosecondArray};
+    use arrow_schema::{DataType, Field, Schema, TimeUnit};
+    use std::sync::Arc;
+    let mut names = Vec::new();
+    let mut cols: Vec<Column> = Vec::new();
+    for (i, (_, v)) in msgs.iter().enumerate() {
+        let mut flat = Vec::new();
+        flatten("", v, &mut flat);
+        if i == 0 {
+            for (k, x) in &flat {
+                names.push(k.clone());
+                cols.push(Column::for_value(x, msgs.len()));
+            }
+        }
+        if flat.len() != cols.len() {
+            anyhow::bail!(
+                "message {i} has {} fields, the first {}",
+                flat.len(),
+                cols.len()
+            );
+        }
+        for (c, (_, x)) in cols.iter_mut().zip(&flat) {
+            c.push(x)?;
+        }
+    }
+    let times: Vec<i64> = msgs.iter().map(|(t, _)| *t).collect();
+    let mut fields = vec![
+        Field::new(
+            "log_time",
+            DataType::Timestamp(TimeUnit::Microsecond, Some("UTC".into())),
+            false,
+        ),
+        Field::new("log_time_us", DataType::Int64, false),
+    ];
+    let mut arrays: Vec<ArrayRef> = vec![
+        Arc::new(TimestampMicrosecondArray::from(times.clone()).with_timezone("UTC")),
+        Arc::new(Int64Array::from(times)),
+    ];
+    for (name, col) in names.into_iter().zip(cols) {
+        let (ty, arr) = col.finish();
+        fields.push(Field::new(name, ty, false));
+        arrays.push(arr);
+    }
+    let schema = Arc::new(Schema::new(fields));
+    let batch = RecordBatch::try_new(schema.clone(), arrays)?;
+    let file =
+        std::fs::File::create(path).with_context(|| format!("writing {}", path.display()))?;
+    let props = parquet::file::properties::WriterProperties::builder()
+        .set_compression(parquet::basic::Compression::SNAPPY)
+        .build();
+    let mut w = parquet::arrow::ArrowWriter::try_new(file, schema, Some(props))?;
+    w.write(&batch)?;
+    w.close()?;
+    Ok(())
 }
 
 /// What an export wrote.
@@ -116,10 +237,12 @@ pub fn export(log: &Path, dir: &Path, format: Format) -> Result<ExportStats> {
                 }
             })
             .collect();
-        let path = dir.join(format!(
-            "{safe}.{}",
-            if format == Format::Csv { "csv" } else { "json" }
-        ));
+        let path = dir.join(format!("{safe}.{}", format.extension()));
+        if format == Format::Parquet {
+            write_parquet(&path, &msgs)?;
+            stats.files.push(path);
+            continue;
+        }
         let mut w = std::io::BufWriter::new(
             std::fs::File::create(&path).with_context(|| format!("writing {}", path.display()))?,
         );
@@ -136,6 +259,7 @@ pub fn export(log: &Path, dir: &Path, format: Format) -> Result<ExportStats> {
                     writeln!(w, "{t},{}", cells.join(","))?;
                 }
             }
+            Format::Parquet => unreachable!("written above"),
             Format::Json => {
                 let arr: Vec<Value> = msgs
                     .into_iter()

@@ -11,7 +11,7 @@ use clap::{Parser, Subcommand};
 #[derive(Parser)]
 #[command(
     name = "truetrack",
-    version,
+    version = env!("TRUETRACK_VERSION"),
     about = "Kinematic feedforward control for averaging-suspension rovers"
 )]
 struct Cli {
@@ -34,7 +34,7 @@ enum Cmd {
     Simnode(daemon::simnode::SimNodeArgs),
     /// Plot a truetrack log: attitude, heights, wheel velocities, yaw, flags.
     Plot(PlotArgs),
-    /// Export a log, one CSV or JSON file per channel.
+    /// Export a log, one CSV, JSON or Parquet file per channel.
     Export(ExportArgs),
     /// Print the effective configuration (a file, a profile, the defaults)
     /// as TOML, or every key with its value.
@@ -44,6 +44,35 @@ enum Cmd {
     /// the LCM tools), each problem with its fix. Exit status 0 only if the
     /// configured stack can run.
     Doctor(DoctorArgs),
+    /// Write the shell completions (bash, zsh, fish) and the man pages
+    /// into a folder, as the Debian package installs them.
+    #[command(hide = true)]
+    Assets(AssetsArgs),
+}
+
+#[derive(clap::Args)]
+struct AssetsArgs {
+    /// The folder: completions/ and man/ are made in it.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+/// Completions for bash, zsh and fish, and a man page for `truetrack` and
+/// each subcommand, from the clap definitions.
+fn write_assets(out: &std::path::Path) -> Result<()> {
+    use clap::CommandFactory;
+    use clap_complete::Shell;
+    let comp = out.join("completions");
+    let man = out.join("man");
+    std::fs::create_dir_all(&comp)?;
+    std::fs::create_dir_all(&man)?;
+    let mut cmd = Cli::command();
+    for shell in [Shell::Bash, Shell::Zsh, Shell::Fish] {
+        clap_complete::generate_to(shell, &mut cmd, "truetrack", &comp)?;
+    }
+    // One page for `truetrack` and one per subcommand (truetrack-run.1, ...).
+    clap_mangen::generate_to(Cli::command(), &man)?;
+    Ok(())
 }
 
 #[derive(clap::Args)]
@@ -89,12 +118,24 @@ struct PlotArgs {
 struct ExportArgs {
     /// The log.
     log: PathBuf,
+    #[command(flatten)]
+    to: ExportTo,
+}
+
+/// Exactly one output format.
+#[derive(clap::Args)]
+#[group(required = true, multiple = false)]
+struct ExportTo {
     /// Write CSV files into this folder.
-    #[arg(long, conflicts_with = "json", required_unless_present = "json")]
+    #[arg(long)]
     csv: Option<PathBuf>,
     /// Write JSON files into this folder.
     #[arg(long)]
     json: Option<PathBuf>,
+    /// Write Parquet files (typed columns, the log's timestamps) into this
+    /// folder.
+    #[arg(long)]
+    parquet: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -231,6 +272,7 @@ fn main() -> Result<()> {
             }
             Ok(())
         }
+        Cmd::Assets(a) => write_assets(&a.out),
         Cmd::Doctor(a) => {
             let cfg = load_config(a.config.as_ref(), None)?;
             let (url, from) = doctor::url_of(&cfg);
@@ -263,10 +305,11 @@ fn main() -> Result<()> {
             Ok(())
         }
         Cmd::Export(a) => {
-            let (dir, format) = match (a.csv, a.json) {
-                (Some(d), None) => (d, export::Format::Csv),
-                (None, Some(d)) => (d, export::Format::Json),
-                _ => anyhow::bail!("give exactly one of --csv DIR or --json DIR"),
+            let (dir, format) = match (a.to.csv, a.to.json, a.to.parquet) {
+                (Some(d), None, None) => (d, export::Format::Csv),
+                (None, Some(d), None) => (d, export::Format::Json),
+                (None, None, Some(d)) => (d, export::Format::Parquet),
+                _ => anyhow::bail!("give exactly one of --csv DIR, --json DIR or --parquet DIR"),
             };
             let s = export::export(&a.log, &dir, format)?;
             for (ch, n) in &s.per_channel {
