@@ -346,6 +346,47 @@ fn replay() {
         }
     }
     let size = std::fs::metadata(&log).unwrap().len();
+    // The readers alone, side by side: liblcm's (the peer) and the native
+    // one that replay uses, each over the whole log, best of three.
+    let best = |f: &dyn Fn() -> usize| {
+        (0..3)
+            .map(|_| {
+                let t = Instant::now();
+                let n = f();
+                (t.elapsed().as_secs_f64(), n)
+            })
+            .fold((f64::MAX, 0), |a, b| if b.0 < a.0 { b } else { a })
+    };
+    let (t_lib, n_lib) = best(&|| {
+        EventLog::open(&log, Mode::Read)
+            .unwrap()
+            .map(|e| e.data.len())
+            .sum()
+    });
+    let (t_nat, n_nat) = best(&|| {
+        let mut r = lcm::LogReader::open(&log).unwrap();
+        let mut ev = lcm::Event {
+            eventnum: 0,
+            timestamp: 0,
+            channel: String::new(),
+            data: Vec::new(),
+        };
+        let mut n = 0;
+        while r.read_into(&mut ev).unwrap() {
+            n += ev.data.len();
+        }
+        n
+    });
+    assert_eq!(n_lib, n_nat, "the readers disagree");
+    let events = (steps * 4) as f64;
+    println!(
+        "Reading it: liblcm {:.3} s ({:.2} M events/s), native {:.3} s ({:.2} M events/s), {:.1}x",
+        t_lib,
+        events / t_lib / 1e6,
+        t_nat,
+        events / t_nat / 1e6,
+        t_lib / t_nat
+    );
     let cfg = DaemonConfig::default();
     let t = Instant::now();
     let stats =

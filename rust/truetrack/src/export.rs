@@ -12,7 +12,6 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use lcm::{EventLog, Mode};
 use serde_json::Value;
 use truetrack_msgs::AnyMessage;
 
@@ -211,7 +210,7 @@ pub fn export(log: &Path, dir: &Path, format: Format) -> Result<ExportStats> {
     let mut rows: BTreeMap<String, Vec<(i64, Value)>> = BTreeMap::new();
     let mut stats = ExportStats::default();
     let mut read = 0u64;
-    for ev in EventLog::open(log, Mode::Read)? {
+    for ev in crate::logs::events(log)? {
         read += (ev.data.len() + ev.channel.len() + 28) as u64;
         if stats.skipped % 4096 == 0 {
             pb.set_position(read);

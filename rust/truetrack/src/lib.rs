@@ -6,6 +6,7 @@ pub mod daemon;
 pub mod demo;
 pub mod doctor;
 pub mod export;
+pub mod logs;
 pub mod plot;
 pub mod plot_log;
 pub mod sim_cmd;

@@ -228,7 +228,7 @@ fn main() -> Result<()> {
                 use truetrack_msgs::truetrack::{FfStatusT, WheelCmdT};
                 let mut recorded: Vec<[u64; 4]> = Vec::new();
                 let mut pending: Option<(i64, [u64; 4])> = None;
-                for e in lcm::EventLog::open(&a.log, lcm::Mode::Read)? {
+                for e in truetrack::logs::events(&a.log)? {
                     if e.channel == cfg.channels.wheel_cmd {
                         if let Ok(c) = WheelCmdT::decode(&e.data) {
                             recorded.extend(pending.take().map(|p| p.1));

@@ -7,8 +7,8 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
-use lcm::{EventLog, Message, Mode};
+use anyhow::Result;
+use lcm::Message;
 use plotters::prelude::{RGBColor, SeriesLabelPosition};
 use truetrack_core::flags;
 use truetrack_msgs::channels;
@@ -32,9 +32,7 @@ pub struct LogSeries {
 pub fn read(log: &Path) -> Result<LogSeries> {
     let mut s = LogSeries::default();
     let mut t0 = None;
-    for ev in
-        EventLog::open(log, Mode::Read).with_context(|| format!("reading {}", log.display()))?
-    {
+    for ev in crate::logs::events(log)? {
         let t = (ev.timestamp - *t0.get_or_insert(ev.timestamp)) as f64 * 1e-6;
         match ev.channel.as_str() {
             channels::IMU => s.imu.extend(ImuT::decode(&ev.data).ok().map(|m| (t, m))),

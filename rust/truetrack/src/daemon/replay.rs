@@ -1,12 +1,14 @@
 //! `truetrack replay`: the same supervisor, fed from an event log with no
 //! threads. Arrival times are the log's receive times. The output log holds
 //! every input event and the new commands and statuses (the log's own
-//! outputs on those channels are dropped).
+//! outputs on those channels are dropped). Logs are read and written
+//! natively (`lcm::LogReader`, `lcm::LogWriter`: liblcm's records, with no
+//! system call per record).
 
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use lcm::{EventLog, Message, Mode};
+use lcm::{LogWriter, Message};
 use truetrack_msgs::truetrack::{DriveCmdT, ImuT, RockerT, WheelStateT};
 
 use super::config::{DaemonConfig, TriggerMode};
@@ -54,7 +56,7 @@ pub fn to_input(
 }
 
 fn write_step(
-    out: &mut EventLog,
+    out: &mut LogWriter,
     timestamp: i64,
     cmd_ch: &str,
     st_ch: &str,
@@ -82,10 +84,9 @@ pub fn replay(
 ) -> Result<ReplayStats> {
     let mut sup = Supervisor::new(cfg)
         .map_err(|e| anyhow::anyhow!("invalid `controller.{}`: {}", e.key, e.reason))?;
-    let log = EventLog::open(input, Mode::Read)
-        .with_context(|| format!("reading {}", input.display()))?;
-    let mut out = EventLog::open(output, Mode::Write)
-        .with_context(|| format!("writing {}", output.display()))?;
+    let mut log = crate::logs::events(input)?;
+    let mut out =
+        LogWriter::create(output).with_context(|| format!("writing {}", output.display()))?;
     let (cmd_ch, st_ch) = (
         cfg.channels.wheel_cmd.as_str(),
         cfg.channels.ff_status.as_str(),
@@ -95,7 +96,14 @@ pub fn replay(
     let mut first_at: Option<i64> = None;
     let period_ns = (1e9 / cfg.trigger.rate_hz).round() as i64;
     let mut next_tick = 1i64;
-    for ev in log {
+    // One event's buffers, reused for every record.
+    let mut ev = lcm::Event {
+        eventnum: 0,
+        timestamp: 0,
+        channel: String::new(),
+        data: Vec::new(),
+    };
+    while log.read_into(&mut ev) {
         stats.events += 1;
         if ev.channel == cmd_ch || ev.channel == st_ch {
             continue;
@@ -147,5 +155,6 @@ pub fn replay(
         }
     }
     stats.rejected = sup.rejected();
+    out.finish()?;
     Ok(stats)
 }

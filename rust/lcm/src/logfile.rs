@@ -1,0 +1,443 @@
+//! A native reader of LCM event logs, in Rust: the files lcm-logger writes.
+//!
+//! Each record is, big-endian: the sync word `0xEDA1DA01` (u32), the event
+//! number (i64), the timestamp (i64, µs), the channel's length (i32) and
+//! the data's length (i32), then the channel's bytes and the data's.
+//! [`LogReader`] reads them through one large buffer, with no seek and no
+//! system call per record, and gives exactly the events liblcm 1.3's
+//! `lcm_eventlog_read_next_event` gives, in order. Like liblcm it skips
+//! bytes before the first sync word it finds; it stops at a record whose
+//! channel length is not in 1..1000 or whose data length is negative, at a
+//! record the file ends inside, and at a record followed by four bytes that
+//! are not a sync word (liblcm drops that record too, and reads no
+//! further). Where liblcm only stops, [`LogReader`] says why and where: a
+//! [`LogError`] naming the byte offset.
+
+use std::fs::File;
+use std::io::{self, Read};
+use std::path::Path;
+
+use crate::eventlog::Event;
+
+/// The sync word that begins every record.
+pub const SYNC: u32 = 0xEDA1_DA01;
+
+/// Bytes of a record's header after the sync word.
+const HEADER: usize = 8 + 8 + 4 + 4;
+
+/// The read buffer, bytes.
+const BUFFER: usize = 1 << 20;
+
+/// Why a log could not be read on.
+#[derive(Debug, thiserror::Error)]
+pub enum LogError {
+    /// The file could not be opened or read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The OS error.
+        source: io::Error,
+    },
+    /// The file ends inside a record.
+    #[error("{path}: truncated record at byte {offset}: the file ends {missing} bytes short")]
+    Truncated {
+        /// The file.
+        path: String,
+        /// Offset of the record's sync word.
+        offset: u64,
+        /// Bytes missing to complete it.
+        missing: u64,
+    },
+    /// A record's channel length is not in 1..1000 (liblcm's limit).
+    #[error("{path}: corrupt record at byte {offset}: channel length {len} (must be 1 to 999)")]
+    ChannelLength {
+        /// The file.
+        path: String,
+        /// Offset of the record's sync word.
+        offset: u64,
+        /// The length read.
+        len: i32,
+    },
+    /// A record's data length is negative.
+    #[error("{path}: corrupt record at byte {offset}: data length {len}")]
+    DataLength {
+        /// The file.
+        path: String,
+        /// Offset of the record's sync word.
+        offset: u64,
+        /// The length read.
+        len: i32,
+    },
+    /// A record is followed by bytes that do not begin the next one: one of
+    /// its lengths is wrong, or the bytes after it are damaged.
+    #[error(
+        "{path}: corrupt record at byte {offset}: the bytes after it (byte {next}) do not begin a record"
+    )]
+    NoSyncAfter {
+        /// The file.
+        path: String,
+        /// Offset of the record's sync word.
+        offset: u64,
+        /// Offset where the next sync word should be.
+        next: u64,
+    },
+}
+
+/// An event log opened for reading.
+pub struct LogReader<R = File> {
+    src: R,
+    path: String,
+    buf: Box<[u8]>,
+    /// `buf[pos..end]` holds the bytes read but not used.
+    pos: usize,
+    end: usize,
+    /// File offset of `buf[0]`.
+    base: u64,
+    eof: bool,
+    /// Bytes skipped looking for a sync word.
+    skipped: u64,
+    done: bool,
+}
+
+impl LogReader<File> {
+    /// Open `path`.
+    pub fn open(path: &Path) -> Result<Self, LogError> {
+        let f = File::open(path).map_err(|source| LogError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Ok(Self::new(f, &path.display().to_string()))
+    }
+}
+
+impl<R: Read> LogReader<R> {
+    /// Read a log from `src`; `name` names it in errors.
+    pub fn new(src: R, name: &str) -> Self {
+        Self {
+            src,
+            path: name.to_string(),
+            buf: vec![0; BUFFER].into_boxed_slice(),
+            pos: 0,
+            end: 0,
+            base: 0,
+            eof: false,
+            skipped: 0,
+            done: false,
+        }
+    }
+
+    /// Bytes skipped before a sync word so far (liblcm skips them silently).
+    pub fn skipped_bytes(&self) -> u64 {
+        self.skipped
+    }
+
+    /// Byte offset of the next byte to read.
+    pub fn offset(&self) -> u64 {
+        self.base + self.pos as u64
+    }
+
+    fn io(&self, source: io::Error) -> LogError {
+        LogError::Io {
+            path: self.path.clone(),
+            source,
+        }
+    }
+
+    fn truncated(&self, offset: u64, missing: usize) -> LogError {
+        LogError::Truncated {
+            path: self.path.clone(),
+            offset,
+            missing: missing as u64,
+        }
+    }
+
+    /// Make `n` (at most [`BUFFER`]) bytes available at `pos`, unless the
+    /// file ends first; the bytes available.
+    fn ensure(&mut self, n: usize) -> Result<usize, LogError> {
+        while self.end - self.pos < n && !self.eof {
+            if self.pos > 0 {
+                self.buf.copy_within(self.pos..self.end, 0);
+                self.base += self.pos as u64;
+                self.end -= self.pos;
+                self.pos = 0;
+            }
+            match self.src.read(&mut self.buf[self.end..]) {
+                Ok(0) => self.eof = true,
+                Ok(k) => self.end += k,
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(self.io(e)),
+            }
+        }
+        Ok(self.end - self.pos)
+    }
+
+    fn word(&self) -> u32 {
+        u32::from_be_bytes(
+            self.buf[self.pos..self.pos + 4]
+                .try_into()
+                .expect("4 bytes"),
+        )
+    }
+
+    /// Read the next event into `ev`, reusing its buffers: `Ok(true)`, or
+    /// `Ok(false)` at the end of the log. After an error, every later call
+    /// gives `Ok(false)`.
+    pub fn read_into(&mut self, ev: &mut Event) -> Result<bool, LogError> {
+        if self.done {
+            return Ok(false);
+        }
+        let r = self.read_record(ev);
+        if !matches!(r, Ok(true)) {
+            self.done = true;
+        }
+        r
+    }
+
+    fn read_record(&mut self, ev: &mut Event) -> Result<bool, LogError> {
+        // The sync word: a window sliding one byte at a time, as liblcm's.
+        loop {
+            if self.ensure(4)? < 4 {
+                self.skipped += (self.end - self.pos) as u64;
+                self.pos = self.end;
+                return Ok(false);
+            }
+            if self.word() == SYNC {
+                break;
+            }
+            self.pos += 1;
+            self.skipped += 1;
+        }
+        let at = self.offset();
+        self.pos += 4;
+        let have = self.ensure(HEADER)?;
+        if have < HEADER {
+            self.pos = self.end;
+            return Err(self.truncated(at, HEADER - have));
+        }
+        let h = &self.buf[self.pos..self.pos + HEADER];
+        let i64_at = |o: usize| i64::from_be_bytes(h[o..o + 8].try_into().expect("8 bytes"));
+        let i32_at = |o: usize| i32::from_be_bytes(h[o..o + 4].try_into().expect("4 bytes"));
+        let (eventnum, timestamp, clen, dlen) = (i64_at(0), i64_at(8), i32_at(16), i32_at(20));
+        self.pos += HEADER;
+        if !(1..1000).contains(&clen) {
+            return Err(LogError::ChannelLength {
+                path: self.path.clone(),
+                offset: at,
+                len: clen,
+            });
+        }
+        if dlen < 0 {
+            return Err(LogError::DataLength {
+                path: self.path.clone(),
+                offset: at,
+                len: dlen,
+            });
+        }
+        let (clen, dlen) = (clen as usize, dlen as usize);
+        let have = self.ensure(clen)?;
+        if have < clen {
+            self.pos = self.end;
+            return Err(self.truncated(at, clen - have + dlen));
+        }
+        // All `clen` bytes, invalid UTF-8 replaced, as [`crate::EventLog`]
+        // gives them.
+        let channel = &self.buf[self.pos..self.pos + clen];
+        if ev.channel.as_bytes() != channel {
+            ev.channel.clear();
+            ev.channel.push_str(&String::from_utf8_lossy(channel));
+        }
+        self.pos += clen;
+        // The data: from the buffer, and past it straight from the file,
+        // grown as the bytes arrive (a corrupt length costs no more memory
+        // than the file holds).
+        ev.data.clear();
+        let from_buf = dlen.min(self.end - self.pos);
+        ev.data
+            .extend_from_slice(&self.buf[self.pos..self.pos + from_buf]);
+        self.pos += from_buf;
+        if from_buf < dlen {
+            let rest = (dlen - from_buf) as u64;
+            let got = (&mut self.src)
+                .take(rest)
+                .read_to_end(&mut ev.data)
+                .map_err(|e| self.io(e))? as u64;
+            self.base += got;
+            if got < rest {
+                self.eof = true;
+                return Err(self.truncated(at, (rest - got) as usize));
+            }
+        }
+        // liblcm 1.3 looks at the next four bytes: unless the file ends
+        // first, they must be a sync word, or it drops this record and
+        // stops.
+        if self.ensure(4)? >= 4 && self.word() != SYNC {
+            return Err(LogError::NoSyncAfter {
+                path: self.path.clone(),
+                offset: at,
+                next: self.offset(),
+            });
+        }
+        ev.eventnum = eventnum;
+        ev.timestamp = timestamp;
+        Ok(true)
+    }
+}
+
+/// An event log opened for writing, natively: the records liblcm's
+/// `lcm_eventlog_write_event` writes, byte for byte, numbered from 0,
+/// through one large buffer. Flushed on [`LogWriter::finish`] (or drop,
+/// where an error can only be lost).
+pub struct LogWriter {
+    w: std::io::BufWriter<File>,
+    path: String,
+    next: i64,
+}
+
+impl LogWriter {
+    /// Create (or truncate) `path`.
+    pub fn create(path: &Path) -> Result<Self, LogError> {
+        let f = File::create(path).map_err(|source| LogError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Ok(Self {
+            w: std::io::BufWriter::with_capacity(BUFFER, f),
+            path: path.display().to_string(),
+            next: 0,
+        })
+    }
+
+    fn io(&self, source: io::Error) -> LogError {
+        LogError::Io {
+            path: self.path.clone(),
+            source,
+        }
+    }
+
+    /// Append an event, numbered after the last.
+    pub fn write(&mut self, timestamp: i64, channel: &str, data: &[u8]) -> Result<(), LogError> {
+        use std::io::Write;
+        let (Ok(clen), Ok(dlen)) = (i32::try_from(channel.len()), i32::try_from(data.len())) else {
+            return Err(self.io(io::Error::new(
+                io::ErrorKind::InvalidInput,
+                "a channel or message over 2 GiB",
+            )));
+        };
+        let mut h = [0u8; 4 + HEADER];
+        h[..4].copy_from_slice(&SYNC.to_be_bytes());
+        h[4..12].copy_from_slice(&self.next.to_be_bytes());
+        h[12..20].copy_from_slice(&timestamp.to_be_bytes());
+        h[20..24].copy_from_slice(&clen.to_be_bytes());
+        h[24..28].copy_from_slice(&dlen.to_be_bytes());
+        let r = self
+            .w
+            .write_all(&h)
+            .and_then(|_| self.w.write_all(channel.as_bytes()))
+            .and_then(|_| self.w.write_all(data));
+        r.map_err(|e| self.io(e))?;
+        self.next += 1;
+        Ok(())
+    }
+
+    /// Flush and close, reporting a failure to write.
+    pub fn finish(mut self) -> Result<(), LogError> {
+        use std::io::Write;
+        self.w.flush().map_err(|e| self.io(e))
+    }
+}
+
+impl<R: Read> Iterator for LogReader<R> {
+    type Item = Result<Event, LogError>;
+    fn next(&mut self) -> Option<Self::Item> {
+        let mut ev = Event {
+            eventnum: 0,
+            timestamp: 0,
+            channel: String::new(),
+            data: Vec::new(),
+        };
+        match self.read_into(&mut ev) {
+            Ok(true) => Some(Ok(ev)),
+            Ok(false) => None,
+            Err(e) => Some(Err(e)),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn record(out: &mut Vec<u8>, num: i64, ts: i64, ch: &str, data: &[u8]) {
+        out.extend_from_slice(&SYNC.to_be_bytes());
+        out.extend_from_slice(&num.to_be_bytes());
+        out.extend_from_slice(&ts.to_be_bytes());
+        out.extend_from_slice(&(ch.len() as i32).to_be_bytes());
+        out.extend_from_slice(&(data.len() as i32).to_be_bytes());
+        out.extend_from_slice(ch.as_bytes());
+        out.extend_from_slice(data);
+    }
+
+    fn read(bytes: &[u8]) -> (Vec<Event>, Option<String>, u64) {
+        let mut r = LogReader::new(bytes, "t.lcmlog");
+        let mut evs = Vec::new();
+        let mut err = None;
+        for e in r.by_ref() {
+            match e {
+                Ok(e) => evs.push(e),
+                Err(e) => err = Some(e.to_string()),
+            }
+        }
+        (evs, err, r.skipped_bytes())
+    }
+
+    #[test]
+    fn records_garbage_and_ends() {
+        let mut b = Vec::new();
+        b.extend_from_slice(b"\x00\xED\xA1junk");
+        record(&mut b, 0, 10, "A", b"xyz");
+        record(&mut b, 1, 20, "BB", b"");
+        let (evs, err, skipped) = read(&b);
+        assert_eq!(evs.len(), 2);
+        assert_eq!(
+            (evs[0].channel.as_str(), &evs[0].data[..]),
+            ("A", &b"xyz"[..])
+        );
+        assert_eq!((evs[1].eventnum, evs[1].timestamp), (1, 20));
+        assert_eq!(err, None);
+        assert_eq!(skipped, 7, "bytes before the first record are skipped");
+        // Between records they end the log, with the record before them.
+        let mut g = Vec::new();
+        record(&mut g, 0, 10, "A", b"xyz");
+        g.extend_from_slice(b"junk");
+        record(&mut g, 1, 20, "BB", b"");
+        let (evs, err, _) = read(&g);
+        assert!(evs.is_empty());
+        assert_eq!(
+            err.unwrap(),
+            "t.lcmlog: corrupt record at byte 0: the bytes after it (byte 32) do not begin a record"
+        );
+        // Cut inside the second record's data: the first, then an error
+        // naming the second's offset.
+        let mut c = Vec::new();
+        record(&mut c, 0, 10, "A", b"xyz");
+        let second = c.len();
+        record(&mut c, 1, 20, "BB", b"12345");
+        c.truncate(c.len() - 2);
+        let (evs, err, _) = read(&c);
+        assert_eq!(evs.len(), 1);
+        assert_eq!(
+            err.unwrap(),
+            format!("t.lcmlog: truncated record at byte {second}: the file ends 2 bytes short")
+        );
+        // A channel length liblcm refuses.
+        let mut d = Vec::new();
+        record(&mut d, 0, 10, "A", b"");
+        d[20..24].copy_from_slice(&1000i32.to_be_bytes());
+        let (evs, err, _) = read(&d);
+        assert!(evs.is_empty());
+        assert!(err.unwrap().contains("channel length 1000"));
+        let (evs, err, _) = read(b"");
+        assert!(evs.is_empty() && err.is_none());
+    }
+}
