@@ -1,5 +1,5 @@
-//! Names the git commit in `truetrack --version`: `git describe` of the
-//! tree the binary was built from (with `-dirty` for uncommitted changes),
+//! Names the git commit in `truetrack --version`: the tree the binary was
+//! built from (with `-dirty` for uncommitted changes to tracked files),
 //! or `TRUETRACK_GIT_COMMIT` when building outside a git tree (a source
 //! package).
 
@@ -14,14 +14,22 @@ fn main() {
             println!("cargo:rerun-if-changed={p}");
         }
     }
-    let commit = std::env::var("TRUETRACK_GIT_COMMIT").ok().or_else(|| {
+    let git = |args: &[&str]| {
         let out = Command::new("git")
-            .args(["-C", root, "describe", "--always", "--dirty", "--abbrev=12"])
+            .arg("-C")
+            .arg(root)
+            .args(args)
             .output()
             .ok()?;
         out.status
             .success()
             .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+    };
+    let commit = std::env::var("TRUETRACK_GIT_COMMIT").ok().or_else(|| {
+        let head = git(&["rev-parse", "--short=12", "HEAD"])?;
+        let dirty =
+            git(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty());
+        Some(if dirty { format!("{head}-dirty") } else { head })
     });
     println!(
         "cargo:rustc-env=TRUETRACK_VERSION={} (commit {})",

@@ -7,8 +7,9 @@
 //! With no argument, all three. `latency` runs in a private network
 //! namespace (needs root) and compares (a) the truetrack daemon, (b) a C
 //! echo on Debian's liblcm that republishes each IMU message at once (the
-//! floor), and (c) the paper's controller as a plain Python node on the PyPI
-//! `lcm` wheel, at 20 Hz, 200 Hz and 1 kHz.
+//! floor), (c) the paper's controller as a plain Python node on the PyPI
+//! `lcm` wheel, and (d) the daemon with both threads spinning for the
+//! hand-over (`rt.rt_spin_us`, `rt.io_spin_us`), at 20 Hz, 200 Hz and 1 kHz.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -178,10 +179,42 @@ fn latency() {
         &'static str,
         fn(&[u8]) -> Option<i64>,
     );
+    // The same daemon with both threads busy-waiting for each other's
+    // hand-over instead of sleeping (`rt.rt_spin_us`, `rt.io_spin_us`): what
+    // an RT thread on a core of its own can give.
+    // Both raise the step-rate cap (250 Hz by default, for the CAN bus's
+    // sake) above the 1 kHz run's rate.
+    let plain_cfg = tmp.join("plain.toml");
+    std::fs::write(&plain_cfg, "[trigger]\nmax_rate_hz = 5000.0\n").unwrap();
+    let spin_cfg = tmp.join("spin.toml");
+    std::fs::write(
+        &spin_cfg,
+        "[trigger]\nmax_rate_hz = 5000.0\n[rt]\nrt_spin_us = 1000000\nio_spin_us = 2000\n",
+    )
+    .unwrap();
+    let truetrack_spin = truetrack.clone();
     let targets: Vec<Target> = vec![
         (
             "(a) truetrack run",
-            Box::new(move || spawn(Command::new(&truetrack).args(["run", "--lcm-url", URL]))),
+            Box::new(move || {
+                spawn(
+                    Command::new(&truetrack)
+                        .args(["run", "--lcm-url", URL, "--config"])
+                        .arg(&plain_cfg),
+                )
+            }),
+            "ROVER_WHEEL_CMD",
+            cmd_utime,
+        ),
+        (
+            "(d) truetrack run, spinning",
+            Box::new(move || {
+                spawn(
+                    Command::new(&truetrack_spin)
+                        .args(["run", "--lcm-url", URL, "--config"])
+                        .arg(&spin_cfg),
+                )
+            }),
             "ROVER_WHEEL_CMD",
             cmd_utime,
         ),
@@ -232,10 +265,11 @@ fn latency() {
             );
         }
         println!(
-            "{:<28} {:>5}Hz  truetrack adds {:.1} µs median over the C echo",
+            "{:<28} {:>5}Hz  truetrack adds {:.1} µs median over the C echo ({:.1} µs spinning)",
             "",
             rate,
-            medians[0] - medians[1]
+            medians[0] - medians[2],
+            medians[1] - medians[2]
         );
     }
 }

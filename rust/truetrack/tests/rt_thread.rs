@@ -158,6 +158,10 @@ impl Feeder {
 }
 
 fn run(mode: TriggerMode, inject: Inject) -> Seen {
+    run_spinning(mode, inject, 0)
+}
+
+fn run_spinning(mode: TriggerMode, inject: Inject, spin_ns: i64) -> Seen {
     let mut cfg = DaemonConfig::default();
     cfg.trigger.mode = mode;
     cfg.trigger.rate_hz = 1000.0;
@@ -190,6 +194,7 @@ fn run(mode: TriggerMode, inject: Inject) -> Seen {
         drive: drive.clone(),
         wheel_state: wheel.clone(),
         inject,
+        spin_ns,
     };
     let handle = std::thread::spawn(move || {
         IS_RT.with(|c| c.set(true));
@@ -304,6 +309,20 @@ fn rt_thread_allocates_nothing_in_steady_state_or_on_fault_paths() {
     // overflow (over half of the 192-sample burst) in `rejected_inputs`.
     assert!(s.rejected >= 100, "overflow not counted: {}", s.rejected);
     assert_eq!(s.allocs, 0, "allocations on the RT thread (sensor trigger)");
+
+    // Busy-waiting for inputs (`rt.rt_spin_us`) walks the same paths, and
+    // allocates nothing either.
+    let s = run_spinning(TriggerMode::Sensor, Inject::default(), 2_000_000);
+    assert!(
+        s.published >= 8_000,
+        "the spinning loop ran: {} steps",
+        s.published
+    );
+    assert!(
+        s.flags & flags::WATCHDOG != 0,
+        "the watchdog ran while spinning"
+    );
+    assert_eq!(s.allocs, 0, "allocations on the RT thread (spinning)");
 
     let s = run(TriggerMode::Timer, Inject::default());
     assert!(

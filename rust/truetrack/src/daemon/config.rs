@@ -140,6 +140,10 @@ pub struct Rt {
     /// busy-waits up to this long for the step before sleeping, µs (saves a
     /// thread wake-up per step; 0 disables).
     pub io_spin_us: u32,
+    /// The RT thread busy-waits this long for an input before sleeping, µs
+    /// (saves its wake-up per step; for an RT thread on a core of its own:
+    /// `rt.cpu` on an isolated CPU; 0 disables).
+    pub rt_spin_us: u32,
 }
 
 impl Default for Rt {
@@ -150,6 +154,7 @@ impl Default for Rt {
             mlockall: false,
             queue_capacity: 1024,
             io_spin_us: 0,
+            rt_spin_us: 0,
         }
     }
 }
@@ -409,6 +414,12 @@ impl DaemonConfig {
             return Err(format!(
                 "invalid `rt.priority`: {} must be 0 to 99",
                 self.rt.priority
+            ));
+        }
+        if self.rt.rt_spin_us > 1_000_000 {
+            return Err(format!(
+                "invalid `rt.rt_spin_us`: {} must be at most 1000000",
+                self.rt.rt_spin_us
             ));
         }
         if self.rt.io_spin_us > 10_000 {

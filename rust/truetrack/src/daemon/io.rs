@@ -288,6 +288,7 @@ pub fn run(cfg: DaemonConfig) -> Result<()> {
             panic_after_steps,
             alloc_after_steps: None,
         },
+        spin_ns: i64::from(cfg.rt.rt_spin_us) * 1000,
     };
     let rtc = cfg.rt;
     // The RT thread never writes to stderr (its lock could contend with

@@ -57,6 +57,10 @@ pub struct RtLoop {
     pub wheel_state: Latest<Input>,
     /// Faults to inject (tests only; all off in a normal run).
     pub inject: Inject,
+    /// Sensor trigger: busy-wait this long for an input before sleeping,
+    /// ns (0: sleep at once). Saves the RT thread's wake-up when it has a
+    /// core of its own.
+    pub spin_ns: i64,
 }
 
 /// Faults a test can inject into the RT thread: a panic (the fault
@@ -165,7 +169,26 @@ impl RtLoop {
                     let timeout_ms = self.sup.watchdog_due().map_or(100, |due| {
                         ((due.saturating_sub(now)) / 1_000_000).clamp(0, 100) as i32
                     });
-                    self.wake_rt.wait_timeout(timeout_ms);
+                    // With a core of its own, look for an input before
+                    // sleeping (the wake-up is most of the hand-over's
+                    // latency); the eventfd's count is read at the next
+                    // wait, which then returns at once. Never past the
+                    // watchdog's deadline.
+                    let until = self
+                        .sup
+                        .watchdog_due()
+                        .map_or(now + self.spin_ns, |due| due.min(now + self.spin_ns));
+                    let mut arrived = false;
+                    while self.spin_ns > 0 && monotonic_ns() < until {
+                        if !self.rx.is_empty() {
+                            arrived = true;
+                            break;
+                        }
+                        std::hint::spin_loop();
+                    }
+                    if !arrived {
+                        self.wake_rt.wait_timeout(timeout_ms);
+                    }
                     self.drain();
                     let now = monotonic_ns();
                     if let Some(step) = self.sup.input(&Input::Watchdog(now)) {
