@@ -17,9 +17,6 @@ use std::time::{Duration, Instant};
 
 use crate::daemon::config::DaemonConfig;
 
-/// liblcm's URL when neither the config nor `LCM_DEFAULT_URL` names one.
-pub const LIBLCM_DEFAULT_URL: &str = "udpm://239.255.76.67:7667?ttl=0";
-
 /// How a check came out.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Verdict {
@@ -125,17 +122,6 @@ pub fn parse_udpm(url: &str) -> Result<Option<UdpmUrl>, String> {
         }
     }
     Ok(Some(out))
-}
-
-/// The URL the daemon would use, and where it came from.
-pub fn url_of(cfg: &DaemonConfig) -> (String, &'static str) {
-    match &cfg.lcm_url {
-        Some(u) => (u.clone(), "the config"),
-        None => match std::env::var("LCM_DEFAULT_URL") {
-            Ok(u) => (u, "LCM_DEFAULT_URL"),
-            Err(_) => (LIBLCM_DEFAULT_URL.to_string(), "liblcm's default"),
-        },
-    }
 }
 
 fn route(u: &UdpmUrl) -> Finding {
@@ -586,7 +572,7 @@ pub fn diagnose(
     bridge_config: Option<&Path>,
 ) -> Vec<Finding> {
     let mut out = Vec::new();
-    let (url, _) = url_of(cfg);
+    let (url, _) = cfg.url_in_use();
     match parse_udpm(&url) {
         Err(e) => out.push(Finding::problem(
             "LCM URL",

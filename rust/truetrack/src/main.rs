@@ -275,7 +275,7 @@ fn main() -> Result<()> {
         Cmd::Assets(a) => write_assets(&a.out),
         Cmd::Doctor(a) => {
             let cfg = load_config(a.config.as_ref(), None)?;
-            let (url, from) = doctor::url_of(&cfg);
+            let (url, from) = cfg.url_in_use();
             println!(
                 "truetrack doctor: {} ({} profile), LCM {url} ({from})",
                 a.config

@@ -179,6 +179,9 @@ struct File {
     controller: toml::Table,
 }
 
+/// liblcm's URL when neither the config nor `LCM_DEFAULT_URL` names one.
+pub const LIBLCM_DEFAULT_URL: &str = "udpm://239.255.76.67:7667?ttl=0";
+
 /// The daemon's whole configuration.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DaemonConfig {
@@ -294,6 +297,18 @@ impl DaemonConfig {
         };
         cfg.validate().map_err(err)?;
         Ok(cfg)
+    }
+
+    /// The LCM URL the daemon uses, and where it comes from: the config (or
+    /// `--lcm-url`), `LCM_DEFAULT_URL`, or liblcm's default.
+    pub fn url_in_use(&self) -> (String, &'static str) {
+        match &self.lcm_url {
+            Some(u) => (u.clone(), "the config or --lcm-url"),
+            None => match std::env::var("LCM_DEFAULT_URL") {
+                Ok(u) => (u, "LCM_DEFAULT_URL"),
+                Err(_) => (LIBLCM_DEFAULT_URL.to_string(), "liblcm's default"),
+            },
+        }
     }
 
     /// The configuration as TOML, every key with its value (keys without

@@ -158,16 +158,6 @@ fn subscribe<M: Message + 'static>(
 }
 
 /// The LCM URL in use, for the start-up line.
-fn url_in_use(cfg: &DaemonConfig) -> String {
-    match &cfg.lcm_url {
-        Some(u) => u.clone(),
-        None => match std::env::var("LCM_DEFAULT_URL") {
-            Ok(u) => format!("{u} (from LCM_DEFAULT_URL)"),
-            Err(_) => "udpm://239.255.76.67:7667?ttl=0 (liblcm's default)".into(),
-        },
-    }
-}
-
 /// A zero command flagged stopped, for when no supervisor is left to make
 /// one (the RT thread died).
 fn emergency_zero(utime: i64) -> Step {
@@ -340,7 +330,10 @@ pub fn run(cfg: DaemonConfig) -> Result<()> {
         "truetrack: running, {} profile, {:?} trigger, on {}: in {} {} {} {}, out {} {}",
         cfg.profile.name(),
         cfg.trigger.mode,
-        url_in_use(&cfg),
+        {
+            let (url, from) = cfg.url_in_use();
+            format!("{url} ({from})")
+        },
         c.imu,
         c.rocker,
         c.drive,
