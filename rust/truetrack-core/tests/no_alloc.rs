@@ -1,8 +1,13 @@
 //! The controller allocates nothing after construction. A counting global
 //! allocator wraps the system one; a long run of every profile and
 //! estimator must leave the count unchanged.
+//!
+//! Only the measuring thread is counted: libtest's main thread keeps its
+//! own books while the test runs, and on a loaded machine those
+//! allocations land inside the measured window.
 
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use truetrack_core::{Controller, ControllerConfig, EstimatorKind, Sample};
@@ -10,12 +15,23 @@ use truetrack_core::{Controller, ControllerConfig, EstimatorKind, Sample};
 struct Counting;
 
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+thread_local! {
+    static MEASURED: Cell<bool> = const { Cell::new(false) };
+}
+
+fn count() {
+    // `try_with`: the allocator may run while thread-locals are torn down.
+    if MEASURED.try_with(|m| m.get()).unwrap_or(false) {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+    }
+}
 
 // SAFETY: forwards every call to the system allocator unchanged; the
-// counter is a plain atomic.
+// counting uses an atomic and a const-initialised thread-local, neither of
+// which allocates.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        count();
         // SAFETY: same contract as the caller's.
         unsafe { System.alloc(l) }
     }
@@ -24,7 +40,7 @@ unsafe impl GlobalAlloc for Counting {
         unsafe { System.dealloc(p, l) }
     }
     unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        count();
         // SAFETY: same contract as the caller's.
         unsafe { System.realloc(p, l, n) }
     }
@@ -45,6 +61,11 @@ fn long_run_allocates_nothing() {
         .into_iter()
         .map(|c| Controller::new(c).unwrap())
         .collect();
+    // The counter is live: one allocation on this thread must show.
+    MEASURED.with(|m| m.set(true));
+    let probe = ALLOCS.load(Ordering::SeqCst);
+    drop(std::hint::black_box(Box::new(1u64)));
+    assert_eq!(ALLOCS.load(Ordering::SeqCst) - probe, 1, "counter is not live");
     let before = ALLOCS.load(Ordering::SeqCst);
     let mut sum = 0.0;
     for c in controllers.iter_mut() {
@@ -75,6 +96,7 @@ fn long_run_allocates_nothing() {
         }
     }
     let after = ALLOCS.load(Ordering::SeqCst);
+    MEASURED.with(|m| m.set(false));
     assert!(sum.is_finite());
     assert_eq!(after - before, 0, "allocations in the hot loop");
 }
