@@ -585,6 +585,11 @@ pub struct TraceRow {
     pub true_height: [f64; WHEELS],
     /// Controller flags.
     pub flags: u32,
+    /// The controller's input: the sample's time, µs.
+    pub sample_utime: i64,
+    /// The controller's input: the measured wheel speeds it was given for
+    /// this step, m/s, if any.
+    pub measured: Option<[f64; WHEELS]>,
 }
 
 /// Options of a batch run.
@@ -732,8 +737,11 @@ pub fn run_sim(
                 Some(c) if s.utime != used_utime => {
                     used_utime = s.utime;
                     if opts.measured_wheel_speed {
-                        c.set_measured_wheel_speeds(sim.measured_wheel_speeds());
+                        let m = sim.measured_wheel_speeds();
+                        c.set_measured_wheel_speeds(m);
+                        row.measured = Some(m);
                     }
+                    row.sample_utime = s.utime;
                     let sample = Sample {
                         utime: s.utime,
                         roll: s.roll,
