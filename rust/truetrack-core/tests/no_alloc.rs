@@ -65,7 +65,11 @@ fn long_run_allocates_nothing() {
     MEASURED.with(|m| m.set(true));
     let probe = ALLOCS.load(Ordering::SeqCst);
     drop(std::hint::black_box(Box::new(1u64)));
-    assert_eq!(ALLOCS.load(Ordering::SeqCst) - probe, 1, "counter is not live");
+    assert_eq!(
+        ALLOCS.load(Ordering::SeqCst) - probe,
+        1,
+        "counter is not live"
+    );
     let before = ALLOCS.load(Ordering::SeqCst);
     let mut sum = 0.0;
     for c in controllers.iter_mut() {

@@ -169,6 +169,11 @@ struct ReplayArgs {
     /// bit (turns a field log into a regression test).
     #[arg(long)]
     check: bool,
+    /// With --check: accept commands within this many m/s of the recorded
+    /// ones (a log recorded by another release, whose float order may
+    /// differ). 0 compares bit for bit.
+    #[arg(long, value_name = "M/S", default_value_t = 0.0, requires = "check")]
+    tolerance: f64,
 }
 
 fn load_config(
@@ -202,6 +207,11 @@ fn main() -> Result<()> {
             daemon::io::run(cfg)
         }
         Cmd::Replay(a) => {
+            anyhow::ensure!(
+                a.tolerance.is_finite() && a.tolerance >= 0.0,
+                "--tolerance {} must be a non-negative number of m/s",
+                a.tolerance
+            );
             let cfg = load_config(a.config.as_ref(), a.profile.as_deref())?;
             let t = std::time::Instant::now();
             // The watchdog's steps (the IMU quiet for `stale_s`) are made
@@ -244,9 +254,18 @@ fn main() -> Result<()> {
                     }
                 }
                 recorded.extend(pending.map(|p| p.1));
+                let agree = |r: &[u64; 4], n: &[u64; 4]| {
+                    if a.tolerance == 0.0 {
+                        r == n
+                    } else {
+                        r.iter().zip(n).all(|(r, n)| {
+                            (f64::from_bits(*r) - f64::from_bits(*n)).abs() <= a.tolerance
+                        })
+                    }
+                };
+                let first = recorded.iter().zip(&new).position(|(r, n)| !agree(r, n));
                 // The recording may end with the daemon's shutdown zero.
-                let same = recorded.len() >= new.len() && recorded[..new.len()] == new[..];
-                let first = recorded.iter().zip(&new).position(|(a, b)| a != b);
+                let same = recorded.len() >= new.len() && first.is_none();
                 anyhow::ensure!(
                     same && !new.is_empty(),
                     "check failed: {} recorded commands, {} replayed, first difference at step {}",
@@ -254,10 +273,24 @@ fn main() -> Result<()> {
                     new.len(),
                     first.unwrap_or(recorded.len().min(new.len()))
                 );
-                eprintln!(
-                    "check: all {} commands equal the recorded ones, bit for bit",
-                    new.len()
-                );
+                if a.tolerance == 0.0 {
+                    eprintln!(
+                        "check: all {} commands equal the recorded ones, bit for bit",
+                        new.len()
+                    );
+                } else {
+                    let worst = recorded
+                        .iter()
+                        .zip(&new)
+                        .flat_map(|(r, n)| r.iter().zip(n))
+                        .map(|(r, n)| (f64::from_bits(*r) - f64::from_bits(*n)).abs())
+                        .fold(0.0, f64::max);
+                    eprintln!(
+                        "check: all {} commands within {:e} m/s of the recorded ones (largest difference {worst:e} m/s)",
+                        new.len(),
+                        a.tolerance
+                    );
+                }
             }
             Ok(())
         }

@@ -129,27 +129,45 @@ fn pump(lcm: &mut Lcm, dur: Duration) {
     }
 }
 
-#[test]
-fn replay_reproduces_the_golden_log() {
-    let dir = tmp("replay");
+/// Largest difference in m/s between the commands the golden log's live
+/// daemon recorded and those replay gives now. The log was recorded by an
+/// earlier build: a restructured step may differ in float order, far
+/// below this, and in nothing else.
+const GOLDEN_TOLERANCE: f64 = 1e-12;
+
+/// The golden log's inputs replayed by this build, into `dir`.
+fn replayed_golden(dir: &Path) -> Vec<(i64, [u64; 4])> {
     let out = dir.join("replayed.lcmlog");
-    let st = Command::new(env!("CARGO_BIN_EXE_truetrack"))
+    let o = Command::new(env!("CARGO_BIN_EXE_truetrack"))
         .args(["replay", "--log"])
         .arg(golden())
         .arg("--out")
         .arg(&out)
-        .status()
+        .args(["--check", "--tolerance", &GOLDEN_TOLERANCE.to_string()])
+        .output()
         .unwrap();
-    assert!(st.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("check: all 280 commands within"), "{err}");
+    commands(&out)
+}
+
+#[test]
+fn replay_reproduces_the_golden_log() {
+    let replayed = replayed_golden(&tmp("replay"));
     let live = commands(&golden());
-    let replayed = commands(&out);
     assert_eq!(replayed.len(), 280);
     assert_eq!(live.len(), 281, "280 steps and the shutdown zero");
-    assert_eq!(
-        &live[..280],
-        &replayed[..],
-        "replay differs from the recorded live run"
-    );
+    let mut worst = 0.0f64;
+    for (k, (l, r)) in live[..280].iter().zip(&replayed).enumerate() {
+        assert_eq!(l.0, r.0, "step {k}: time");
+        for w in 0..4 {
+            let d = (f64::from_bits(l.1[w]) - f64::from_bits(r.1[w])).abs();
+            assert!(d <= GOLDEN_TOLERANCE, "step {k} wheel {w}: {d:e} m/s");
+            worst = worst.max(d);
+        }
+    }
+    println!("golden log: 280 steps, largest difference {worst:e} m/s");
     assert_eq!(
         live[280].1,
         [0f64.to_bits(); 4],
@@ -158,11 +176,38 @@ fn replay_reproduces_the_golden_log() {
 }
 
 #[test]
+fn a_check_outside_its_tolerance_fails() {
+    // The paper profile's commands are millimetres per second off the
+    // recorded truetrack ones: far outside 1e-12 m/s, inside 1 m/s.
+    let dir = tmp("check-tolerance");
+    let run = |tol: &str| {
+        Command::new(env!("CARGO_BIN_EXE_truetrack"))
+            .args(["replay", "--profile", "paper", "--log"])
+            .arg(golden())
+            .arg("--out")
+            .arg(dir.join("paper.lcmlog"))
+            .arg("--check")
+            .arg(format!("--tolerance={tol}"))
+            .output()
+            .unwrap()
+    };
+    let o = run("1e-12");
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("check failed"));
+    assert!(run("1").status.success());
+    let o = run("-1");
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("non-negative"));
+}
+
+#[test]
 fn live_runs_fed_by_lcm_logplayer_match_replay_bit_for_bit() {
     if isolate("live_runs_fed_by_lcm_logplayer_match_replay_bit_for_bit") {
         return;
     }
-    let want: Vec<_> = commands(&golden())[..280].to_vec();
+    // Live against this build's replay, bit for bit: the same code fed
+    // the same inputs by lcm-logplayer at any speed.
+    let want = replayed_golden(&tmp("logplayer-want"));
     // At -s 10 lcm-logplayer delivers the 20 Hz log at about 400 Hz, above
     // the default step-rate cap (250 Hz, which keeps the CAN bus under 40 %
     // load): raised here, since this is about determinism, not the cap.
