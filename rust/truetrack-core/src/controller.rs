@@ -404,22 +404,20 @@ impl Controller {
         // Slope of each wheel's path, dz/dx, from its vertical velocity and
         // its ground speed along x; and each side's pivot speed.
         let mut s = [0.0; WHEELS];
-        let mut pivot = [0.0; 2];
+        let pivot = if paper_mode {
+            // Assumption 3: the rover moves at v_d.
+            for i in 0..WHEELS {
+                s[i] = if base[i].abs() > 1e-9 {
+                    vz[i] / base[i]
+                } else {
+                    0.0
+                };
+            }
+            [base[0], base[1]]
+        } else {
+            self.pivot_speeds(&vz, &axr, &slope.mean, &mut s)
+        };
         for side in 0..2 {
-            let (f, r) = SIDES[side];
-            pivot[side] = if paper_mode {
-                // Assumption 3: the rover moves at v_d.
-                for i in [f, r] {
-                    s[i] = if base[i].abs() > 1e-9 {
-                        vz[i] / base[i]
-                    } else {
-                        0.0
-                    };
-                }
-                base[f]
-            } else {
-                self.pivot_speed(side, &vz, &axr, &slope.mean, &mut s)
-            };
             self.odometry_m[side] += pivot[side] * dt;
         }
         let mut used = s;
@@ -463,7 +461,7 @@ impl Controller {
                 let v = pivot[side] + axr[trail];
                 let x_mid = odo + ax[trail] + v * (cfg.preview.lead_s + 0.5 * dt);
                 let half = (0.5 * cfg.preview.baseline_m).max((0.5 * v * dt).abs());
-                if let Some(sx) = self.memory[side].slope(x_mid, half) {
+                if let Some(sx) = self.memory[side].slope_tracked(1, x_mid, half) {
                     used[trail] = sx.clamp(-self.tan_max, self.tan_max);
                     previewed[trail] = true;
                     out.flags |= flags::PREVIEW;
@@ -584,7 +582,7 @@ impl Controller {
             };
             let x_trail = self.odometry_m[side] + ax[trail];
             let half = 0.5 * self.cfg.preview.baseline_m;
-            if let Some(m) = self.memory[side].slope(x_trail, half) {
+            if let Some(m) = self.memory[side].slope_tracked(0, x_trail, half) {
                 let v_trail = self.progress[side].unwrap_or(base[trail]) + axr[trail];
                 err[side] = vz[trail] - m * v_trail;
                 leads[side] = Some(lead);
@@ -614,7 +612,7 @@ impl Controller {
         }
     }
 
-    /// A side's pivot speed along x, m/s (signed), and its wheels' path
+    /// Each side's pivot speed along x, m/s (signed), and its wheels' path
     /// slopes (dz/dx) into `s`.
     ///
     /// Each wheel rolls along its path at its surface speed `w`, so over
@@ -635,23 +633,18 @@ impl Controller {
     /// step, and on a 55° one by ±0.1 m/s. Returns the pivot's speed now
     /// (from the newest speeds), for the odometry; the window's pivot speed
     /// is kept for the anchor.
-    fn pivot_speed(
+    fn pivot_speeds(
         &mut self,
-        side: usize,
         vz: &[f64; WHEELS],
         axr: &[f64; WHEELS],
         mean: &[f64; 12],
         s: &mut [f64; WHEELS],
-    ) -> f64 {
-        let (f, r) = SIDES[side];
-        // The wheels' speeds over the derivative's window, the same window
-        // the vertical velocities come from (see the doc above).
-        let (wf, wr) = (mean[2 * WHEELS + f], mean[2 * WHEELS + r]);
-        let swing = 0.5 * (axr[f] + axr[r]);
-        let mut p = match self.progress[side] {
-            Some(p) => p,
-            None => 0.5 * (wf + wr) - swing,
-        };
+    ) -> [f64; 2] {
+        // Both sides at once, lane by lane: two independent chains of
+        // divisions and square roots overlap (the arithmetic of each side is
+        // exactly that of one side alone).
+        const F: [usize; 2] = [0, 1];
+        const R: [usize; 2] = [2, 3];
         let t = self.tan_max;
         let slope_of = |i: usize, p: f64| {
             let g = p + axr[i];
@@ -661,17 +654,42 @@ impl Controller {
                 0.0
             }
         };
-        for _ in 0..2 {
-            let (sf, sr) = (slope_of(f, p), slope_of(r, p));
-            p = 0.5 * (wf / (1.0 + sf * sf).sqrt() + wr / (1.0 + sr * sr).sqrt()) - swing;
+        // The wheels' speeds over the derivative's window, the same window
+        // the vertical velocities come from (see the doc above).
+        let mut wf = [0.0; 2];
+        let mut wr = [0.0; 2];
+        let mut swing = [0.0; 2];
+        let mut p = [0.0; 2];
+        for k in 0..2 {
+            wf[k] = mean[2 * WHEELS + F[k]];
+            wr[k] = mean[2 * WHEELS + R[k]];
+            swing[k] = 0.5 * (axr[F[k]] + axr[R[k]]);
+            p[k] = match self.progress[k] {
+                Some(p) => p,
+                None => 0.5 * (wf[k] + wr[k]) - swing[k],
+            };
         }
-        s[f] = slope_of(f, p);
-        s[r] = slope_of(r, p);
-        self.progress[side] = Some(p);
+        for _ in 0..2 {
+            let mut next = [0.0; 2];
+            for k in 0..2 {
+                let (sf, sr) = (slope_of(F[k], p[k]), slope_of(R[k], p[k]));
+                next[k] = 0.5 * (wf[k] / (1.0 + sf * sf).sqrt() + wr[k] / (1.0 + sr * sr).sqrt())
+                    - swing[k];
+            }
+            p = next;
+        }
         // The pivot's speed now, for the odometry: the newest speeds.
-        let (sf, sr) = (s[f], s[r]);
-        let (wf, wr) = (self.wheel_speed[f], self.wheel_speed[r]);
-        0.5 * (wf / (1.0 + sf * sf).sqrt() + wr / (1.0 + sr * sr).sqrt()) - swing
+        let w = self.wheel_speed;
+        let mut now = [0.0; 2];
+        for k in 0..2 {
+            let (sf, sr) = (slope_of(F[k], p[k]), slope_of(R[k], p[k]));
+            s[F[k]] = sf;
+            s[R[k]] = sr;
+            self.progress[k] = Some(p[k]);
+            now[k] =
+                0.5 * (w[F[k]] / (1.0 + sf * sf).sqrt() + w[R[k]] / (1.0 + sr * sr).sqrt()) - swing[k];
+        }
+        now
     }
 
     /// Advance the drive model by one step: the speed each wheel really had

@@ -16,6 +16,67 @@ use crate::geometry::WHEELS;
 pub const CELLS: usize = 512;
 const _: () = assert!(CELLS.is_power_of_two());
 
+/// Fits a [`TerrainMemory`] keeps up to date as their windows slide, one per
+/// caller ([`TerrainMemory::slope_tracked`]'s `which`).
+pub const TRACKED_FITS: usize = 2;
+
+/// Slides between full recomputations of a tracked fit: each slide adds
+/// and subtracts, so its rounding error walks; a recomputation resets it.
+/// At 256 it stays below 1e-13 of the slope.
+const REFIT_EVERY: u32 = 256;
+
+/// A least-squares fit's running sums over the cells `lo..=hi`: `Σ y` and
+/// `Σ (c - lo) y`.
+#[derive(Debug, Clone, Copy)]
+struct Fit {
+    lo: i64,
+    hi: i64,
+    sy: f64,
+    sk: f64,
+    /// The memory's `epoch` the sums are valid at; `u64::MAX`: none.
+    epoch: u64,
+    slides: u32,
+}
+
+impl Fit {
+    const NONE: Fit = Fit {
+        lo: 0,
+        hi: -1,
+        sy: 0.0,
+        sk: 0.0,
+        epoch: u64::MAX,
+        slides: 0,
+    };
+
+    #[inline]
+    fn push_back(&mut self, y: f64) {
+        self.hi += 1;
+        self.sk += (self.hi - self.lo) as f64 * y;
+        self.sy += y;
+    }
+
+    #[inline]
+    fn pop_back(&mut self, y: f64) {
+        self.sk -= (self.hi - self.lo) as f64 * y;
+        self.sy -= y;
+        self.hi -= 1;
+    }
+
+    #[inline]
+    fn push_front(&mut self, y: f64) {
+        self.lo -= 1;
+        self.sk += self.sy;
+        self.sy += y;
+    }
+
+    #[inline]
+    fn pop_front(&mut self, y: f64) {
+        self.sy -= y;
+        self.lo += 1;
+        self.sk -= self.sy;
+    }
+}
+
 /// Height memory for one side, indexed by terrain coordinate.
 #[derive(Debug, Clone)]
 pub struct TerrainMemory {
@@ -26,6 +87,14 @@ pub struct TerrainMemory {
     value: [f64; CELLS],
     /// The last point written, to fill the cells in between.
     last: Option<(f64, f64)>,
+    /// `12 / (n (n² - 1) cell_m)` for a fit over `n` cells, 1/m (a table,
+    /// so that a fit takes no division).
+    fit_scale: [f64; CELLS / 2 + 1],
+    /// Counts the writes that set cells (and the clears).
+    epoch: u64,
+    /// The cells the latest write set, `lo..=hi`.
+    last_set: (i64, i64),
+    fits: [Fit; TRACKED_FITS],
 }
 
 impl TerrainMemory {
@@ -37,6 +106,13 @@ impl TerrainMemory {
             id: [i64::MIN; CELLS],
             value: [0.0; CELLS],
             last: None,
+            fit_scale: std::array::from_fn(|n| {
+                let n = n as f64;
+                12.0 / (n * (n * n - 1.0) * cell_m)
+            }),
+            epoch: 0,
+            last_set: (0, -1),
+            fits: [Fit::NONE; TRACKED_FITS],
         }
     }
 
@@ -49,6 +125,8 @@ impl TerrainMemory {
     pub fn clear(&mut self) {
         self.id = [i64::MIN; CELLS];
         self.last = None;
+        // Two: no fit survives it, even one a single write behind.
+        self.epoch += 2;
     }
 
     /// Ring slot of a cell: `CELLS` is a power of two, so masking the two's
@@ -73,9 +151,14 @@ impl TerrainMemory {
             let first = floor_i64(lo * self.per_m - 0.5) + 1;
             let last = floor_i64(hi * self.per_m - 0.5);
             if last - first < (CELLS / 4) as i64 {
+                if first <= last {
+                    self.epoch += 1;
+                    self.last_set = (first, last);
+                }
+                let grad = (value - v0) / dx;
                 for c in first..=last {
                     let xc = (c as f64 + 0.5) * self.cell_m;
-                    self.set(c, v0 + (value - v0) * (xc - x0) / dx);
+                    self.set(c, v0 + grad * (xc - x0));
                 }
             }
         }
@@ -123,23 +206,107 @@ impl TerrainMemory {
         if hi - lo < 1 || hi - lo >= (CELLS / 2) as i64 {
             return None;
         }
-        // Cells are evenly spaced: the sums over their offsets k = 0..n are
-        // closed forms, and only the heights need a pass.
-        let (mut sy, mut sky, mut k) = (0.0, 0.0, 0.0);
-        for c in lo..=hi {
-            let i = Self::slot(c);
-            if self.id[i] != c {
+        // Cells are evenly spaced: the slope is Σ (k - k̄) y_k over
+        // Σ (k - k̄)² = n (n² - 1) / 12, in cells, for offsets k = 0..n.
+        let n = (hi - lo + 1) as usize;
+        let km = 0.5 * (n - 1) as f64;
+        let start = Self::slot(lo);
+        let sky = if start + n <= CELLS {
+            if !known(&self.id[start..start + n], lo) {
                 return None;
             }
-            let y = self.value[i];
-            sy += y;
-            sky += k * y;
-            k += 1.0;
+            centred_moment(&self.value[start..start + n], -km)
+        } else {
+            // The window wraps round the ring: two runs.
+            let first = CELLS - start;
+            let rest = n - first;
+            if !known(&self.id[start..], lo) || !known(&self.id[..rest], lo + first as i64) {
+                return None;
+            }
+            centred_moment(&self.value[start..], -km)
+                + centred_moment(&self.value[..rest], first as f64 - km)
+        };
+        Some(sky * self.fit_scale[n])
+    }
+
+    /// [`Self::slope`], kept up to date as its window slides: a caller
+    /// that asks for about the same window every step (`which`, below
+    /// [`TRACKED_FITS`], names its fit) pays for the cells that entered and
+    /// left it, not for the whole window. Equal to `slope` to rounding
+    /// (below 1e-13 of the slope; the sums are recomputed every 256 slides).
+    pub fn slope_tracked(&mut self, which: usize, x_m: f64, half_m: f64) -> Option<f64> {
+        let lo = floor_i64((x_m - half_m) * self.per_m - 0.5) + 1;
+        let hi = floor_i64((x_m + half_m) * self.per_m - 0.5);
+        if hi - lo < 1 || hi - lo >= (CELLS / 2) as i64 {
+            return None;
         }
-        let n = k;
-        let sk = 0.5 * n * (n - 1.0);
-        let skk = (n - 1.0) * n * (2.0 * n - 1.0) / 6.0;
-        Some((n * sky - sk * sy) / ((n * skk - sk * sk) * self.cell_m))
+        let mut f = self.fits[which];
+        let current = f.epoch == self.epoch
+            || (f.epoch.wrapping_add(1) == self.epoch && !self.aliases(self.last_set, f.lo, f.hi));
+        let slide = current
+            && f.slides < REFIT_EVERY
+            && lo <= f.hi
+            && hi >= f.lo
+            // Cells that enter must be known; those that stay are.
+            && (lo >= f.lo || self.known_cells(lo, f.lo - 1))
+            && (hi <= f.hi || self.known_cells(f.hi + 1, hi));
+        if slide {
+            while f.lo < lo {
+                f.pop_front(self.value[Self::slot(f.lo)]);
+            }
+            while f.hi > hi {
+                f.pop_back(self.value[Self::slot(f.hi)]);
+            }
+            while f.lo > lo {
+                f.push_front(self.value[Self::slot(f.lo - 1)]);
+            }
+            while f.hi < hi {
+                f.push_back(self.value[Self::slot(f.hi + 1)]);
+            }
+            f.slides += 1;
+        } else {
+            if !self.known_cells(lo, hi) {
+                self.fits[which] = Fit::NONE;
+                return None;
+            }
+            f = Fit {
+                lo,
+                hi: lo - 1,
+                ..Fit::NONE
+            };
+            for c in lo..=hi {
+                f.push_back(self.value[Self::slot(c)]);
+            }
+        }
+        f.epoch = self.epoch;
+        self.fits[which] = f;
+        let n = (hi - lo + 1) as usize;
+        Some((f.sk - 0.5 * (n - 1) as f64 * f.sy) * self.fit_scale[n])
+    }
+
+    /// Whether every cell of `lo..=hi` (fewer than `CELLS`) is known.
+    fn known_cells(&self, lo: i64, hi: i64) -> bool {
+        let n = (hi - lo + 1) as usize;
+        let start = Self::slot(lo);
+        if start + n <= CELLS {
+            known(&self.id[start..start + n], lo)
+        } else {
+            let first = CELLS - start;
+            known(&self.id[start..], lo) && known(&self.id[..n - first], lo + first as i64)
+        }
+    }
+
+    /// Whether cells `set.0..=set.1` share a slot with any of `lo..=hi`.
+    fn aliases(&self, set: (i64, i64), lo: i64, hi: i64) -> bool {
+        let (a, b) = set;
+        if b < a || hi < lo {
+            return false;
+        }
+        if b - a + 1 >= CELLS as i64 || hi - lo + 1 >= CELLS as i64 {
+            return true;
+        }
+        let m = CELLS as i64;
+        (a - lo).rem_euclid(m) <= hi - lo || (lo - a).rem_euclid(m) <= b - a
     }
 
     /// The value recorded at `x_m`, if that cell was written during the
@@ -206,6 +373,37 @@ pub fn seed_plane(ax: &[f64; WHEELS], h: &[f64; WHEELS], track_m: f64) -> [f64; 
         }
     }
     plane
+}
+
+/// Whether `ids` are the cells `c0, c0 + 1, ...` (each slot holds the cell
+/// it was last written for).
+#[inline]
+fn known(ids: &[i64], c0: i64) -> bool {
+    let mut bad = 0i64;
+    for (k, &id) in ids.iter().enumerate() {
+        bad |= id ^ (c0 + k as i64);
+    }
+    bad == 0
+}
+
+/// `Σ (k0 + k) y_k`, in four independent sums so that the additions
+/// overlap.
+#[inline]
+fn centred_moment(y: &[f64], k0: f64) -> f64 {
+    let mut acc = [0.0; 4];
+    let mut k = [k0, k0 + 1.0, k0 + 2.0, k0 + 3.0];
+    let chunks = y.chunks_exact(4);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for j in 0..4 {
+            acc[j] += k[j] * c[j];
+            k[j] += 4.0;
+        }
+    }
+    for (j, &v) in rest.iter().enumerate() {
+        acc[j] += k[j] * v;
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3])
 }
 
 /// `x.floor() as i64` without libm's software `floor` (the baseline x86-64
