@@ -17,17 +17,40 @@
 /// Largest window, samples.
 pub const MAX_WINDOW: usize = 64;
 
-/// Least-squares derivative over the last `window` samples, kept oldest
-/// first in a fixed array (a shift per push is cheaper than ring arithmetic
-/// for the small windows used).
+/// Pushes between full recomputations of the running sums: each push adds
+/// and subtracts, so their rounding error walks; a recomputation resets it.
+const RESUM_EVERY: u32 = 256;
+
+/// Least-squares derivative over the last `window` samples.
+///
+/// The samples sit in a ring, and the fit's sums (of the times, their
+/// squares, the values and their products with the times) are kept
+/// running: a push adds the new sample and takes off those that left, so a
+/// step costs the same for a 5-sample window as for a 64-sample one. The
+/// sums are taken relative to the newest sample's time and values (rebased
+/// at every push), so that neither an hour's clock nor a large height costs
+/// precision.
 #[derive(Debug, Clone)]
 pub struct Derivative<const N: usize> {
     window: usize,
     /// Time span, s; 0: the last `window` samples, whatever their span.
     span_s: f64,
     len: usize,
+    /// Ring index of the oldest sample.
+    head: usize,
     t: [f64; MAX_WINDOW],
     y: [[f64; N]; MAX_WINDOW],
+    /// The time (the newest sample's) the sums' times are relative to, s.
+    t_ref: f64,
+    /// The values (the newest sample's) the sums' values are relative to.
+    y_ref: [f64; N],
+    /// `Σ τ` and `Σ τ²`, τ = t - t_ref.
+    st: f64,
+    stt: f64,
+    /// `Σ y'` and `Σ τ y'`, y' = y - y_ref.
+    sy: [f64; N],
+    sty: [f64; N],
+    pushes: u32,
 }
 
 /// One derivative estimate.
@@ -59,14 +82,28 @@ impl<const N: usize> Derivative<N> {
                 0.0
             },
             len: 0,
+            head: 0,
             t: [0.0; MAX_WINDOW],
             y: [[0.0; N]; MAX_WINDOW],
+            t_ref: 0.0,
+            y_ref: [0.0; N],
+            st: 0.0,
+            stt: 0.0,
+            sy: [0.0; N],
+            sty: [0.0; N],
+            pushes: 0,
         }
     }
 
     /// Forget the history.
     pub fn reset(&mut self) {
         self.len = 0;
+        self.head = 0;
+    }
+
+    #[inline]
+    fn at(&self, k: usize) -> usize {
+        (self.head + k) % MAX_WINDOW
     }
 
     /// Add a sample at time `t` (s).
@@ -77,18 +114,77 @@ impl<const N: usize> Derivative<N> {
         let mut drop = (self.len + 1).saturating_sub(self.window);
         if self.span_s > 0.0 {
             let oldest = t - self.span_s * (1.0 + 1e-3) - 1e-6;
-            while drop + 1 < self.len && self.t[drop] < oldest {
+            while drop + 1 < self.len && self.t[self.at(drop)] < oldest {
                 drop += 1;
             }
         }
-        if drop > 0 {
-            self.t.copy_within(drop..self.len, 0);
-            self.y.copy_within(drop..self.len, 0);
+        let resum = self.len == 0 || self.pushes >= RESUM_EVERY;
+        if !resum {
+            for _ in 0..drop {
+                let k = self.head;
+                let tau = self.t[k] - self.t_ref;
+                self.st -= tau;
+                self.stt -= tau * tau;
+                for i in 0..N {
+                    let v = self.y[k][i] - self.y_ref[i];
+                    self.sy[i] -= v;
+                    self.sty[i] -= tau * v;
+                }
+                self.head = (self.head + 1) % MAX_WINDOW;
+                self.len -= 1;
+            }
+        } else {
+            self.head = self.at(drop);
             self.len -= drop;
         }
-        self.t[self.len] = t;
-        self.y[self.len] = *y;
+        let k = self.at(self.len);
+        self.t[k] = t;
+        self.y[k] = *y;
         self.len += 1;
+        if resum {
+            self.resum();
+            return;
+        }
+        // Rebase the times and values on the new sample's (whose τ and y'
+        // are then 0), so that the sums stay the size of the window's
+        // spread and the fit's differences lose nothing to cancellation.
+        let n = (self.len - 1) as f64;
+        let d = t - self.t_ref;
+        let st = self.st;
+        self.stt += d * (n * d - 2.0 * st);
+        self.st -= n * d;
+        for i in 0..N {
+            let e = y[i] - self.y_ref[i];
+            // Σ (τ - d)(v - e) = Σ τ v - e Σ τ - d Σ v + n d e
+            self.sty[i] += n * d * e - e * st - d * self.sy[i];
+            self.sy[i] -= n * e;
+        }
+        self.t_ref = t;
+        self.y_ref = *y;
+        self.pushes += 1;
+    }
+
+    /// Sum the window afresh, relative to its newest sample.
+    fn resum(&mut self) {
+        let newest = self.at(self.len - 1);
+        self.t_ref = self.t[newest];
+        self.y_ref = self.y[newest];
+        self.st = 0.0;
+        self.stt = 0.0;
+        self.sy = [0.0; N];
+        self.sty = [0.0; N];
+        for j in 0..self.len {
+            let k = self.at(j);
+            let tau = self.t[k] - self.t_ref;
+            self.st += tau;
+            self.stt += tau * tau;
+            for i in 0..N {
+                let v = self.y[k][i] - self.y_ref[i];
+                self.sy[i] += v;
+                self.sty[i] += tau * v;
+            }
+        }
+        self.pushes = 0;
     }
 
     /// The slope, once two samples are in.
@@ -97,50 +193,39 @@ impl<const N: usize> Derivative<N> {
         if n < 2 {
             return None;
         }
-        let (t, y) = (&self.t[..n], &self.y[..n]);
         if n == 2 {
             // The paper's two-point difference, computed exactly as printed.
-            let dt = t[1] - t[0];
+            let (a, b) = (self.at(0), self.at(1));
+            let dt = self.t[b] - self.t[a];
+            let (y0, y1) = (&self.y[a], &self.y[b]);
             let mut rate = [0.0; N];
-            for (i, r) in rate.iter_mut().enumerate() {
-                *r = (y[1][i] - y[0][i]) / dt;
+            let mut mean = [0.0; N];
+            for i in 0..N {
+                rate[i] = (y1[i] - y0[i]) / dt;
+                mean[i] = 0.5 * (y0[i] + y1[i]);
             }
             return Some(Slope {
                 rate,
                 sxx: 0.5 * dt * dt,
                 lag_s: 0.5 * dt,
-                mean: core::array::from_fn(|i| 0.5 * (y[0][i] + y[1][i])),
+                mean,
             });
         }
-        let t0 = t[n - 1];
         let inv = 1.0 / n as f64;
-        let mut tm = 0.0;
-        let mut ym = [0.0; N];
-        for k in 0..n {
-            tm += t[k] - t0;
-            for i in 0..N {
-                ym[i] += y[k][i];
-            }
-        }
-        tm *= inv;
-        for m in ym.iter_mut() {
-            *m *= inv;
-        }
-        let mut sxx = 0.0;
-        let mut sxy = [0.0; N];
-        for k in 0..n {
-            let d = t[k] - t0 - tm;
-            sxx += d * d;
-            for i in 0..N {
-                sxy[i] += d * (y[k][i] - ym[i]);
-            }
-        }
+        let tm = self.st * inv;
+        let sxx = self.stt - tm * self.st;
         let inv_sxx = 1.0 / sxx;
+        let mut rate = [0.0; N];
+        let mut mean = [0.0; N];
+        for i in 0..N {
+            rate[i] = (self.sty[i] - tm * self.sy[i]) * inv_sxx;
+            mean[i] = self.y_ref[i] + self.sy[i] * inv;
+        }
         Some(Slope {
-            rate: sxy.map(|s| s * inv_sxx),
+            rate,
             sxx,
             lag_s: -tm,
-            mean: ym,
+            mean,
         })
     }
 }
