@@ -86,7 +86,22 @@ pub fn limit(v: f64, prev: f64, max_speed: f64, max_step: f64) -> (f64, bool) {
         };
         return (held, true);
     }
-    let a = v.max(prev - max_step).min(prev + max_step);
-    let b = a.max(-max_speed).min(max_speed);
+    // All finite (or an infinite step): plain comparisons, which compile
+    // to single min/max instructions.
+    let (lo, hi) = (prev - max_step, prev + max_step);
+    let a = if v < lo {
+        lo
+    } else if v > hi {
+        hi
+    } else {
+        v
+    };
+    let b = if a < -max_speed {
+        -max_speed
+    } else if a > max_speed {
+        max_speed
+    } else {
+        a
+    };
     (b, b != v)
 }

@@ -9,6 +9,7 @@ use crate::derivative::Derivative;
 use crate::estimator::{Estimator, EstimatorKind};
 use crate::flags;
 use crate::geometry::WHEELS;
+use crate::kinematics::Arm;
 use crate::preview::{seed_plane, TerrainMemory};
 
 /// One step's inputs.
@@ -157,10 +158,48 @@ fn lead_trail(side: usize, base: &[f64; WHEELS]) -> Option<(usize, usize)> {
     }
 }
 
+/// `[f(0), f(1)]`, written so that the compiler keeps the two lanes side by
+/// side (one SIMD instruction for both sides' divisions and roots).
+#[inline(always)]
+fn lanes(f: impl Fn(usize) -> f64) -> [f64; 2] {
+    [f(0), f(1)]
+}
+
+/// Path slope `vz / g` per lane, clamped to `±tan_max`, and 0 where the
+/// wheel barely moves along x (|g| ≤ 1 µm/s). Branch-free, so both lanes
+/// go through one division.
+#[inline(always)]
+fn path_slopes(vz: [f64; 2], g: [f64; 2], tan_max: f64) -> [f64; 2] {
+    let moving = [g[0].abs() > 1e-6, g[1].abs() > 1e-6];
+    let q = [
+        vz[0] / if moving[0] { g[0] } else { 1.0 },
+        vz[1] / if moving[1] { g[1] } else { 1.0 },
+    ];
+    lanes(|k| {
+        if moving[k] {
+            q[k].clamp(-tan_max, tan_max)
+        } else {
+            0.0
+        }
+    })
+}
+
+/// The pivot's speed along x from its wheels' surface speeds and path
+/// slopes: the mean of `w / sqrt(1 + s²)`, less the rocker's swing.
+#[inline(always)]
+fn pivot(wf: [f64; 2], sf: [f64; 2], wr: [f64; 2], sr: [f64; 2], swing: [f64; 2]) -> [f64; 2] {
+    let df = [(1.0 + sf[0] * sf[0]).sqrt(), (1.0 + sf[1] * sf[1]).sqrt()];
+    let dr = [(1.0 + sr[0] * sr[0]).sqrt(), (1.0 + sr[1] * sr[1]).sqrt()];
+    let qf = [wf[0] / df[0], wf[1] / df[1]];
+    let qr = [wr[0] / dr[0], wr[1] / dr[1]];
+    lanes(|k| 0.5 * (qf[k] + qr[k]) - swing[k])
+}
+
 /// The controller.
 #[derive(Debug, Clone)]
 pub struct Controller {
     cfg: ControllerConfig,
+    arm: Arm,
     tan_max: f64,
     max_step_rate: f64,
     height_var: f64,
@@ -209,6 +248,7 @@ impl Controller {
             0.0
         };
         Ok(Self {
+            arm: Arm::new(&cfg.geometry),
             tan_max,
             max_step_rate: if c.max_accel_mps2 > 0.0 {
                 c.max_accel_mps2
@@ -331,11 +371,9 @@ impl Controller {
     /// Run one step. On error nothing inside the controller changes.
     pub fn step(&mut self, s: &Sample) -> Result<Output, StepError> {
         let dt = self.validate(s)?;
-        let g = self.cfg.geometry;
         let (h, ax) = self
-            .cfg
-            .kinematics
-            .heights_and_x(&g, s.roll, s.pitch, s.rocker);
+            .arm
+            .heights_and_x(self.cfg.kinematics, s.roll, s.pitch, s.rocker);
         let est = self.estimator.update(&h, dt);
         let epoch = *self.epoch.get_or_insert(s.utime);
         let t = (s.utime - epoch) as f64 * 1e-6;
@@ -345,7 +383,7 @@ impl Controller {
         series[WHEELS..2 * WHEELS].copy_from_slice(&ax);
         series[2 * WHEELS..].copy_from_slice(&self.wheel_speed);
         self.derivative.push(t, &series);
-        let base = base_speeds(&g, s.forward, s.yaw_rate);
+        let base = base_speeds(&self.cfg.geometry, s.forward, s.yaw_rate);
         let mut out = Output {
             base_velocity: base,
             kinematic_height: h,
@@ -380,14 +418,16 @@ impl Controller {
         out: &mut Output,
         cmd: &mut [f64; WHEELS],
     ) {
-        let cfg = self.cfg;
+        // The parts of the config this uses (not all of it: a step copies
+        // no more than it needs).
+        let (prediction, preview) = (self.cfg.prediction, self.cfg.preview);
         let var = if self.height_var > 0.0 {
             self.height_var / slope.sxx
         } else {
             0.0
         };
-        let paper_mode = cfg.compensation.mode == CompensationMode::Paper;
-        let swing = cfg.compensation.rocker_swing && !paper_mode;
+        let paper_mode = self.cfg.compensation.mode == CompensationMode::Paper;
+        let swing = self.cfg.compensation.rocker_swing && !paper_mode;
         let base = out.base_velocity;
         let mut vz = [0.0; WHEELS];
         let mut axr = [0.0; WHEELS];
@@ -397,7 +437,7 @@ impl Controller {
                 axr[i] = slope.rate[WHEELS + i];
             }
         }
-        if cfg.preview.enabled && cfg.preview.anchor {
+        if preview.enabled && preview.anchor {
             self.anchor(dt, ax, &axr, &base, &mut vz);
         }
         out.vertical_velocity = vz;
@@ -421,13 +461,13 @@ impl Controller {
             self.odometry_m[side] += pivot[side] * dt;
         }
         let mut used = s;
-        if cfg.prediction.enabled {
+        if prediction.enabled {
             // The slope's rate of change over at least `rate_span_s`: over
             // one step at 20 Hz, over several at higher rates, so that the
             // extrapolation's gain (horizon / span) does not grow with the
             // rate and amplify the step-to-step jitter of the estimate.
-            if let Some((t0, prev)) = self.slope_history.at_least(t, cfg.prediction.rate_span_s) {
-                let k = cfg.prediction.horizon_s / (t - t0);
+            if let Some((t0, prev)) = self.slope_history.at_least(t, prediction.rate_span_s) {
+                let k = prediction.horizon_s / (t - t0);
                 for i in 0..WHEELS {
                     used[i] = s[i] + k * (s[i] - prev[i]);
                 }
@@ -435,7 +475,7 @@ impl Controller {
             self.slope_history.push(t, s);
         }
         let mut previewed = [false; WHEELS];
-        if cfg.preview.enabled {
+        if preview.enabled {
             for side in 0..2 {
                 let Some((lead, trail)) = lead_trail(side, &base) else {
                     continue;
@@ -444,10 +484,10 @@ impl Controller {
                 // The leading wheel's height, where it is now: anchored to
                 // the recorded ground under the trailing wheel (plus the
                 // exact height difference of the two wheels) when known.
-                if cfg.preview.anchor && self.memory[side].is_empty() {
+                if preview.anchor && self.memory[side].is_empty() {
                     self.seed_memory(side, lead, trail, ax, track);
                 }
-                let z = if cfg.preview.anchor {
+                let z = if preview.anchor {
                     self.memory[side]
                         .read(odo + ax[trail])
                         .map_or(track[lead], |m| m + track[lead] - track[trail])
@@ -459,8 +499,8 @@ impl Controller {
                 // after the drives' lead time: a centred fit over the
                 // baseline (or the step, if longer).
                 let v = pivot[side] + axr[trail];
-                let x_mid = odo + ax[trail] + v * (cfg.preview.lead_s + 0.5 * dt);
-                let half = (0.5 * cfg.preview.baseline_m).max((0.5 * v * dt).abs());
+                let x_mid = odo + ax[trail] + v * (preview.lead_s + 0.5 * dt);
+                let half = (0.5 * preview.baseline_m).max((0.5 * v * dt).abs());
                 if let Some(sx) = self.memory[side].slope_tracked(1, x_mid, half) {
                     used[trail] = sx.clamp(-self.tan_max, self.tan_max);
                     previewed[trail] = true;
@@ -481,7 +521,7 @@ impl Controller {
             } else {
                 base[i]
             };
-            let vz_used = if paper_mode && !cfg.prediction.enabled && !previewed[i] {
+            let vz_used = if paper_mode && !prediction.enabled && !previewed[i] {
                 vz[i]
             } else {
                 used[i] * b
@@ -646,50 +686,36 @@ impl Controller {
         const F: [usize; 2] = [0, 1];
         const R: [usize; 2] = [2, 3];
         let t = self.tan_max;
-        let slope_of = |i: usize, p: f64| {
-            let g = p + axr[i];
-            if g.abs() > 1e-6 {
-                (vz[i] / g).clamp(-t, t)
-            } else {
-                0.0
-            }
-        };
+        let pick = |a: &[f64; WHEELS], idx: [usize; 2]| [a[idx[0]], a[idx[1]]];
+        let (vf, vr) = (pick(vz, F), pick(vz, R));
+        let (af, ar) = (pick(axr, F), pick(axr, R));
         // The wheels' speeds over the derivative's window, the same window
         // the vertical velocities come from (see the doc above).
-        let mut wf = [0.0; 2];
-        let mut wr = [0.0; 2];
-        let mut swing = [0.0; 2];
+        let wf = [mean[2 * WHEELS], mean[2 * WHEELS + 1]];
+        let wr = [mean[2 * WHEELS + 2], mean[2 * WHEELS + 3]];
+        let swing = lanes(|k| 0.5 * (af[k] + ar[k]));
         let mut p = [0.0; 2];
         for k in 0..2 {
-            wf[k] = mean[2 * WHEELS + F[k]];
-            wr[k] = mean[2 * WHEELS + R[k]];
-            swing[k] = 0.5 * (axr[F[k]] + axr[R[k]]);
             p[k] = match self.progress[k] {
                 Some(p) => p,
                 None => 0.5 * (wf[k] + wr[k]) - swing[k],
             };
         }
         for _ in 0..2 {
-            let mut next = [0.0; 2];
-            for k in 0..2 {
-                let (sf, sr) = (slope_of(F[k], p[k]), slope_of(R[k], p[k]));
-                next[k] = 0.5 * (wf[k] / (1.0 + sf * sf).sqrt() + wr[k] / (1.0 + sr * sr).sqrt())
-                    - swing[k];
-            }
-            p = next;
+            let sf = path_slopes(vf, lanes(|k| p[k] + af[k]), t);
+            let sr = path_slopes(vr, lanes(|k| p[k] + ar[k]), t);
+            p = pivot(wf, sf, wr, sr, swing);
+        }
+        let sf = path_slopes(vf, lanes(|k| p[k] + af[k]), t);
+        let sr = path_slopes(vr, lanes(|k| p[k] + ar[k]), t);
+        for k in 0..2 {
+            s[F[k]] = sf[k];
+            s[R[k]] = sr[k];
+            self.progress[k] = Some(p[k]);
         }
         // The pivot's speed now, for the odometry: the newest speeds.
         let w = self.wheel_speed;
-        let mut now = [0.0; 2];
-        for k in 0..2 {
-            let (sf, sr) = (slope_of(F[k], p[k]), slope_of(R[k], p[k]));
-            s[F[k]] = sf;
-            s[R[k]] = sr;
-            self.progress[k] = Some(p[k]);
-            now[k] =
-                0.5 * (w[F[k]] / (1.0 + sf * sf).sqrt() + w[R[k]] / (1.0 + sr * sr).sqrt()) - swing[k];
-        }
-        now
+        pivot(pick(&w, F), sf, pick(&w, R), sr, swing)
     }
 
     /// Advance the drive model by one step: the speed each wheel really had

@@ -118,8 +118,11 @@ impl<const N: usize> Derivative<N> {
                 drop += 1;
             }
         }
-        let resum = self.len == 0 || self.pushes >= RESUM_EVERY;
-        if !resum {
+        // A two-sample window is the paper's difference, which needs no
+        // sums.
+        let sums = self.window > 2;
+        let resum = sums && (self.len == 0 || self.pushes >= RESUM_EVERY);
+        if sums && !resum {
             for _ in 0..drop {
                 let k = self.head;
                 let tau = self.t[k] - self.t_ref;
@@ -143,6 +146,9 @@ impl<const N: usize> Derivative<N> {
         self.len += 1;
         if resum {
             self.resum();
+            return;
+        }
+        if !sums {
             return;
         }
         // Rebase the times and values on the new sample's (whose τ and y'

@@ -301,10 +301,12 @@ impl Estimator {
         }
         let mut idx = [0usize, 1, 2, 3];
         // Sort four indices by d: a fixed network, no allocation.
+        // Branch-free: on noisy data each comparison is a coin toss.
         for (a, b) in [(0, 1), (2, 3), (0, 2), (1, 3), (1, 2)] {
-            if d[idx[b]] < d[idx[a]] {
-                idx.swap(a, b);
-            }
+            let (x, y) = (idx[a], idx[b]);
+            let swap = d[y] < d[x];
+            idx[a] = if swap { y } else { x };
+            idx[b] = if swap { x } else { y };
         }
         let tol = self.cfg.agreement_mps * dt.max(0.0);
         let (c, ground) = if d[idx[2]] - d[idx[1]] <= tol {

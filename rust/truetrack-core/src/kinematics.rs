@@ -264,3 +264,71 @@ pub fn heights_roll_after_pitch(g: &Geometry, roll: f64, pitch: f64, rocker: f64
         * Rotation3::from_axis_angle(&Vector3::y_axis(), pitch);
     body_positions(g, rocker).map(|p| (r * p).z)
 }
+
+/// The arm's constants a controller step needs, computed once from the
+/// geometry, so that the exact model's step takes three `sin_cos` calls
+/// (roll, pitch, rocker): `θ ± φ` come from the angle-addition identities.
+/// Equal to [`KinematicModel::heights_and_x`] to rounding (a few ulps) for
+/// the exact model, and bit for bit for the paper's, which is computed as
+/// printed: Algorithm 1 breaks exact ties (a symmetric stance) by a strict
+/// comparison, so an ulp there can change the reference wheel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Arm {
+    /// ℓ, m.
+    l: f64,
+    /// ρ/2, m.
+    half_rho: f64,
+    sin_phi: f64,
+    cos_phi: f64,
+    geometry: Geometry,
+}
+
+impl Arm {
+    /// The constants of `g`.
+    pub fn new(g: &Geometry) -> Self {
+        let (sin_phi, cos_phi) = g.phi_rad().sin_cos();
+        Self {
+            l: g.arm_m,
+            half_rho: 0.5 * g.rho_m,
+            sin_phi,
+            cos_phi,
+            geometry: *g,
+        }
+    }
+
+    /// Wheel heights and along-track x (m) under `model`; see
+    /// [`KinematicModel::heights_and_x`].
+    #[inline]
+    pub fn heights_and_x(
+        &self,
+        model: KinematicModel,
+        roll: f64,
+        pitch: f64,
+        rocker: f64,
+    ) -> ([f64; WHEELS], [f64; WHEELS]) {
+        if model == KinematicModel::Paper {
+            return model.heights_and_x(&self.geometry, roll, pitch, rocker);
+        }
+        let (l, sf, cf) = (self.l, self.sin_phi, self.cos_phi);
+        let (sg, cg) = roll.sin_cos();
+        let (sb, cb) = pitch.sin_cos();
+        let (st, ct) = rocker.sin_cos();
+        let (sp, cp) = (st * cf + ct * sf, ct * cf - st * sf); // θ + φ
+        let (sm, cm) = (st * cf - ct * sf, ct * cf + st * sf); // θ - φ
+        let ys = self.half_rho * sg;
+        let w = [
+            (l * cp, ys, -l * sp),
+            (l * cm, -ys, l * sm),
+            (-l * cm, ys, l * sm),
+            (-l * cp, -ys, -l * sp),
+        ];
+        let mut z = [0.0; WHEELS];
+        let mut x = [0.0; WHEELS];
+        for (i, &(xb, yb, zb)) in w.iter().enumerate() {
+            let q = yb + zb * cg;
+            z[i] = -xb * sb + cb * q;
+            x[i] = cb * xb + sb * q;
+        }
+        (z, x)
+    }
+}

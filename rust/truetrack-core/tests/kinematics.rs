@@ -180,3 +180,31 @@ fn exact_jacobian_matches_finite_differences() {
         assert!((x[i] - pos[i].x).abs() < 1e-15);
     }
 }
+
+#[test]
+fn arm_constants_give_the_same_heights_and_x() {
+    // Three sin_cos calls and angle addition against the direct form, over
+    // the whole accepted range (±45° each); the paper's model bit for bit.
+    let arm = Arm::new(&G);
+    let mut worst = 0.0f64;
+    let n = 41;
+    for i in 0..n {
+        for j in 0..n {
+            for k in 0..n {
+                let a = |m: usize| (m as f64 / (n - 1) as f64 - 0.5) * 90f64.to_radians();
+                let (r, p, t) = (a(i), a(j), a(k));
+                let (h, x) = KinematicModel::Paper.heights_and_x(&G, r, p, t);
+                assert_eq!((h, x), arm.heights_and_x(KinematicModel::Paper, r, p, t));
+                {
+                    let model = KinematicModel::Exact;
+                    let (h0, x0) = model.heights_and_x(&G, r, p, t);
+                    let (h1, x1) = arm.heights_and_x(model, r, p, t);
+                    for w in 0..4 {
+                        worst = worst.max((h0[w] - h1[w]).abs()).max((x0[w] - x1[w]).abs());
+                    }
+                }
+            }
+        }
+    }
+    assert!(worst < 1e-15, "largest difference {worst:e} m");
+}
