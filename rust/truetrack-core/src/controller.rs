@@ -184,15 +184,28 @@ fn path_slopes(vz: [f64; 2], g: [f64; 2], tan_max: f64) -> [f64; 2] {
     })
 }
 
-/// The pivot's speed along x from its wheels' surface speeds and path
-/// slopes: the mean of `w / sqrt(1 + s²)`, less the rocker's swing.
+/// `1 / sqrt(1 + s²)` per lane for the path slope `s` that
+/// [`path_slopes`] gives, without its division: `|g| / sqrt(g² + vz²)`
+/// where the slope is within `±tan_max`, `cos_max` (`1 / sqrt(1 +
+/// tan_max²)`) where it is clamped, and 1 where the wheel barely moves.
+/// A wheel of surface speed `w` then moves along x at `w` times this.
 #[inline(always)]
-fn pivot(wf: [f64; 2], sf: [f64; 2], wr: [f64; 2], sr: [f64; 2], swing: [f64; 2]) -> [f64; 2] {
-    let df = [(1.0 + sf[0] * sf[0]).sqrt(), (1.0 + sf[1] * sf[1]).sqrt()];
-    let dr = [(1.0 + sr[0] * sr[0]).sqrt(), (1.0 + sr[1] * sr[1]).sqrt()];
-    let qf = [wf[0] / df[0], wf[1] / df[1]];
-    let qr = [wr[0] / dr[0], wr[1] / dr[1]];
-    lanes(|k| 0.5 * (qf[k] + qr[k]) - swing[k])
+fn path_cos(vz: [f64; 2], g: [f64; 2], tan_max: f64, cos_max: f64) -> [f64; 2] {
+    let mut num = [1.0; 2];
+    let mut d2 = [1.0; 2];
+    for k in 0..2 {
+        let ga = g[k].abs();
+        if ga > 1e-6 {
+            if vz[k].abs() > tan_max * ga {
+                num[k] = cos_max;
+            } else {
+                num[k] = ga;
+                d2[k] = g[k] * g[k] + vz[k] * vz[k];
+            }
+        }
+    }
+    let d = [d2[0].sqrt(), d2[1].sqrt()];
+    [num[0] / d[0], num[1] / d[1]]
 }
 
 /// The controller.
@@ -201,6 +214,8 @@ pub struct Controller {
     cfg: ControllerConfig,
     arm: Arm,
     tan_max: f64,
+    /// `1 / sqrt(1 + tan_max²)`: the path's cosine at the slope clamp.
+    cos_max: f64,
     max_step_rate: f64,
     height_var: f64,
     estimator: Estimator,
@@ -250,6 +265,7 @@ impl Controller {
         Ok(Self {
             arm: Arm::new(&cfg.geometry),
             tan_max,
+            cos_max: 1.0 / (1.0 + tan_max * tan_max).sqrt(),
             max_step_rate: if c.max_accel_mps2 > 0.0 {
                 c.max_accel_mps2
             } else {
@@ -701,10 +717,16 @@ impl Controller {
                 None => 0.5 * (wf[k] + wr[k]) - swing[k],
             };
         }
+        let cos_max = self.cos_max;
+        let cosines = |p: [f64; 2]| {
+            (
+                path_cos(vf, lanes(|k| p[k] + af[k]), t, cos_max),
+                path_cos(vr, lanes(|k| p[k] + ar[k]), t, cos_max),
+            )
+        };
         for _ in 0..2 {
-            let sf = path_slopes(vf, lanes(|k| p[k] + af[k]), t);
-            let sr = path_slopes(vr, lanes(|k| p[k] + ar[k]), t);
-            p = pivot(wf, sf, wr, sr, swing);
+            let (cf, cr) = cosines(p);
+            p = lanes(|k| 0.5 * (wf[k] * cf[k] + wr[k] * cr[k]) - swing[k]);
         }
         let sf = path_slopes(vf, lanes(|k| p[k] + af[k]), t);
         let sr = path_slopes(vr, lanes(|k| p[k] + ar[k]), t);
@@ -715,7 +737,8 @@ impl Controller {
         }
         // The pivot's speed now, for the odometry: the newest speeds.
         let w = self.wheel_speed;
-        pivot(pick(&w, F), sf, pick(&w, R), sr, swing)
+        let (cf, cr) = cosines(p);
+        lanes(|k| 0.5 * (w[F[k]] * cf[k] + w[R[k]] * cr[k]) - swing[k])
     }
 
     /// Advance the drive model by one step: the speed each wheel really had
