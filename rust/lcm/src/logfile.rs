@@ -245,7 +245,10 @@ impl<R: Read> LogReader<R> {
         let channel = &self.buf[self.pos..self.pos + clen];
         if ev.channel.as_bytes() != channel {
             ev.channel.clear();
-            ev.channel.push_str(&String::from_utf8_lossy(channel));
+            match std::str::from_utf8(channel) {
+                Ok(c) => ev.channel.push_str(c),
+                Err(_) => ev.channel.push_str(&String::from_utf8_lossy(channel)),
+            }
         }
         self.pos += clen;
         // The data: from the buffer, and past it straight from the file,

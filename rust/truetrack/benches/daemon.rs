@@ -421,11 +421,17 @@ fn replay() {
         events / t_nat / 1e6,
         t_lib / t_nat
     );
+    // Replay, best of three like the readers.
     let cfg = DaemonConfig::default();
-    let t = Instant::now();
-    let stats =
-        truetrack::daemon::replay::replay(&cfg, &log, &tmp.join("out.lcmlog"), |_| {}).unwrap();
-    let secs = t.elapsed().as_secs_f64();
+    let (secs, stats) = (0..3)
+        .map(|_| {
+            let t = Instant::now();
+            let stats =
+                truetrack::daemon::replay::replay(&cfg, &log, &tmp.join("out.lcmlog"), |_| {})
+                    .unwrap();
+            (t.elapsed().as_secs_f64(), stats)
+        })
+        .fold((f64::MAX, Default::default()), |a, b| if b.0 < a.0 { b } else { a });
     println!(
         "Replay of a 1-hour 20 Hz log ({} events, {:.1} MB): {} steps in {:.3} s = {:.0} steps/s ({:.0} events/s)",
         stats.events,

@@ -146,7 +146,13 @@ pub fn replay(
                 None => {}
             }
         }
-        let t0 = monotonic_ns();
+        // Only an IMU sample steps (the others are stored): the clock is
+        // read for those alone, two reads per step rather than per event.
+        let t0 = if matches!(input, Input::Imu(..)) {
+            monotonic_ns()
+        } else {
+            0
+        };
         if let Some(mut step) = sup.input(&input) {
             step.status.compute_time_us = ((monotonic_ns() - t0) as f64 * 1e-3) as f32;
             write_step(&mut out, ev.timestamp, cmd_ch, st_ch, &step, &mut buf)?;
