@@ -352,14 +352,17 @@ impl Estimator {
                 r = i;
             }
         }
-        let n = ground.count_ones() as f64;
         let mut base = 0.0;
         for (i, t) in track.iter().enumerate() {
             if ground & (1 << i) != 0 {
                 base += t;
             }
         }
-        base /= n;
+        // The mean over the ground set, by a reciprocal (exact for one, two
+        // and four wheels; within an ulp for three): a division here held
+        // up the whole step.
+        const INV: [f64; 5] = [0.0, 1.0, 0.5, 1.0 / 3.0, 0.25];
+        base *= INV[ground.count_ones() as usize];
         Estimate {
             track,
             display: track.map(|t| t - base),
