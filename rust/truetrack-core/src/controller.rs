@@ -674,7 +674,8 @@ impl Controller {
             self.anchor_cache = (dt, alpha);
             alpha
         };
-        let common = (err[0] + err[1]) / n;
+        // n is 1 or 2: a multiply, exactly the division.
+        let common = (err[0] + err[1]) * if n == 2.0 { 0.5 } else { 1.0 };
         self.anchor_err += alpha * (common - self.anchor_err);
         for lead in leads.into_iter().flatten() {
             vz[lead] -= self.anchor_err;
