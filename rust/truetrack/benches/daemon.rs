@@ -5,11 +5,14 @@
 //!   cargo bench -p truetrack --bench daemon -- replay    `truetrack replay` on a 1-hour 20 Hz log
 //!
 //! With no argument, all three. `latency` runs in a private network
-//! namespace (needs root) and compares (a) the truetrack daemon, (b) a C
+//! namespace (needs root) and compares (a) the truetrack daemon with its
+//! defaults, (b) a C
 //! echo on Debian's liblcm that republishes each IMU message at once (the
 //! floor), (c) the paper's controller as a plain Python node on the PyPI
-//! `lcm` wheel, and (d) the daemon with both threads spinning for the
-//! hand-over (`rt.rt_spin_us`, `rt.io_spin_us`), at 20 Hz, 200 Hz and 1 kHz.
+//! `lcm` wheel, (d) the daemon with both threads spinning for the
+//! hand-over (`rt.rt_spin_us`, `rt.io_spin_us`) and (e) the daemon with
+//! both sleeping (`rt.anticipate_us = 0`, `rt.io_spin_us = 0`), at 20 Hz,
+//! 200 Hz and 1 kHz.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -192,7 +195,16 @@ fn latency() {
         "[trigger]\nmax_rate_hz = 5000.0\n[rt]\nrt_spin_us = 1000000\nio_spin_us = 2000\n",
     )
     .unwrap();
+    // The defaults before the RT thread anticipated the IMU and the I/O
+    // thread waited for the step: two thread wake-ups per hand-over.
+    let sleep_cfg = tmp.join("sleep.toml");
+    std::fs::write(
+        &sleep_cfg,
+        "[trigger]\nmax_rate_hz = 5000.0\n[rt]\nanticipate_us = 0\nio_spin_us = 0\n",
+    )
+    .unwrap();
     let truetrack_spin = truetrack.clone();
+    let truetrack_sleep = truetrack.clone();
     let targets: Vec<Target> = vec![
         (
             "(a) truetrack run",
@@ -213,6 +225,18 @@ fn latency() {
                     Command::new(&truetrack_spin)
                         .args(["run", "--lcm-url", URL, "--config"])
                         .arg(&spin_cfg),
+                )
+            }),
+            "ROVER_WHEEL_CMD",
+            cmd_utime,
+        ),
+        (
+            "(e) truetrack run, sleeping",
+            Box::new(move || {
+                spawn(
+                    Command::new(&truetrack_sleep)
+                        .args(["run", "--lcm-url", URL, "--config"])
+                        .arg(&sleep_cfg),
                 )
             }),
             "ROVER_WHEEL_CMD",
@@ -265,11 +289,12 @@ fn latency() {
             );
         }
         println!(
-            "{:<28} {:>5}Hz  truetrack adds {:.1} µs median over the C echo ({:.1} µs spinning)",
+            "{:<28} {:>5}Hz  truetrack adds {:.1} µs median over the C echo ({:.1} µs spinning, {:.1} µs sleeping)",
             "",
             rate,
-            medians[0] - medians[2],
-            medians[1] - medians[2]
+            medians[0] - medians[3],
+            medians[1] - medians[3],
+            medians[2] - medians[3]
         );
     }
 }
@@ -431,7 +456,13 @@ fn replay() {
                     .unwrap();
             (t.elapsed().as_secs_f64(), stats)
         })
-        .fold((f64::MAX, Default::default()), |a, b| if b.0 < a.0 { b } else { a });
+        .fold((f64::MAX, Default::default()), |a, b| {
+            if b.0 < a.0 {
+                b
+            } else {
+                a
+            }
+        });
     println!(
         "Replay of a 1-hour 20 Hz log ({} events, {:.1} MB): {} steps in {:.3} s = {:.0} steps/s ({:.0} events/s)",
         stats.events,

@@ -24,7 +24,7 @@ use std::time::Duration;
 use crossbeam_channel::bounded;
 use truetrack::daemon::config::{DaemonConfig, TriggerMode};
 use truetrack::daemon::os::{monotonic_ns, Wake};
-use truetrack::daemon::rt::{Counters, Inject, Latest, RtLoop};
+use truetrack::daemon::rt::{Anticipation, Counters, Inject, Latest, RtLoop};
 use truetrack::daemon::supervisor::{Input, Supervisor};
 use truetrack_core::flags;
 use truetrack_msgs::truetrack::{DriveCmdT, ImuT, RockerT, WheelStateT};
@@ -157,6 +157,9 @@ impl Feeder {
     }
 }
 
+/// The daemon's default anticipation, ns.
+const ANTICIPATE_NS: i64 = 1_000_000;
+
 fn run(mode: TriggerMode, inject: Inject) -> Seen {
     run_spinning(mode, inject, 0)
 }
@@ -195,6 +198,8 @@ fn run_spinning(mode: TriggerMode, inject: Inject, spin_ns: i64) -> Seen {
         wheel_state: wheel.clone(),
         inject,
         spin_ns,
+        anticipation: Anticipation::new(ANTICIPATE_NS),
+        awake_for_input: false,
     };
     let handle = std::thread::spawn(move || {
         IS_RT.with(|c| c.set(true));
@@ -287,8 +292,13 @@ fn run_spinning(mode: TriggerMode, inject: Inject, spin_ns: i64) -> Seen {
     f.seen
 }
 
+/// The tests here load both cores; the paced one measures timing, so they
+/// run one at a time.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 #[test]
 fn rt_thread_allocates_nothing_in_steady_state_or_on_fault_paths() {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let s = run(TriggerMode::Sensor, Inject::default());
     assert!(s.published >= 8_000, "the loop ran: {} steps", s.published);
     for (flag, path) in [
@@ -343,4 +353,85 @@ fn rt_thread_allocates_nothing_in_steady_state_or_on_fault_paths() {
         },
     );
     assert!(s.allocs >= 1_000, "{} allocations counted", s.allocs);
+}
+
+/// Steps and IMU samples caught awake, over `seconds` of paced inputs at
+/// `hz` (rocker, drive, wheel state and IMU each period, as from a rover).
+fn paced(hz: f64, seconds: f64, anticipate_ns: i64) -> (u64, u64) {
+    let mut cfg = DaemonConfig::default();
+    cfg.trigger.max_rate_hz = 1e9;
+    let (in_tx, in_rx) = bounded(1024);
+    let (out_tx, out_rx) = bounded(1 << 16);
+    let wake_rt = Arc::new(Wake::new().unwrap());
+    let stop = Arc::new(AtomicBool::new(false));
+    let counters = Arc::new(Counters::default());
+    let (drive, wheel) = (Latest::default(), Latest::default());
+    let rt = RtLoop {
+        sup: Supervisor::new(&cfg).unwrap(),
+        rx: in_rx,
+        tx: out_tx,
+        wake_rt: wake_rt.clone(),
+        wake_io: Arc::new(Wake::new().unwrap()),
+        stop: stop.clone(),
+        counters: counters.clone(),
+        mode: TriggerMode::Sensor,
+        period_ns: 1_000_000,
+        drive: drive.clone(),
+        wheel_state: wheel.clone(),
+        inject: Inject::default(),
+        spin_ns: 0,
+        anticipation: Anticipation::new(anticipate_ns),
+        awake_for_input: false,
+    };
+    let handle = std::thread::spawn(move || rt.run());
+    let mut f = Feeder {
+        in_tx,
+        drive,
+        wheel,
+        wake_rt,
+        counters: counters.clone(),
+        out_rx,
+        seen: Seen {
+            allocs: 0,
+            published: 0,
+            flags: 0,
+            rejected: 0,
+        },
+    };
+    let period_ns = (1e9 / hz) as i64;
+    let start = truetrack::daemon::os::monotonic_ns();
+    let n = (hz * seconds) as i64;
+    for k in 0..n {
+        truetrack::daemon::os::sleep_until(start + k * period_ns);
+        f.period(1_000_000 + k * period_ns / 1000, true, true, 0.01);
+        f.collect();
+    }
+    std::thread::sleep(Duration::from_millis(50));
+    stop.store(true, Ordering::SeqCst);
+    f.wake_rt.notify();
+    handle.join().unwrap();
+    f.collect();
+    (
+        f.seen.published,
+        counters.anticipated.load(Ordering::Relaxed),
+    )
+}
+
+#[test]
+fn at_a_steady_rate_the_rt_thread_is_awake_for_each_imu_sample() {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    // 200 Hz for 2 s. Awake for a sample: the hand-over costs no wake-up.
+    let (steps, caught) = paced(200.0, 2.0, ANTICIPATE_NS);
+    println!("anticipation on: {caught} of {steps} samples caught awake");
+    assert!(steps >= 390, "{steps} steps");
+    // The first samples set the period, and the feeder's own timer is as
+    // late and jittery as the RT thread's: over nine runs here 58-90 % were
+    // caught. The bound is well under that spread.
+    assert!(
+        caught as f64 >= steps as f64 / 3.0,
+        "{caught} of {steps} samples caught awake"
+    );
+    let (steps, caught) = paced(200.0, 1.0, 0);
+    assert!(steps >= 190, "{steps} steps");
+    assert_eq!(caught, 0, "anticipation off, yet {caught} samples caught");
 }

@@ -138,8 +138,14 @@ pub struct Rt {
     pub queue_capacity: usize,
     /// After handing an IMU sample to the RT thread, the I/O thread
     /// busy-waits up to this long for the step before sleeping, µs (saves a
-    /// thread wake-up per step; 0 disables).
+    /// thread wake-up per step; 0 disables). It ends when the step comes,
+    /// a few µs after the sample when the RT thread was awake for it.
     pub io_spin_us: u32,
+    /// The RT thread wakes shortly before the next IMU sample is due (from
+    /// the samples' own grid) and busy-waits for it: the hand-over then
+    /// costs no wake-up. The window holds the arrivals' jitter, at most
+    /// this many µs either side (and an eighth of the period); 0 disables.
+    pub anticipate_us: u32,
     /// The RT thread busy-waits this long for an input before sleeping, µs
     /// (saves its wake-up per step; for an RT thread on a core of its own:
     /// `rt.cpu` on an isolated CPU; 0 disables).
@@ -153,7 +159,8 @@ impl Default for Rt {
             cpu: None,
             mlockall: false,
             queue_capacity: 1024,
-            io_spin_us: 0,
+            io_spin_us: 300,
+            anticipate_us: 1000,
             rt_spin_us: 0,
         }
     }
@@ -435,6 +442,12 @@ impl DaemonConfig {
             return Err(format!(
                 "invalid `rt.rt_spin_us`: {} must be at most 1000000",
                 self.rt.rt_spin_us
+            ));
+        }
+        if self.rt.anticipate_us > 100_000 {
+            return Err(format!(
+                "invalid `rt.anticipate_us`: {} must be at most 100000",
+                self.rt.anticipate_us
             ));
         }
         if self.rt.io_spin_us > 10_000 {

@@ -32,7 +32,7 @@ use truetrack_msgs::truetrack::{DriveCmdT, FfStatusT, ImuT, RockerT, WheelCmdT, 
 
 use super::config::DaemonConfig;
 use super::os::{apply_rt, arrival_ns, block_stop_signals, monotonic_ns, poll_readable, Wake};
-use super::rt::{Counters, Inject, Latest, Outgoing, RtLoop};
+use super::rt::{Anticipation, Counters, Inject, Latest, Outgoing, RtLoop};
 use super::supervisor::{Input, Source, Step, Supervisor};
 
 /// liblcm receive queues, messages: half a second of sensors at 200 Hz
@@ -192,6 +192,23 @@ pub fn run(cfg: DaemonConfig) -> Result<()> {
         queue: in_tx.clone(),
         overflow: None,
     };
+    // Set on an IMU message that found the RT thread awake for it: the
+    // I/O thread then spin-waits for the step rather than sleep in poll
+    // and pay a wake-up. (With the RT thread asleep, its own wake-up would
+    // be spent spinning, taking a core it may need.) Subscribed before the
+    // typed handler, which hands the sample over: liblcm calls handlers in
+    // subscription order, and the RT thread stops being awake once it has
+    // the sample.
+    let imu_seen = Arc::new(AtomicBool::new(false));
+    if cfg.rt.io_spin_us > 0 {
+        let seen = imu_seen.clone();
+        let awake = counters.clone();
+        lcm.subscribe_raw(&exact_pattern(&c.imu), 16, move |_| {
+            if awake.rt_awake.load(Ordering::Relaxed) {
+                seen.store(true, Ordering::Relaxed)
+            }
+        })?;
+    }
     subscribe::<ImuT>(
         &mut lcm,
         &c.imu,
@@ -202,15 +219,6 @@ pub fn run(cfg: DaemonConfig) -> Result<()> {
         Source::Imu,
         Input::Imu,
     )?;
-    // Set on each IMU message, only when the I/O thread is to spin-wait for
-    // the step it triggers.
-    let imu_seen = Arc::new(AtomicBool::new(false));
-    if cfg.rt.io_spin_us > 0 {
-        let seen = imu_seen.clone();
-        lcm.subscribe_raw(&exact_pattern(&c.imu), 16, move |_| {
-            seen.store(true, Ordering::Relaxed)
-        })?;
-    }
     subscribe::<RockerT>(
         &mut lcm,
         &c.rocker,
@@ -279,6 +287,8 @@ pub fn run(cfg: DaemonConfig) -> Result<()> {
             alloc_after_steps: None,
         },
         spin_ns: i64::from(cfg.rt.rt_spin_us) * 1000,
+        anticipation: Anticipation::new(i64::from(cfg.rt.anticipate_us) * 1000),
+        awake_for_input: false,
     };
     let rtc = cfg.rt;
     // The RT thread never writes to stderr (its lock could contend with
@@ -421,10 +431,12 @@ pub fn run(cfg: DaemonConfig) -> Result<()> {
     let (rejected, merged) = sup.as_ref().map_or((-1, 0), |s| (s.rejected(), s.merged()));
     eprintln!(
         "truetrack: stopped after {} steps, {} inputs rejected, {} IMU samples merged \
-         (above trigger.max_rate_hz), {} publish failures; last command zero",
+         (above trigger.max_rate_hz), {} met awake (rt.anticipate_us), {} publish failures; \
+         last command zero",
         counters.steps.load(Ordering::Relaxed),
         rejected,
         merged,
+        counters.anticipated.load(Ordering::Relaxed),
         publisher.errors
     );
     match failure {

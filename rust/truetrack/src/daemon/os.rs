@@ -112,6 +112,28 @@ impl Wake {
         }
     }
 
+    /// Block until notified or `timeout_ns` passes, to the nanosecond
+    /// (ppoll); returns and clears the count (0 on timeout).
+    pub fn wait_timeout_ns(&self, timeout_ns: i64) -> u64 {
+        let t = timeout_ns.max(0);
+        let ts = libc::timespec {
+            tv_sec: t / 1_000_000_000,
+            tv_nsec: t % 1_000_000_000,
+        };
+        let mut p = libc::pollfd {
+            fd: self.0.as_raw_fd(),
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        // SAFETY: one valid pollfd and a valid timespec; no signal mask.
+        let rc = unsafe { libc::ppoll(&mut p, 1, &ts, std::ptr::null()) };
+        if rc > 0 && p.revents & libc::POLLIN != 0 {
+            self.wait()
+        } else {
+            0
+        }
+    }
+
     /// The fd, for poll.
     pub fn fd(&self) -> RawFd {
         self.0.as_raw_fd()

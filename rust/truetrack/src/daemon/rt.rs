@@ -28,6 +28,124 @@ pub struct Counters {
     pub output_overflow: AtomicU64,
     /// Steps run.
     pub steps: AtomicU64,
+    /// IMU samples the RT thread was awake and waiting for (see
+    /// [`Anticipation`]).
+    pub anticipated: AtomicU64,
+    /// The RT thread is busy-waiting for an input: a step handed over now
+    /// comes back within microseconds, worth the I/O thread waiting for.
+    pub rt_awake: AtomicBool,
+}
+
+/// When the next IMU sample should arrive, from the last ones, so that the
+/// RT thread can be awake and busy-waiting for it: the hand-over then costs
+/// no thread wake-up (most of its latency).
+///
+/// The samples come on a grid (the IMU's clock) with arrival jitter. A
+/// phase-locked estimate follows the grid: each arrival corrects the
+/// predicted time by a quarter of its error and the period by a
+/// sixteenth, so the prediction's error is about the jitter itself, not
+/// twice it as `last + period` would be. The window is three mean
+/// errors each side (at least 50 µs, at most `max` and an eighth of the
+/// period). An arrival off by more than half a period (a lost sample, a
+/// new rate) restarts the grid on it.
+///
+/// A timed sleep ends late (timer slack, and a virtual machine's timer:
+/// 150-200 µs here), so the thread also learns by how much its own wake-ups
+/// overshoot and asks for that much earlier.
+#[derive(Debug, Clone, Copy)]
+pub struct Anticipation {
+    max_ns: i64,
+    last_ns: Option<i64>,
+    /// The predicted arrival of the next sample, ns.
+    next_ns: i64,
+    /// 0: not known yet.
+    period_ns: i64,
+    /// Mean |arrival - prediction|, ns.
+    jitter_ns: i64,
+    /// How late a timed wake-up comes, ns (running average).
+    late_ns: i64,
+    /// From a sample's arrival (its receive time) to its reaching this
+    /// thread, ns (running average): the I/O thread's own wake-up.
+    delay_ns: i64,
+}
+
+/// The narrowest window, each side of the prediction, ns.
+const MIN_WINDOW_NS: i64 = 50_000;
+
+/// Periods shorter than this get no anticipation: the window (an eighth of
+/// the period) is then narrower than the wake-ups' jitter, and the short
+/// sleeps cost more than they save (measured at 1 kHz).
+const MIN_PERIOD_NS: i64 = 2_000_000;
+
+impl Anticipation {
+    /// Be awake at most `max_ns` either side of each expected sample (0:
+    /// never).
+    pub fn new(max_ns: i64) -> Self {
+        Self {
+            max_ns: max_ns.max(0),
+            last_ns: None,
+            next_ns: 0,
+            period_ns: 0,
+            jitter_ns: 0,
+            late_ns: 0,
+            delay_ns: 0,
+        }
+    }
+
+    /// An IMU sample arrived at `at_ns` (monotonic clock).
+    pub fn arrived(&mut self, at_ns: i64) {
+        let Some(last) = self.last_ns.replace(at_ns) else {
+            return;
+        };
+        let d = at_ns - last;
+        let p = self.period_ns;
+        let err = at_ns - self.next_ns;
+        if p == 0 || err.abs() > p / 2 {
+            // No grid yet, or lost: start one on this sample.
+            if d > 0 {
+                self.period_ns = d;
+                self.next_ns = at_ns + d;
+            }
+            return;
+        }
+        self.period_ns = (p + err / 16).max(1);
+        self.next_ns += err / 4 + self.period_ns;
+        self.jitter_ns += (err.abs() - self.jitter_ns) / 8;
+    }
+
+    /// A sample that arrived at `at_ns` reached this thread at `seen_ns`.
+    pub fn seen(&mut self, at_ns: i64, seen_ns: i64) {
+        let d = (seen_ns - at_ns).clamp(0, self.period_ns / 4);
+        self.delay_ns += (d - self.delay_ns) / 8;
+    }
+
+    /// The time span to be awake in for the next sample, ns, if one is
+    /// expected: from before it is due to after it should have reached
+    /// this thread.
+    pub fn window(&self) -> Option<(i64, i64)> {
+        self.last_ns?;
+        if self.max_ns == 0 || self.period_ns < MIN_PERIOD_NS {
+            return None;
+        }
+        let g = (3 * self.jitter_ns)
+            .max(MIN_WINDOW_NS)
+            .min(self.max_ns)
+            .min(self.period_ns / 8);
+        Some((self.next_ns - g, self.next_ns + g + self.delay_ns))
+    }
+
+    /// When to ask to be woken, to be awake at `from`: earlier by the
+    /// wake-ups' usual lateness.
+    pub fn sleep_until(&self, from: i64) -> i64 {
+        from - self.late_ns
+    }
+
+    /// A timed sleep asked for `asked` ended (by its timeout) at `woke`.
+    pub fn woke(&mut self, asked: i64, woke: i64) {
+        let cap = self.period_ns / 4;
+        let late = (woke - asked).clamp(0, cap);
+        self.late_ns = (self.late_ns + (late - self.late_ns) / 8).clamp(0, cap);
+    }
 }
 
 /// Everything the RT thread owns.
@@ -61,6 +179,10 @@ pub struct RtLoop {
     /// ns (0: sleep at once). Saves the RT thread's wake-up when it has a
     /// core of its own.
     pub spin_ns: i64,
+    /// Sensor trigger: be awake for the next IMU sample.
+    pub anticipation: Anticipation,
+    /// The inputs being drained were seen while busy-waiting for them.
+    pub awake_for_input: bool,
 }
 
 /// Faults a test can inject into the RT thread: a panic (the fault
@@ -140,6 +262,13 @@ impl RtLoop {
         let overflow = self.counters.input_overflow.swap(0, Ordering::Relaxed);
         self.sup.count_rejected(overflow as i64);
         while let Ok(input) = self.rx.try_recv() {
+            if let Input::Imu(at, _) = input {
+                self.anticipation.arrived(at);
+                self.anticipation.seen(at, monotonic_ns());
+                if self.awake_for_input {
+                    self.counters.anticipated.fetch_add(1, Ordering::Relaxed);
+                }
+            }
             let t0 = monotonic_ns();
             if self.sup.is_late(&input, t0) {
                 self.sup.absorb(&input);
@@ -147,6 +276,7 @@ impl RtLoop {
                 self.send(step, t0);
             }
         }
+        self.awake_for_input = false;
         for input in [self.drive.take(), self.wheel_state.take()]
             .into_iter()
             .flatten()
@@ -179,13 +309,45 @@ impl RtLoop {
                         .watchdog_due()
                         .map_or(now + self.spin_ns, |due| due.min(now + self.spin_ns));
                     let mut arrived = false;
-                    while self.spin_ns > 0 && monotonic_ns() < until {
+                    // Asleep until shortly before the next IMU sample is
+                    // due (woken early by any input), then awake for it.
+                    // (A thread that spins anyway, `rt.rt_spin_us`, does
+                    // that first and needs none of this.)
+                    let window = if self.spin_ns > 0 {
+                        None
+                    } else {
+                        self.anticipation.window()
+                    };
+                    if let Some((from, to)) = window {
+                        let to = self.sup.watchdog_due().map_or(to, |due| due.min(to));
+                        let asked = self.anticipation.sleep_until(from);
+                        if now < asked {
+                            arrived = self.wake_rt.wait_timeout_ns(asked - now) > 0;
+                            if !arrived {
+                                self.anticipation.woke(asked, monotonic_ns());
+                            }
+                        }
+                        self.counters.rt_awake.store(true, Ordering::Relaxed);
+                        while !arrived && monotonic_ns() < to {
+                            if !self.rx.is_empty() {
+                                arrived = true;
+                                self.awake_for_input = true;
+                            }
+                            std::hint::spin_loop();
+                        }
+                        self.counters.rt_awake.store(false, Ordering::Relaxed);
+                    }
+                    self.counters
+                        .rt_awake
+                        .store(self.spin_ns > 0, Ordering::Relaxed);
+                    while !arrived && self.spin_ns > 0 && monotonic_ns() < until {
                         if !self.rx.is_empty() {
                             arrived = true;
                             break;
                         }
                         std::hint::spin_loop();
                     }
+                    self.counters.rt_awake.store(false, Ordering::Relaxed);
                     if !arrived {
                         self.wake_rt.wait_timeout(timeout_ms);
                     }
@@ -212,5 +374,109 @@ impl RtLoop {
             }
         }
         self.sup
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Anticipation;
+
+    /// A grid of `period` from `t0`, with a deterministic jitter of up to
+    /// ±`j` ns.
+    fn feed(a: &mut Anticipation, t0: i64, period: i64, j: i64, n: i64) -> i64 {
+        let mut t = t0;
+        for k in 0..n {
+            t = t0 + k * period;
+            let e = ((k * 7919) % 201 - 100) * j / 100;
+            a.arrived(t + e);
+        }
+        t
+    }
+
+    #[test]
+    fn the_window_locks_onto_the_grid() {
+        let mut a = Anticipation::new(1_000_000);
+        assert_eq!(a.window(), None, "no sample yet");
+        a.arrived(1_000_000);
+        assert_eq!(a.window(), None, "no period yet");
+        // 200 Hz with no jitter: the narrowest window, centred.
+        let t = feed(&mut a, 1_000_000, 5_000_000, 0, 50);
+        let (from, to) = a.window().unwrap();
+        assert_eq!((from + to) / 2, t + 5_000_000);
+        assert_eq!(to - from, 100_000);
+        // ±400 µs of jitter: the window widens to hold it, but no more
+        // than an eighth of the period a side.
+        let mut a = Anticipation::new(1_000_000);
+        let t = feed(&mut a, 0, 50_000_000, 400_000, 200);
+        let (from, to) = a.window().unwrap();
+        let mid = (from + to) / 2;
+        assert!((mid - (t + 50_000_000)).abs() < 150_000, "{}", mid - t);
+        assert!(
+            (500_000..=1_000_000).contains(&((to - from) / 2)),
+            "{}",
+            to - from
+        );
+        let mut a = Anticipation::new(1_000_000);
+        feed(&mut a, 0, 2_500_000, 400_000, 200);
+        let (from, to) = a.window().unwrap();
+        assert!(to - from <= 625_000, "400 Hz: at most ±312 µs");
+        let mut a = Anticipation::new(1_000_000);
+        feed(&mut a, 0, 1_000_000, 0, 20);
+        assert_eq!(a.window(), None, "1 kHz: none");
+        assert_eq!(Anticipation::new(0).window(), None);
+    }
+
+    #[test]
+    fn a_new_rate_or_a_lost_sample_restarts_the_grid() {
+        let mut a = Anticipation::new(1_000_000);
+        let t = feed(&mut a, 0, 5_000_000, 0, 50);
+        // 200 Hz to 100 Hz.
+        for k in 1..=5 {
+            a.arrived(t + k * 10_000_000);
+        }
+        let (from, to) = a.window().unwrap();
+        assert_eq!((from + to) / 2, t + 60_000_000);
+        // One sample lost: back on the grid two samples later.
+        let t = t + 50_000_000;
+        a.arrived(t + 20_000_000);
+        a.arrived(t + 30_000_000);
+        a.arrived(t + 40_000_000);
+        let (from, to) = a.window().unwrap();
+        assert_eq!((from + to) / 2, t + 50_000_000);
+    }
+
+    #[test]
+    fn the_window_stays_open_for_the_hand_over() {
+        let mut a = Anticipation::new(1_000_000);
+        let t = feed(&mut a, 0, 50_000_000, 0, 20);
+        for k in 0..100 {
+            a.seen(k, k + 200_000);
+        }
+        let (from, to) = a.window().unwrap();
+        let next = t + 50_000_000;
+        assert_eq!(from, next - 50_000);
+        assert!(
+            (next + 240_000..=next + 250_000).contains(&to),
+            "{}",
+            to - next
+        );
+    }
+
+    #[test]
+    fn late_wake_ups_are_asked_for_earlier() {
+        let mut a = Anticipation::new(250_000);
+        feed(&mut a, 0, 5_000_000, 0, 10);
+        assert_eq!(a.sleep_until(1_000), 1_000);
+        for _ in 0..100 {
+            a.woke(0, 170_000);
+        }
+        let early = 1_000 - a.sleep_until(1_000);
+        assert!((160_000..=170_000).contains(&early), "{early}");
+        // Never more than a quarter of the period, however late.
+        for _ in 0..100 {
+            a.woke(0, 1_000_000_000);
+        }
+        let early = 1_000 - a.sleep_until(1_000);
+        assert!((1_240_000..=1_250_000).contains(&early), "{early}");
     }
 }
