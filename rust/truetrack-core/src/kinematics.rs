@@ -180,7 +180,20 @@ pub fn exact_z_x(
     let (sg, cg) = roll.sin_cos();
     let (sp, cp) = (rocker + phi).sin_cos();
     let (sm, cm) = (rocker - phi).sin_cos();
-    let ys = a * sg;
+    exact_rows(l, a * sg, cg, (sb, cb), (sp, cp), (sm, cm))
+}
+
+/// The exact model's heights and along-track x from the trigonometry: `ys`
+/// is `(ρ/2) sin γ`, then cos γ, (sin, cos) of β, of θ + φ and of θ - φ.
+#[inline]
+fn exact_rows(
+    l: f64,
+    ys: f64,
+    cg: f64,
+    (sb, cb): (f64, f64),
+    (sp, cp): (f64, f64),
+    (sm, cm): (f64, f64),
+) -> ([f64; WHEELS], [f64; WHEELS]) {
     // (body x, body y sin γ, body z) per wheel.
     let w = [
         (l * cp, ys, -l * sp),
@@ -313,22 +326,8 @@ impl Arm {
         let (sg, cg) = roll.sin_cos();
         let (sb, cb) = pitch.sin_cos();
         let (st, ct) = rocker.sin_cos();
-        let (sp, cp) = (st * cf + ct * sf, ct * cf - st * sf); // θ + φ
-        let (sm, cm) = (st * cf - ct * sf, ct * cf + st * sf); // θ - φ
-        let ys = self.half_rho * sg;
-        let w = [
-            (l * cp, ys, -l * sp),
-            (l * cm, -ys, l * sm),
-            (-l * cm, ys, l * sm),
-            (-l * cp, -ys, -l * sp),
-        ];
-        let mut z = [0.0; WHEELS];
-        let mut x = [0.0; WHEELS];
-        for (i, &(xb, yb, zb)) in w.iter().enumerate() {
-            let q = yb + zb * cg;
-            z[i] = -xb * sb + cb * q;
-            x[i] = cb * xb + sb * q;
-        }
-        (z, x)
+        let plus = (st * cf + ct * sf, ct * cf - st * sf); // θ + φ
+        let minus = (st * cf - ct * sf, ct * cf + st * sf); // θ - φ
+        exact_rows(l, self.half_rho * sg, cg, (sb, cb), plus, minus)
     }
 }

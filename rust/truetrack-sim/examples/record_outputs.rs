@@ -18,20 +18,9 @@ use std::io::Write as _;
 use std::path::PathBuf;
 
 use truetrack_core::{ControllerConfig, EstimatorKind, Profile};
+use truetrack_sim::scenario::BUILTIN;
 use truetrack_sim::seeds::evaluation;
 use truetrack_sim::{run, ControllerChoice, RunOptions, Scenario};
-
-/// The demo's scenarios.
-const SCENARIOS: [&str; 8] = [
-    "paper-trapezoid",
-    "paper-trapezoid-realistic",
-    "paper-trapezoid-field",
-    "pit",
-    "bumps",
-    "step",
-    "rough",
-    "turning-trapezoid",
-];
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let dir = PathBuf::from(
@@ -42,7 +31,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     std::fs::create_dir_all(&dir)?;
     let seed = evaluation(1).start;
     let mut runs: Vec<(Scenario, String, ControllerChoice)> = Vec::new();
-    for name in SCENARIOS {
+    // The demo's scenarios: every built-in but flat ground.
+    for name in BUILTIN.into_iter().filter(|&n| n != "flat") {
         let sc = Scenario::builtin(name).expect("built-in");
         for p in [Profile::Paper, Profile::Truetrack] {
             runs.push((sc.clone(), p.name().into(), ControllerChoice::Profile(p)));
