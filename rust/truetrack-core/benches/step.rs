@@ -2,7 +2,9 @@
 //! profile and estimator.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use truetrack_core::{Controller, ControllerConfig, EstimatorKind, Sample};
+use truetrack_core::{Controller, ControllerConfig, EstimatorKind};
+
+mod common;
 
 fn bench(c: &mut Criterion) {
     let mut cases = vec![
@@ -21,25 +23,12 @@ fn bench(c: &mut Criterion) {
     for (name, cfg) in cases {
         let mut ctl = Controller::new(cfg).unwrap();
         // Inputs are made before timing, so only the step is measured.
-        let inputs: Vec<(f64, f64, f64)> = (0..4096)
-            .map(|k| {
-                let x = k as f64 * 0.003;
-                (0.1 * x.sin(), 0.08 * x.cos(), 0.12 * (1.3 * x).sin())
-            })
-            .collect();
+        let inputs = common::attitudes();
         let mut k: i64 = 0;
         g.bench_function(name, |b| {
             b.iter(|| {
                 k += 1;
-                let (roll, pitch, rocker) = inputs[(k as usize) & 4095];
-                let s = Sample {
-                    utime: k * 50_000,
-                    roll,
-                    pitch,
-                    rocker,
-                    forward: 0.13,
-                    yaw_rate: 0.0,
-                };
+                let s = common::sample(&inputs, k);
                 black_box(ctl.step(black_box(&s)).unwrap().wheel_velocity)
             })
         });

@@ -8,7 +8,10 @@
 //! config saves, not a profile of the step (for that, `profile_step` under
 //! perf).
 
-use truetrack_core::{Controller, ControllerConfig, Sample};
+use truetrack_core::{Controller, ControllerConfig};
+
+#[path = "../benches/common/mod.rs"]
+mod common;
 
 /// ns per step, best of five.
 fn time(cfg: ControllerConfig, inputs: &[(f64, f64, f64)]) -> f64 {
@@ -19,15 +22,7 @@ fn time(cfg: ControllerConfig, inputs: &[(f64, f64, f64)]) -> f64 {
         let mut acc = 0.0;
         let t = std::time::Instant::now();
         for k in 1..=n {
-            let (roll, pitch, rocker) = inputs[(k as usize) & 4095];
-            let s = Sample {
-                utime: k * 50_000,
-                roll,
-                pitch,
-                rocker,
-                forward: 0.13,
-                yaw_rate: 0.0,
-            };
+            let s = common::sample(inputs, k);
             acc += ctl.step(&s).unwrap().wheel_velocity[0];
         }
         std::hint::black_box(acc);
@@ -37,12 +32,7 @@ fn time(cfg: ControllerConfig, inputs: &[(f64, f64, f64)]) -> f64 {
 }
 
 fn main() {
-    let inputs: Vec<(f64, f64, f64)> = (0..4096)
-        .map(|k| {
-            let x = k as f64 * 0.003;
-            (0.1 * x.sin(), 0.08 * x.cos(), 0.12 * (1.3 * x).sin())
-        })
-        .collect();
+    let inputs = common::attitudes();
     let base = ControllerConfig::truetrack();
     let mut cases = vec![("truetrack", base)];
     let mut c = base;

@@ -530,7 +530,7 @@ impl Controller {
                 let v = pivot[side] + axr[trail];
                 let x_mid = self.odometry_m[side] + ax[trail] + v * (preview.lead_s + 0.5 * dt);
                 let half = (0.5 * preview.baseline_m).max((0.5 * v * dt).abs());
-                if let Some(sx) = self.memory[side].slope_tracked(1, x_mid, half) {
+                if let Some(sx) = self.memory[side].slope(1, x_mid, half) {
                     used[trail] = sx.clamp(-self.tan_max, self.tan_max);
                     previewed[trail] = true;
                     out.flags |= flags::PREVIEW;
@@ -651,7 +651,7 @@ impl Controller {
             };
             let x_trail = self.odometry_m[side] + ax[trail];
             let half = 0.5 * self.cfg.preview.baseline_m;
-            if let Some(m) = self.memory[side].slope_tracked(0, x_trail, half) {
+            if let Some(m) = self.memory[side].slope(0, x_trail, half) {
                 let v_trail = self.progress[side].unwrap_or(base[trail]) + axr[trail];
                 err[side] = vz[trail] - m * v_trail;
                 leads[side] = Some(lead);

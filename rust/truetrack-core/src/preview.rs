@@ -17,20 +17,22 @@ pub const CELLS: usize = 512;
 const _: () = assert!(CELLS.is_power_of_two());
 
 /// Fits a [`TerrainMemory`] keeps up to date as their windows slide, one per
-/// caller ([`TerrainMemory::slope_tracked`]'s `which`).
+/// caller ([`TerrainMemory::slope`]'s `which`).
 pub const TRACKED_FITS: usize = 2;
 
 /// Slides between full recomputations of a tracked fit: each slide adds
 /// and subtracts, so its rounding error walks; a recomputation resets it.
-/// At 256 it stays below 1e-13 of the slope.
 const REFIT_EVERY: u32 = 256;
 
-/// A least-squares fit's running sums over the cells `lo..=hi`: `Σ y` and
-/// `Σ (c - lo) y`.
+/// A least-squares fit's running sums over the cells `lo..=hi`: `Σ y'` and
+/// `Σ (c - lo) y'`, with `y' = y - base` (a height from the window at the
+/// last refit: the slope is the same, and the sums stay the size of the
+/// window's relief, which keeps their difference from cancelling).
 #[derive(Debug, Clone, Copy)]
 struct Fit {
     lo: i64,
     hi: i64,
+    base: f64,
     sy: f64,
     sk: f64,
     /// The memory's `epoch` the sums are valid at; `u64::MAX`: none.
@@ -42,6 +44,7 @@ impl Fit {
     const NONE: Fit = Fit {
         lo: 0,
         hi: -1,
+        base: 0.0,
         sy: 0.0,
         sk: 0.0,
         epoch: u64::MAX,
@@ -50,6 +53,7 @@ impl Fit {
 
     #[inline]
     fn push_back(&mut self, y: f64) {
+        let y = y - self.base;
         self.hi += 1;
         self.sk += (self.hi - self.lo) as f64 * y;
         self.sy += y;
@@ -57,6 +61,7 @@ impl Fit {
 
     #[inline]
     fn pop_back(&mut self, y: f64) {
+        let y = y - self.base;
         self.sk -= (self.hi - self.lo) as f64 * y;
         self.sy -= y;
         self.hi -= 1;
@@ -64,6 +69,7 @@ impl Fit {
 
     #[inline]
     fn push_front(&mut self, y: f64) {
+        let y = y - self.base;
         self.lo -= 1;
         self.sk += self.sy;
         self.sy += y;
@@ -71,6 +77,7 @@ impl Fit {
 
     #[inline]
     fn pop_front(&mut self, y: f64) {
+        let y = y - self.base;
         self.sy -= y;
         self.lo += 1;
         self.sk -= self.sy;
@@ -200,41 +207,14 @@ impl TerrainMemory {
     /// `half_m` of `x_m`, if every one of them is known. Centred, so across
     /// a kink it errs equally on both sides and the distance rolled still
     /// comes out right; its noise falls as `half_m^-1.5`.
-    pub fn slope(&self, x_m: f64, half_m: f64) -> Option<f64> {
-        let lo = floor_i64((x_m - half_m) * self.per_m - 0.5) + 1;
-        let hi = floor_i64((x_m + half_m) * self.per_m - 0.5);
-        if hi - lo < 1 || hi - lo >= (CELLS / 2) as i64 {
-            return None;
-        }
-        // Cells are evenly spaced: the slope is Σ (k - k̄) y_k over
-        // Σ (k - k̄)² = n (n² - 1) / 12, in cells, for offsets k = 0..n.
-        let n = (hi - lo + 1) as usize;
-        let km = 0.5 * (n - 1) as f64;
-        let start = Self::slot(lo);
-        let sky = if start + n <= CELLS {
-            if !known(&self.id[start..start + n], lo) {
-                return None;
-            }
-            centred_moment(&self.value[start..start + n], -km)
-        } else {
-            // The window wraps round the ring: two runs.
-            let first = CELLS - start;
-            let rest = n - first;
-            if !known(&self.id[start..], lo) || !known(&self.id[..rest], lo + first as i64) {
-                return None;
-            }
-            centred_moment(&self.value[start..], -km)
-                + centred_moment(&self.value[..rest], first as f64 - km)
-        };
-        Some(sky * self.fit_scale[n])
-    }
-
-    /// [`Self::slope`], kept up to date as its window slides: a caller
-    /// that asks for about the same window every step (`which`, below
+    ///
+    /// The fit is kept up to date as its window slides: a caller that asks
+    /// for about the same window every step (`which`, below
     /// [`TRACKED_FITS`], names its fit) pays for the cells that entered and
-    /// left it, not for the whole window. Equal to `slope` to rounding
-    /// (below 1e-13 of the slope; the sums are recomputed every 256 slides).
-    pub fn slope_tracked(&mut self, which: usize, x_m: f64, half_m: f64) -> Option<f64> {
+    /// left it, not for the whole window. The sums are recomputed every 256
+    /// slides; `tests/terrain_fit.rs` finds the slope within 5e-13 of a
+    /// fit from scratch.
+    pub fn slope(&mut self, which: usize, x_m: f64, half_m: f64) -> Option<f64> {
         let lo = floor_i64((x_m - half_m) * self.per_m - 0.5) + 1;
         let hi = floor_i64((x_m + half_m) * self.per_m - 0.5);
         if hi - lo < 1 || hi - lo >= (CELLS / 2) as i64 {
@@ -272,6 +252,7 @@ impl TerrainMemory {
             f = Fit {
                 lo,
                 hi: lo - 1,
+                base: self.value[Self::slot(lo)],
                 ..Fit::NONE
             };
             for c in lo..=hi {
@@ -384,26 +365,6 @@ fn known(ids: &[i64], c0: i64) -> bool {
         bad |= id ^ (c0 + k as i64);
     }
     bad == 0
-}
-
-/// `Σ (k0 + k) y_k`, in four independent sums so that the additions
-/// overlap.
-#[inline]
-fn centred_moment(y: &[f64], k0: f64) -> f64 {
-    let mut acc = [0.0; 4];
-    let mut k = [k0, k0 + 1.0, k0 + 2.0, k0 + 3.0];
-    let chunks = y.chunks_exact(4);
-    let rest = chunks.remainder();
-    for c in chunks {
-        for j in 0..4 {
-            acc[j] += k[j] * c[j];
-            k[j] += 4.0;
-        }
-    }
-    for (j, &v) in rest.iter().enumerate() {
-        acc[j] += k[j] * v;
-    }
-    (acc[0] + acc[1]) + (acc[2] + acc[3])
 }
 
 /// `x.floor() as i64` without libm's software `floor` (the baseline x86-64

@@ -199,7 +199,6 @@ fn run_spinning(mode: TriggerMode, inject: Inject, spin_ns: i64) -> Seen {
         inject,
         spin_ns,
         anticipation: Anticipation::new(ANTICIPATE_NS),
-        awake_for_input: false,
     };
     let handle = std::thread::spawn(move || {
         IS_RT.with(|c| c.set(true));
@@ -381,7 +380,6 @@ fn paced(hz: f64, seconds: f64, anticipate_ns: i64) -> (u64, u64) {
         inject: Inject::default(),
         spin_ns: 0,
         anticipation: Anticipation::new(anticipate_ns),
-        awake_for_input: false,
     };
     let handle = std::thread::spawn(move || rt.run());
     let mut f = Feeder {

@@ -288,7 +288,6 @@ pub fn run(cfg: DaemonConfig) -> Result<()> {
         },
         spin_ns: i64::from(cfg.rt.rt_spin_us) * 1000,
         anticipation: Anticipation::new(i64::from(cfg.rt.anticipate_us) * 1000),
-        awake_for_input: false,
     };
     let rtc = cfg.rt;
     // The RT thread never writes to stderr (its lock could contend with

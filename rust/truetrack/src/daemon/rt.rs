@@ -67,6 +67,8 @@ pub struct Anticipation {
     /// From a sample's arrival (its receive time) to its reaching this
     /// thread, ns (running average): the I/O thread's own wake-up.
     delay_ns: i64,
+    /// The inputs being drained were seen while busy-waiting for them.
+    caught: bool,
 }
 
 /// The narrowest window, each side of the prediction, ns.
@@ -89,11 +91,22 @@ impl Anticipation {
             jitter_ns: 0,
             late_ns: 0,
             delay_ns: 0,
+            caught: false,
         }
     }
 
-    /// An IMU sample arrived at `at_ns` (monotonic clock).
-    pub fn arrived(&mut self, at_ns: i64) {
+    /// An IMU sample that arrived at `at_ns` (monotonic clock) reached
+    /// this thread at `seen_ns`. Returns whether the thread was awake for
+    /// it.
+    pub fn arrived(&mut self, at_ns: i64, seen_ns: i64) -> bool {
+        self.follow(at_ns);
+        let d = (seen_ns - at_ns).clamp(0, self.period_ns / 4);
+        self.delay_ns += (d - self.delay_ns) / 8;
+        self.caught
+    }
+
+    /// Follow the samples' grid with one more arrival.
+    fn follow(&mut self, at_ns: i64) {
         let Some(last) = self.last_ns.replace(at_ns) else {
             return;
         };
@@ -111,12 +124,6 @@ impl Anticipation {
         self.period_ns = (p + err / 16).max(1);
         self.next_ns += err / 4 + self.period_ns;
         self.jitter_ns += (err.abs() - self.jitter_ns) / 8;
-    }
-
-    /// A sample that arrived at `at_ns` reached this thread at `seen_ns`.
-    pub fn seen(&mut self, at_ns: i64, seen_ns: i64) {
-        let d = (seen_ns - at_ns).clamp(0, self.period_ns / 4);
-        self.delay_ns += (d - self.delay_ns) / 8;
     }
 
     /// The time span to be awake in for the next sample, ns, if one is
@@ -181,8 +188,6 @@ pub struct RtLoop {
     pub spin_ns: i64,
     /// Sensor trigger: be awake for the next IMU sample.
     pub anticipation: Anticipation,
-    /// The inputs being drained were seen while busy-waiting for them.
-    pub awake_for_input: bool,
 }
 
 /// Faults a test can inject into the RT thread: a panic (the fault
@@ -262,21 +267,19 @@ impl RtLoop {
         let overflow = self.counters.input_overflow.swap(0, Ordering::Relaxed);
         self.sup.count_rejected(overflow as i64);
         while let Ok(input) = self.rx.try_recv() {
+            let t0 = monotonic_ns();
             if let Input::Imu(at, _) = input {
-                self.anticipation.arrived(at);
-                self.anticipation.seen(at, monotonic_ns());
-                if self.awake_for_input {
+                if self.anticipation.arrived(at, t0) {
                     self.counters.anticipated.fetch_add(1, Ordering::Relaxed);
                 }
             }
-            let t0 = monotonic_ns();
             if self.sup.is_late(&input, t0) {
                 self.sup.absorb(&input);
             } else if let Some(step) = self.sup.input(&input) {
                 self.send(step, t0);
             }
         }
-        self.awake_for_input = false;
+        self.anticipation.caught = false;
         for input in [self.drive.take(), self.wheel_state.take()]
             .into_iter()
             .flatten()
@@ -331,7 +334,7 @@ impl RtLoop {
                         while !arrived && monotonic_ns() < to {
                             if !self.rx.is_empty() {
                                 arrived = true;
-                                self.awake_for_input = true;
+                                self.anticipation.caught = true;
                             }
                             std::hint::spin_loop();
                         }
@@ -388,7 +391,7 @@ mod tests {
         for k in 0..n {
             t = t0 + k * period;
             let e = ((k * 7919) % 201 - 100) * j / 100;
-            a.arrived(t + e);
+            a.arrived(t + e, t + e);
         }
         t
     }
@@ -397,7 +400,7 @@ mod tests {
     fn the_window_locks_onto_the_grid() {
         let mut a = Anticipation::new(1_000_000);
         assert_eq!(a.window(), None, "no sample yet");
-        a.arrived(1_000_000);
+        a.arrived(1_000_000, 1_000_000);
         assert_eq!(a.window(), None, "no period yet");
         // 200 Hz with no jitter: the narrowest window, centred.
         let t = feed(&mut a, 1_000_000, 5_000_000, 0, 50);
@@ -432,15 +435,15 @@ mod tests {
         let t = feed(&mut a, 0, 5_000_000, 0, 50);
         // 200 Hz to 100 Hz.
         for k in 1..=5 {
-            a.arrived(t + k * 10_000_000);
+            a.arrived(t + k * 10_000_000, t + k * 10_000_000);
         }
         let (from, to) = a.window().unwrap();
         assert_eq!((from + to) / 2, t + 60_000_000);
         // One sample lost: back on the grid two samples later.
         let t = t + 50_000_000;
-        a.arrived(t + 20_000_000);
-        a.arrived(t + 30_000_000);
-        a.arrived(t + 40_000_000);
+        a.arrived(t + 20_000_000, t + 20_000_000);
+        a.arrived(t + 30_000_000, t + 30_000_000);
+        a.arrived(t + 40_000_000, t + 40_000_000);
         let (from, to) = a.window().unwrap();
         assert_eq!((from + to) / 2, t + 50_000_000);
     }
@@ -448,9 +451,11 @@ mod tests {
     #[test]
     fn the_window_stays_open_for_the_hand_over() {
         let mut a = Anticipation::new(1_000_000);
-        let t = feed(&mut a, 0, 50_000_000, 0, 20);
-        for k in 0..100 {
-            a.seen(k, k + 200_000);
+        let mut t = feed(&mut a, 0, 50_000_000, 0, 20);
+        // Each sample reaches the thread 200 µs after it arrived.
+        for _ in 0..100 {
+            t += 50_000_000;
+            a.arrived(t, t + 200_000);
         }
         let (from, to) = a.window().unwrap();
         let next = t + 50_000_000;
