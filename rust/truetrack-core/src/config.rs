@@ -55,14 +55,56 @@ pub struct DerivativeConfig {
     pub window: usize,
     /// Time span of the window, s (0: `window` samples, whatever their
     /// span). A span keeps the filter's lag and noise the same at any
-    /// control rate.
+    /// control rate. With `adaptive_span`, this is the span at
+    /// [`REFERENCE_NOISE_DEG`] and 20 Hz, and the span in use follows the
+    /// measured noise.
     pub window_s: f64,
     /// Subtract the noise's expected contribution to `vz²` (see
     /// [`crate::compensation`]).
     pub noise_bias_correction: bool,
-    /// RMS noise of the roll and pitch samples, degrees. Used by the bias
-    /// correction only.
-    pub angle_noise_deg: f64,
+    /// RMS noise of the roll and pitch samples, degrees, if known. Unset
+    /// (the default), the controller measures it online from the samples
+    /// ([`crate::noise`]) and reports it (`Output::angle_noise_rad`). Set,
+    /// that value is used as it is.
+    pub angle_noise_deg: Option<f64>,
+    /// Follow the attitude noise with the window's span: `window_s` is
+    /// right for [`REFERENCE_NOISE_DEG`] at 20 Hz, and the span scales
+    /// with the square root of the noise's density, within
+    /// `min_window_s..=max_window_s` (see [`DerivativeConfig::span_for`]).
+    pub adaptive_span: bool,
+    /// Shortest span the adaptation may choose, s.
+    pub min_window_s: f64,
+    /// Longest span the adaptation may choose, s.
+    pub max_window_s: f64,
+}
+
+/// The attitude noise `derivative.window_s` is chosen for, degrees RMS
+/// per sample at [`REFERENCE_PERIOD_S`].
+pub const REFERENCE_NOISE_DEG: f64 = 0.1;
+
+/// The sample period of [`REFERENCE_NOISE_DEG`], s (20 Hz).
+pub const REFERENCE_PERIOD_S: f64 = 0.05;
+
+impl DerivativeConfig {
+    /// The window's span for an attitude noise of `noise_rad` RMS per
+    /// sample at a sample period of `dt_s`, s.
+    ///
+    /// White noise of RMS `σ` at period `dt` has the density `σ² dt`; a
+    /// least-squares rate over a span `T` has the variance `12 σ² dt / T³`.
+    /// Holding that variance fixed would lengthen the span as `σ^(2/3)`,
+    /// but a longer span also lags and rounds the ramps' edges, so the
+    /// best span grows more slowly. Over the tuning seeds (the trapezoid
+    /// at 0.1-0.8°, the field trapezoid and rough ground) it grows as the
+    /// square root of `σ √dt`: 0.25 s at 0.1°, 0.43 s at 0.3° and 0.5 s
+    /// (the limit) at 0.5°, at 20 Hz; at no noise, the shortest span.
+    pub fn span_for(&self, noise_rad: f64, dt_s: f64) -> f64 {
+        if !self.adaptive_span || self.window_s <= 0.0 {
+            return self.window_s;
+        }
+        let density = noise_rad.to_degrees() * (dt_s / REFERENCE_PERIOD_S).max(0.0).sqrt();
+        let span = self.window_s * (density / REFERENCE_NOISE_DEG).sqrt();
+        span.max(self.min_window_s).min(self.max_window_s)
+    }
 }
 
 impl Default for DerivativeConfig {
@@ -71,7 +113,34 @@ impl Default for DerivativeConfig {
             window: MAX_WINDOW,
             window_s: 0.2,
             noise_bias_correction: true,
-            angle_noise_deg: 0.1,
+            angle_noise_deg: None,
+            adaptive_span: true,
+            min_window_s: 0.2,
+            max_window_s: 0.5,
+        }
+    }
+}
+
+/// Use of the IMU's gyro, when samples come with body rates
+/// ([`crate::Controller::set_body_rates`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GyroConfig {
+    /// Fuse the body rates into roll and pitch ([`crate::attitude`]).
+    pub enabled: bool,
+    /// Crossover time constant of the fusion, s: the gyro rules below it,
+    /// the angles above.
+    pub tau_s: f64,
+    /// The derivative's span while the gyro is used, s.
+    pub window_s: f64,
+}
+
+impl Default for GyroConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            tau_s: 3.0,
+            window_s: 0.2,
         }
     }
 }
@@ -240,6 +309,8 @@ pub struct ControllerConfig {
     pub estimator: EstimatorConfig,
     /// Vertical-velocity estimate.
     pub derivative: DerivativeConfig,
+    /// The gyro, when there is one.
+    pub gyro: GyroConfig,
     /// Compensation and limits.
     pub compensation: CompensationConfig,
     /// One-step prediction.
@@ -307,7 +378,14 @@ impl ControllerConfig {
                 window: 2,
                 window_s: 0.0,
                 noise_bias_correction: false,
-                angle_noise_deg: 0.0,
+                angle_noise_deg: Some(0.0),
+                adaptive_span: false,
+                min_window_s: 0.0,
+                max_window_s: 0.0,
+            },
+            gyro: GyroConfig {
+                enabled: false,
+                ..GyroConfig::default()
             },
             compensation: CompensationConfig {
                 mode: CompensationMode::Paper,
@@ -359,7 +437,20 @@ impl ControllerConfig {
             ));
         }
         non_negative("derivative.window_s", d.window_s, 5.0)?;
-        non_negative("derivative.angle_noise_deg", d.angle_noise_deg, 10.0)?;
+        if let Some(n) = d.angle_noise_deg {
+            non_negative("derivative.angle_noise_deg", n, 10.0)?;
+        }
+        non_negative("derivative.min_window_s", d.min_window_s, 5.0)?;
+        non_negative("derivative.max_window_s", d.max_window_s, 5.0)?;
+        if d.adaptive_span && d.min_window_s > d.max_window_s {
+            return Err(ConfigError::invalid(
+                "derivative.min_window_s",
+                format!(
+                    "{} s is longer than max_window_s ({} s)",
+                    d.min_window_s, d.max_window_s
+                ),
+            ));
+        }
         let c = &self.compensation;
         if !(c.max_slope_deg.is_finite() && c.max_slope_deg > 0.0 && c.max_slope_deg <= 90.0) {
             return Err(ConfigError::invalid(
@@ -369,6 +460,8 @@ impl ControllerConfig {
         }
         positive("compensation.max_speed_mps", c.max_speed_mps, 100.0)?;
         non_negative("compensation.max_accel_mps2", c.max_accel_mps2, 1000.0)?;
+        positive("gyro.tau_s", self.gyro.tau_s, 100.0)?;
+        non_negative("gyro.window_s", self.gyro.window_s, 5.0)?;
         non_negative("prediction.horizon_s", self.prediction.horizon_s, 2.0)?;
         non_negative("prediction.rate_span_s", self.prediction.rate_span_s, 1.0)?;
         let p = &self.preview;

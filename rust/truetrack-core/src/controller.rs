@@ -3,14 +3,25 @@
 
 use thiserror::Error;
 
+use crate::attitude::AttitudeFilter;
 use crate::compensation::{base_speeds, debias, eq5, height_noise_var, limit};
-use crate::config::{CompensationMode, ConfigError, ControllerConfig, MAX_DELAY_STEPS};
+use crate::config::{
+    CompensationMode, ConfigError, ControllerConfig, MAX_DELAY_STEPS, REFERENCE_NOISE_DEG,
+    REFERENCE_PERIOD_S,
+};
 use crate::derivative::Derivative;
 use crate::estimator::{Estimator, EstimatorKind};
 use crate::flags;
 use crate::geometry::WHEELS;
 use crate::kinematics::Arm;
+use crate::noise::NoiseEstimator;
 use crate::preview::{seed_plane, TerrainMemory};
+
+/// Time constant of the attitude noise estimate, s.
+const NOISE_TAU_S: f64 = 3.0;
+
+/// Relative change of the derivative's span that is followed.
+const SPAN_HYSTERESIS: f64 = 0.1;
 
 /// One step's inputs.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -54,6 +65,17 @@ pub struct Output {
     pub flags: u32,
     /// The time step, s (0 on a first step).
     pub dt_s: f64,
+    /// The roll and pitch noise in use, rad RMS per sample: measured
+    /// online, or the configured value.
+    pub angle_noise_rad: f64,
+    /// The derivative's span in use, s.
+    pub window_s: f64,
+    /// The gyro's rate noise, measured, rad/s RMS per sample (0 without
+    /// a gyro).
+    pub rate_noise_rad_s: f64,
+    /// The roll and pitch the step used, rad: the sample's, or fused with
+    /// the gyro's rates ([`flags::GYRO`]).
+    pub attitude: [f64; 2],
 }
 
 /// Why a sample was rejected. The controller's state is unchanged.
@@ -217,7 +239,19 @@ pub struct Controller {
     /// `1 / sqrt(1 + tan_max²)`: the path's cosine at the slope clamp.
     cos_max: f64,
     max_step_rate: f64,
-    height_var: f64,
+    /// A height's noise variance per rad² of attitude noise variance (0
+    /// without the bias correction).
+    height_gain: f64,
+    /// The attitude's noise, measured.
+    noise: NoiseEstimator<2>,
+    /// The sample period, s, smoothed (0 before the second sample).
+    period_s: f64,
+    /// Body rates for the next step, rad/s.
+    rates: Option<[f64; 3]>,
+    /// The gyro's rate noise, measured.
+    rate_noise: NoiseEstimator<3>,
+    /// Roll and pitch fused with the gyro.
+    fusion: AttitudeFilter,
     estimator: Estimator,
     /// Tracked heights (0..4), along-track offsets (4..8) and wheel speeds
     /// (8..12).
@@ -257,8 +291,8 @@ impl Controller {
             c.max_slope_deg.to_radians().tan()
         };
         let d = &cfg.derivative;
-        let height_var = if d.noise_bias_correction {
-            height_noise_var(&cfg.geometry, d.angle_noise_deg.to_radians())
+        let height_gain = if d.noise_bias_correction {
+            height_noise_var(&cfg.geometry, 1.0)
         } else {
             0.0
         };
@@ -271,7 +305,12 @@ impl Controller {
             } else {
                 f64::INFINITY
             },
-            height_var,
+            height_gain,
+            noise: NoiseEstimator::new(REFERENCE_NOISE_DEG.to_radians(), NOISE_TAU_S),
+            period_s: 0.0,
+            rates: None,
+            rate_noise: NoiseEstimator::new(0.0, NOISE_TAU_S),
+            fusion: AttitudeFilter::new(cfg.gyro.tau_s),
             estimator: Estimator::new(cfg.estimator),
             derivative: Derivative::new(d.window, d.window_s),
             memory: [
@@ -312,6 +351,9 @@ impl Controller {
     pub fn reset(&mut self) {
         self.estimator.reset();
         self.derivative.reset();
+        self.noise.reset();
+        self.rate_noise.reset();
+        self.fusion.reset();
         for m in self.memory.iter_mut() {
             m.clear();
         }
@@ -335,6 +377,16 @@ impl Controller {
     pub fn set_measured_wheel_speeds(&mut self, v: [f64; WHEELS]) {
         if v.iter().all(|x| x.is_finite()) {
             self.measured = Some(v);
+        }
+    }
+
+    /// Give the gyro's body angular rates (x, y, z; rad/s, REP-103 body
+    /// axes) for the next step: with `gyro.enabled`, roll and pitch are
+    /// then fused with them ([`crate::attitude`]). A step without them
+    /// uses the sample's angles alone. Non-finite rates are ignored.
+    pub fn set_body_rates(&mut self, rates: [f64; 3]) {
+        if rates.iter().all(|x| x.is_finite()) {
+            self.rates = Some(rates);
         }
     }
 
@@ -387,12 +439,14 @@ impl Controller {
     /// Run one step. On error nothing inside the controller changes.
     pub fn step(&mut self, s: &Sample) -> Result<Output, StepError> {
         let dt = self.validate(s)?;
-        let (h, ax) = self
-            .arm
-            .heights_and_x(self.cfg.kinematics, s.roll, s.pitch, s.rocker);
-        let est = self.estimator.update(&h, dt);
         let epoch = *self.epoch.get_or_insert(s.utime);
         let t = (s.utime - epoch) as f64 * 1e-6;
+        let (attitude, noise, rate_noise, fused) = self.attitude(t, s, dt);
+        let [roll, pitch] = attitude;
+        let (h, ax) = self
+            .arm
+            .heights_and_x(self.cfg.kinematics, roll, pitch, s.rocker);
+        let est = self.estimator.update(&h, dt);
         self.update_wheel_speed(dt);
         let mut series = [0.0; 12];
         series[..WHEELS].copy_from_slice(&est.track);
@@ -408,12 +462,27 @@ impl Controller {
             ground_set: est.ground_set,
             estimator: self.estimator.kind(),
             dt_s: dt,
+            angle_noise_rad: noise,
+            window_s: self.derivative.span(),
+            rate_noise_rad_s: rate_noise,
+            attitude,
             ..Output::default()
         };
+        if fused {
+            out.flags |= flags::GYRO;
+        }
         let mut cmd = base;
         match self.derivative.slope() {
             None => out.flags |= flags::FIRST_STEP,
-            Some(slope) => self.compensate(&slope, &est.track, &ax, t, dt, &mut out, &mut cmd),
+            Some(slope) => {
+                let n = if fused {
+                    self.fusion.fused_noise(noise, rate_noise, self.period_s)
+                } else {
+                    noise
+                };
+                let var = self.height_gain * n * n;
+                self.compensate(&slope, var, &est.track, &ax, t, dt, &mut out, &mut cmd)
+            }
         }
         if self.apply_limits(&mut cmd, s.utime) {
             out.flags |= flags::LIMITED;
@@ -423,10 +492,58 @@ impl Controller {
         Ok(out)
     }
 
+    /// This step's roll and pitch (fused with the gyro's rates when they
+    /// came), the attitude's noise (measured or configured) and the gyro's
+    /// (rad RMS per sample, rad/s), and whether the gyro was used; sets
+    /// the derivative's span for them.
+    fn attitude(&mut self, t: f64, s: &Sample, dt: f64) -> ([f64; 2], f64, f64, bool) {
+        let d = &self.cfg.derivative;
+        let noise = match d.angle_noise_deg {
+            Some(deg) => deg.to_radians(),
+            None => self.noise.update(t, [s.roll, s.pitch]),
+        };
+        if dt > 0.0 {
+            self.period_s = if self.period_s > 0.0 {
+                self.period_s + 0.1 * (dt - self.period_s)
+            } else {
+                dt
+            };
+        }
+        let rates = self.rates.take().filter(|_| self.cfg.gyro.enabled);
+        let (attitude, rate_noise, span) = match rates {
+            Some(r) => {
+                let rn = self.rate_noise.update(t, r);
+                let a = self.fusion.update([s.roll, s.pitch], r, dt);
+                (a, rn, self.cfg.gyro.window_s)
+            }
+            None => {
+                self.fusion.reset();
+                self.rate_noise.reset();
+                let period = if self.period_s > 0.0 {
+                    self.period_s
+                } else {
+                    REFERENCE_PERIOD_S
+                };
+                ([s.roll, s.pitch], 0.0, d.span_for(noise, period))
+            }
+        };
+        if d.adaptive_span || rates.is_some() {
+            // Hysteresis: the estimate wanders by a few per cent, and each
+            // change of span can change the window's sample count, a step
+            // in the rate's lag. So the span moves only for a real change.
+            let now = self.derivative.span();
+            if (span - now).abs() > SPAN_HYSTERESIS * now {
+                self.derivative.set_span(span);
+            }
+        }
+        (attitude, noise, rate_noise, rates.is_some())
+    }
+
     #[allow(clippy::too_many_arguments)]
     fn compensate(
         &mut self,
         slope: &crate::derivative::Slope<12>,
+        height_var: f64,
         track: &[f64; WHEELS],
         ax: &[f64; WHEELS],
         t: f64,
@@ -437,8 +554,8 @@ impl Controller {
         // The parts of the config this uses (not all of it: a step copies
         // no more than it needs).
         let (prediction, preview) = (self.cfg.prediction, self.cfg.preview);
-        let var = if self.height_var > 0.0 {
-            self.height_var / slope.sxx
+        let var = if height_var > 0.0 {
+            height_var / slope.sxx
         } else {
             0.0
         };

@@ -95,6 +95,22 @@ impl<const N: usize> Derivative<N> {
         }
     }
 
+    /// Change the time span, s (0: none). A longer span fills from the
+    /// samples that arrive after the change; a shorter one drops the
+    /// oldest at the next push.
+    pub fn set_span(&mut self, span_s: f64) {
+        self.span_s = if span_s.is_finite() {
+            span_s.max(0.0)
+        } else {
+            0.0
+        };
+    }
+
+    /// The time span, s.
+    pub fn span(&self) -> f64 {
+        self.span_s
+    }
+
     /// Forget the history.
     pub fn reset(&mut self) {
         self.len = 0;

@@ -29,9 +29,11 @@ pub const GUARDED: u32 = 1 << 10;
 /// Published by the watchdog: no IMU sample has arrived for the stale
 /// threshold, so the daemon steps on its own clock.
 pub const WATCHDOG: u32 = 1 << 11;
+/// Roll and pitch were fused with the gyro's body rates.
+pub const GYRO: u32 = 1 << 12;
 
 /// Every flag with its name, for printing.
-pub const NAMES: [(u32, &str); 12] = [
+pub const NAMES: [(u32, &str); 13] = [
     (STALE_IMU, "stale-imu"),
     (STALE_ROCKER, "stale-rocker"),
     (INPUT_REJECTED, "input-rejected"),
@@ -44,4 +46,5 @@ pub const NAMES: [(u32, &str); 12] = [
     (STOPPED, "stopped"),
     (GUARDED, "guarded"),
     (WATCHDOG, "watchdog"),
+    (GYRO, "gyro"),
 ];

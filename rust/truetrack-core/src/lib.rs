@@ -15,6 +15,7 @@
 //!   [`config::CompensationMode::Slope`] (forward progress).
 #![warn(missing_docs)]
 
+pub mod attitude;
 pub mod compensation;
 pub mod config;
 pub mod controller;
@@ -23,6 +24,7 @@ pub mod estimator;
 pub mod flags;
 pub mod geometry;
 pub mod kinematics;
+pub mod noise;
 pub mod preview;
 
 pub use config::{CompensationMode, ConfigError, ControllerConfig, Profile};

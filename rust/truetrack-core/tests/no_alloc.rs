@@ -83,6 +83,10 @@ fn long_run_allocates_nothing() {
                 forward: 0.13,
                 yaw_rate: 0.05 * (0.1 * x).sin(),
             };
+            // The gyro's rates on half the steps: both attitude paths.
+            if (k / 1000) % 2 == 1 {
+                c.set_body_rates([0.01 * x.cos(), -0.02 * x.sin(), 0.05]);
+            }
             match c.step(&s) {
                 Ok(o) => sum += o.wheel_velocity[1],
                 Err(e) => panic!("{e}"),

@@ -1,9 +1,10 @@
 //! The step gives the commands recorded from the demo's scenarios (closed
-//! loop, in the home simulator) to 1e-12 m/s. The recordings were made by
-//! an earlier, plainer implementation of the same controller
-//! (`cargo run --release -p truetrack-sim --example record_outputs`), so
-//! this is what lets the step be restructured for speed: any change in
-//! float order stays far below 1e-12, any change in behaviour does not.
+//! loop, in the home simulator) to 1e-12 m/s. The recordings
+//! (`cargo run --release -p truetrack-sim --example record_outputs`) were
+//! last made when the controller learned to measure its attitude noise and
+//! to use a gyro; the step has been restructured for speed against them
+//! since. Any change in float order stays far below 1e-12, any change in
+//! behaviour does not.
 
 use std::path::{Path, PathBuf};
 
@@ -12,7 +13,7 @@ use truetrack_core::{Controller, ControllerConfig, EstimatorKind, Sample};
 /// Largest difference allowed, m/s.
 const TOLERANCE: f64 = 1e-12;
 /// f64 values after the utime in each record.
-const VALUES: usize = 13;
+const VALUES: usize = 16;
 const RECORD: usize = 8 + 8 * VALUES;
 
 fn dir() -> PathBuf {
@@ -47,7 +48,7 @@ fn replay(path: &Path) -> (f64, usize) {
     let bytes = std::fs::read(path).unwrap();
     let nl = bytes.iter().position(|&b| b == b'\n').expect("header");
     let header = std::str::from_utf8(&bytes[..nl]).unwrap();
-    assert!(header.starts_with("truetrack controller outputs v1 "));
+    assert!(header.starts_with("truetrack controller outputs v2 "));
     let rows: usize = field(header, "rows").parse().unwrap();
     let body = &bytes[nl + 1..];
     assert_eq!(body.len(), rows * RECORD, "{}: truncated", path.display());
@@ -62,6 +63,10 @@ fn replay(path: &Path) -> (f64, usize) {
         if measured.iter().all(|m| m.is_finite()) {
             c.set_measured_wheel_speeds(measured);
         }
+        let rates = [v[9], v[10], v[11]];
+        if rates.iter().all(|r| r.is_finite()) {
+            c.set_body_rates(rates);
+        }
         let s = Sample {
             utime,
             roll: v[0],
@@ -74,13 +79,13 @@ fn replay(path: &Path) -> (f64, usize) {
             .step(&s)
             .unwrap_or_else(|e| panic!("{} step {k}: {e}", path.display()));
         for w in 0..4 {
-            let d = (out.wheel_velocity[w] - v[9 + w]).abs();
+            let d = (out.wheel_velocity[w] - v[12 + w]).abs();
             assert!(
                 d <= TOLERANCE,
                 "{} step {k} wheel {w}: {} against the recorded {} ({d:e} m/s)",
                 path.display(),
                 out.wheel_velocity[w],
-                v[9 + w]
+                v[12 + w]
             );
             worst = worst.max(d);
         }
@@ -96,8 +101,8 @@ fn the_demo_scenarios_give_the_recorded_commands() {
         .filter(|p| p.extension().is_some_and(|x| x == "bin"))
         .collect();
     files.sort();
-    // 8 scenarios × 2 profiles, 4 estimators, one 200 Hz run.
-    assert_eq!(files.len(), 21, "recordings missing: {files:?}");
+    // 9 scenarios × 2 profiles, 4 estimators, one 200 Hz run.
+    assert_eq!(files.len(), 23, "recordings missing: {files:?}");
     let mut steps = 0;
     let mut worst = 0.0f64;
     for f in &files {

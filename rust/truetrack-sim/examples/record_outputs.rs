@@ -8,11 +8,11 @@
 //! controller's output is meant to change, and say why in the commit.
 //!
 //! Each file is one closed-loop run (first evaluation seed) of one
-//! controller: a text header line, then one 112-byte record per control
+//! controller: a text header line, then one 136-byte record per control
 //! step, little-endian: utime (i64, µs), roll, pitch, rocker (rad),
 //! forward (m/s), yaw rate (rad/s), the four measured wheel speeds given
-//! for the step (NaN when none), then the four commanded wheel speeds
-//! (m/s), all f64.
+//! for the step (NaN when none), the gyro's three body rates (rad/s, NaN
+//! when none), then the four commanded wheel speeds (m/s), all f64.
 
 use std::io::Write as _;
 use std::path::PathBuf;
@@ -73,16 +73,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let mut f = std::io::BufWriter::new(std::fs::File::create(&path)?);
         writeln!(
             f,
-            "truetrack controller outputs v1 scenario={} controller={label} seed={seed} rows={}",
+            "truetrack controller outputs v2 scenario={} controller={label} seed={seed} rows={}",
             sc.name,
             r.trace.len()
         )?;
         for row in &r.trace {
             f.write_all(&row.sample_utime.to_le_bytes())?;
             let m = row.measured.unwrap_or([f64::NAN; 4]);
+            let rates = row.rates.unwrap_or([f64::NAN; 3]);
             let values = [row.roll, row.pitch, row.rocker, sc.forward_mps, sc.yaw_rate]
                 .into_iter()
                 .chain(m)
+                .chain(rates)
                 .chain(row.command);
             for v in values {
                 f.write_all(&v.to_le_bytes())?;

@@ -45,7 +45,28 @@ pub struct Realism {
     /// Share of a wheel's climbing resistance the other wheels carry
     /// through the chassis, 0 to 1 (0: each wheel climbs on its own).
     pub slip_load_sharing: f64,
+    /// The IMU has a gyro and reports body angular rates with each sample.
+    pub gyro: bool,
+    /// RMS white noise on each body rate, degrees per second.
+    pub gyro_noise_dps: f64,
+    /// The gyro's bias at the start, degrees per second (x, y, z).
+    pub gyro_bias_dps: [f64; 3],
+    /// Random walk of the gyro's bias, degrees per second per √s.
+    pub gyro_bias_walk_dps: f64,
 }
+
+/// [`REALISTIC`] on a vibrating rover whose IMU also reports its gyro:
+/// 0.5° of angle noise (which the controller is not told), and body rates
+/// with 0.05°/s of white noise and a bias of (0.2, −0.15, 0.1)°/s drifting
+/// by 0.01°/s per √s. `paper-trapezoid-gyro` runs it.
+pub const GYRO: Realism = Realism {
+    imu_noise_deg: 0.5,
+    gyro: true,
+    gyro_noise_dps: 0.05,
+    gyro_bias_dps: [0.2, -0.15, 0.1],
+    gyro_bias_walk_dps: 0.01,
+    ..REALISTIC
+};
 
 /// A scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -100,6 +121,10 @@ pub const REALISTIC: Realism = Realism {
     friction: 0.0,
     slip_at_half_traction: 0.0,
     slip_load_sharing: 0.0,
+    gyro: false,
+    gyro_noise_dps: 0.0,
+    gyro_bias_dps: [0.0; 3],
+    gyro_bias_walk_dps: 0.0,
 };
 
 /// What a field rover's sensors and ground add to [`REALISTIC`], at levels
@@ -151,10 +176,11 @@ fn base(name: &str, duration_s: f64, terrain: TerrainSpec) -> Scenario {
 }
 
 /// Names of the built-in scenarios.
-pub const BUILTIN: [&str; 9] = [
+pub const BUILTIN: [&str; 10] = [
     "paper-trapezoid",
     "paper-trapezoid-realistic",
     "paper-trapezoid-field",
+    "paper-trapezoid-gyro",
     "pit",
     "bumps",
     "step",
@@ -178,6 +204,10 @@ impl Scenario {
             },
             "paper-trapezoid-field" => Scenario {
                 realism: FIELD,
+                ..base(name, 14.0, paper_trapezoid(Side::Right))
+            },
+            "paper-trapezoid-gyro" => Scenario {
+                realism: GYRO,
                 ..base(name, 14.0, paper_trapezoid(Side::Right))
             },
             "pit" => base(
@@ -341,6 +371,19 @@ impl Scenario {
         }
         if !(r.slip_load_sharing.is_finite() && (0.0..=1.0).contains(&r.slip_load_sharing)) {
             return bad("realism.slip_load_sharing", "must be in [0, 1]");
+        }
+        if !span(r.gyro_noise_dps, 100.0) {
+            return bad("realism.gyro_noise_dps", "must be in [0, 100) °/s");
+        }
+        if !r
+            .gyro_bias_dps
+            .iter()
+            .all(|b| b.is_finite() && b.abs() < 100.0)
+        {
+            return bad("realism.gyro_bias_dps", "must be within ±100 °/s");
+        }
+        if !span(r.gyro_bias_walk_dps, 10.0) {
+            return bad("realism.gyro_bias_walk_dps", "must be in [0, 10) °/s/√s");
         }
         Ok(())
     }

@@ -31,6 +31,9 @@ pub struct SensorSample {
     pub yaw: f64,
     /// Rocker encoder, rad, quantised.
     pub rocker: f64,
+    /// Gyro body rates (x, y, z), rad/s, with noise and bias, when the
+    /// scenario's IMU has a gyro.
+    pub rates: Option<[f64; 3]>,
 }
 
 /// The rover and its world.
@@ -76,6 +79,10 @@ pub struct Sim {
     /// Each wheel's slip ratio over the last sub-step (positive: it made
     /// less progress than it rolled).
     slip: [f64; WHEELS],
+    /// True body angular rates (x, y, z) over the last step, rad/s.
+    body_rates: [f64; 3],
+    /// The gyro's bias now, rad/s.
+    gyro_bias: [f64; 3],
 }
 
 /// Gravity, m/s².
@@ -91,6 +98,25 @@ const G: f64 = 9.81;
 pub fn slip_ratio(rho: f64, s_half: f64) -> f64 {
     let r = rho.clamp(-0.95, 0.95);
     (s_half * r / (1.0 - r.abs())).clamp(-0.9, 0.9)
+}
+
+/// Body angular rates (x, y, z), rad/s, of a body whose ZYX Euler angles
+/// (roll, pitch, yaw) went from `a` to `b` over `dt` seconds: the Euler
+/// rates by difference, turned into body rates at the midpoint attitude
+/// (`p = φ̇ − ψ̇ sin θ`, `q = θ̇ cos φ + ψ̇ sin φ cos θ`,
+/// `r = −θ̇ sin φ + ψ̇ cos φ cos θ`).
+pub fn body_rates(a: [f64; 3], b: [f64; 3], dt: f64) -> [f64; 3] {
+    if dt <= 0.0 {
+        return [0.0; 3];
+    }
+    let d = [0, 1, 2].map(|j| (b[j] - a[j]) / dt);
+    let (sr, cr) = (0.5 * (a[0] + b[0])).sin_cos();
+    let (sp, cp) = (0.5 * (a[1] + b[1])).sin_cos();
+    [
+        d[0] - d[2] * sp,
+        d[1] * cr + d[2] * sr * cp,
+        -d[1] * sr + d[2] * cr * cp,
+    ]
 }
 
 /// Longest physics sub-step, s (see [`Sim::advance`]).
@@ -181,6 +207,8 @@ impl Sim {
             noise: [0.0; 2],
             noise_utime: None,
             slip: [0.0; WHEELS],
+            body_rates: [0.0; 3],
+            gyro_bias: scenario.realism.gyro_bias_dps.map(f64::to_radians),
         })
     }
 
@@ -292,12 +320,17 @@ impl Sim {
         } else {
             read
         };
+        let rates = re.gyro.then(|| {
+            let sigma = re.gyro_noise_dps.to_radians();
+            [0, 1, 2].map(|j| self.body_rates[j] + self.gyro_bias[j] + sigma * self.rng.normal())
+        });
         SensorSample {
             utime: self.t_us,
             roll: roll + self.bias[0] + nr,
             pitch: pitch + self.bias[1] + np,
             yaw,
             rocker,
+            rates,
         }
     }
 
@@ -358,6 +391,7 @@ impl Sim {
         // the wheels' own body-x rate. That rate depends on the new pose:
         // predict it from the last step, solve, correct once.
         let start = (self.x, self.y, self.yaw, self.pose, self.wheel_speed);
+        let (yaw_start, pose_start) = (self.yaw, self.pose);
         let mut rate = self.wheel_x_rate;
         for _ in 0..2 {
             let (x0, y0, yaw0, pose0, speed0) = start;
@@ -426,6 +460,17 @@ impl Sim {
         self.wheel_x_rate = rate;
         self.slip = slip;
         let p = self.pose;
+        self.body_rates = body_rates(
+            [pose_start.roll, pose_start.pitch, yaw_start],
+            [p.roll, p.pitch, self.yaw],
+            dt,
+        );
+        if re.gyro_bias_walk_dps > 0.0 {
+            let step = re.gyro_bias_walk_dps.to_radians() * dt.sqrt();
+            for b in &mut self.gyro_bias {
+                *b += step * self.rng.normal();
+            }
+        }
         let level = self.body.wheels_level(p.roll, p.pitch, p.rocker);
         self.body_x = level.map(|w| w[0]);
         self.body_y = level.map(|w| w[1]);
@@ -590,6 +635,14 @@ pub struct TraceRow {
     /// The controller's input: the measured wheel speeds it was given for
     /// this step, m/s, if any.
     pub measured: Option<[f64; WHEELS]>,
+    /// The controller's input: the gyro's body rates for this step, rad/s,
+    /// if any.
+    pub rates: Option<[f64; 3]>,
+    /// The attitude noise the controller measured (or was told), degrees
+    /// RMS (0 when off).
+    pub angle_noise_deg: f64,
+    /// The controller's derivative span, s (0 when off).
+    pub window_s: f64,
 }
 
 /// Options of a batch run.
@@ -736,6 +789,10 @@ pub fn run_sim(
                 None => Some(base),
                 Some(c) if s.utime != used_utime => {
                     used_utime = s.utime;
+                    if let Some(r) = s.rates {
+                        c.set_body_rates(r);
+                        row.rates = Some(r);
+                    }
                     if opts.measured_wheel_speed {
                         let m = sim.measured_wheel_speeds();
                         c.set_measured_wheel_speeds(m);
@@ -755,6 +812,8 @@ pub fn run_sim(
                             row.kinematic = o.kinematic_height;
                             row.pseudo = o.pseudo_height;
                             row.flags = o.flags;
+                            row.angle_noise_deg = o.angle_noise_rad.to_degrees();
+                            row.window_s = o.window_s;
                             Some(o.wheel_velocity)
                         }
                         Err(_) => {
