@@ -13,6 +13,7 @@
 #include "truetrack_drive_status_t.h"
 #include "truetrack_ff_status_t.h"
 #include "truetrack_fault_reset_t.h"
+#include "truetrack_gyro_t.h"
 #include "tttest_outer_t.h"
 
 #define EMIT(T, NAME, v)                                              \
@@ -62,8 +63,13 @@ int main(void) {
                               .estimator = 3,
                               .flags = 0x88,
                               .compute_time_us = 0.25f,
-                              .rejected_inputs = 17};
+                              .rejected_inputs = 17,
+                              .angle_noise_deg = 0.3f,
+                              .rate_noise_dps = 0.05f,
+                              .window_s = 0.35f};
   EMIT(truetrack_ff_status_t, "truetrack.ff_status_t", ff);
+  truetrack_gyro_t gy = {.utime = 19, .rate_x = 0.01, .rate_y = -0.125, .rate_z = 2.5};
+  EMIT(truetrack_gyro_t, "truetrack.gyro_t", gy);
   truetrack_fault_reset_t fr = {.utime = 15, .wheel_mask = 15};
   EMIT(truetrack_fault_reset_t, "truetrack.fault_reset_t", fr);
 

@@ -7,6 +7,7 @@
 #include "truetrack/drive_status_t.hpp"
 #include "truetrack/fault_reset_t.hpp"
 #include "truetrack/ff_status_t.hpp"
+#include "truetrack/gyro_t.hpp"
 #include "truetrack/imu_t.hpp"
 #include "truetrack/rocker_t.hpp"
 #include "truetrack/wheel_cmd_t.hpp"
@@ -52,5 +53,11 @@ int main() {
   ds.error_frames = 3;
   ds.fault = "FR: overcurrent (0x2310)";
   emit("truetrack.drive_status_t", ds);
+  truetrack::gyro_t gy;
+  gy.utime = 19;
+  gy.rate_x = 0.01;
+  gy.rate_y = -0.125;
+  gy.rate_z = 2.5;
+  emit("truetrack.gyro_t", gy);
   return 0;
 }

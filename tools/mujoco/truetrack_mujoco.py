@@ -44,7 +44,8 @@ WHEELS = ("fl", "fr", "rl", "rr")
 # them.
 REALISM = ("imu_noise_deg", "imu_bias_deg", "imu_lowpass_s", "imu_latency_s",
            "imu_noise_corr_s", "imu_bias_walk_deg", "rocker_bits", "delay_steps",
-           "wheel_speed_noise_mps")
+           "wheel_speed_noise_mps", "gyro", "gyro_noise_dps", "gyro_bias_dps",
+           "gyro_bias_walk_dps")
 
 
 def wrap(a):
@@ -268,6 +269,15 @@ class Rover:
         yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
         return roll, pitch, yaw
 
+    def body_rates(self):
+        """The chassis' angular velocity in its own axes (x forward, y
+        left, z up), rad/s: what a gyro on it measures, from MuJoCo's
+        state (not from differencing the attitude)."""
+        res = np.zeros(6)
+        mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_BODY,
+                                 self.chassis, res, 1)
+        return [float(res[0]), float(res[1]), float(res[2])]
+
     def rocker(self):
         """The right rocker's angle, positive raising the front-right wheel
         (rocker_t's convention), rad."""
@@ -383,6 +393,27 @@ class Imu:
         return r + self.bias[0] + self.noise[0], p + self.bias[1] + self.noise[1], y
 
 
+class Gyro:
+    """The gyro's errors, as `truetrack-sim` defines them (`Realism`):
+    white noise of RMS `sigma` on each body rate and a bias that starts at
+    `bias` and walks. Rates in rad/s."""
+
+    def __init__(self, args, rng):
+        self.rng = rng
+        self.sigma = math.radians(args.gyro_noise_dps)
+        self.bias = [math.radians(b) for b in args.gyro_bias_dps]
+        self.walk = math.radians(args.gyro_bias_walk_dps)
+        self.t = None
+
+    def sample(self, t, rates):
+        if self.walk > 0 and self.t is not None:
+            step = self.walk * math.sqrt(max(0.0, t - self.t))
+            self.bias = [b + step * self.rng.standard_normal() for b in self.bias]
+        self.t = t
+        return [r + b + self.sigma * self.rng.standard_normal()
+                for r, b in zip(rates, self.bias)]
+
+
 def lcm_types(repo):
     sys.path.insert(0, os.path.join(repo, "target", "lcmtypes", "python"))
     from truetrack import drive_cmd_t, imu_t, rocker_t, wheel_cmd_t, wheel_state_t
@@ -398,9 +429,10 @@ class Daemon:
 
         (self.drive_t, self.imu_t, self.rocker_t, self.cmd_t, self.state_t) = lcm_types(repo)
         sys.path.insert(0, os.path.join(repo, "target", "lcmtypes", "python"))
-        from truetrack import ff_status_t
+        from truetrack import ff_status_t, gyro_t
 
         self.status_t = ff_status_t
+        self.gyro_t = gyro_t
         self.lc = lcm.LCM(url) if url else lcm.LCM()
         self.want = None
         self.got = None
@@ -418,7 +450,8 @@ class Daemon:
         if self.want is not None and m.source_utime == self.want:
             self.got = list(m.velocity)
 
-    def step(self, utime, v, yaw_rate, roll, pitch, yaw, rocker, speeds, timeout_s=5.0):
+    def step(self, utime, v, yaw_rate, roll, pitch, yaw, rocker, speeds, rates=None,
+             timeout_s=5.0):
         d = self.drive_t()
         d.utime, d.forward_velocity, d.yaw_rate = utime, v, yaw_rate
         self.lc.publish("ROVER_DRIVE", d.encode())
@@ -433,6 +466,11 @@ class Daemon:
         s.statusword = [0x0237] * 4
         self.lc.publish("ROVER_WHEEL_STATE", s.encode())
         self.want, self.got, self.heights = utime, None, None
+        if rates is not None:
+            # Before the IMU sample it belongs to: the daemon steps on that.
+            g = self.gyro_t()
+            g.utime, (g.rate_x, g.rate_y, g.rate_z) = utime, rates
+            self.lc.publish("ROVER_GYRO", g.encode())
         m = self.imu_t()
         m.utime, m.roll, m.pitch, m.yaw = utime, roll, pitch, yaw
         self.lc.publish("ROVER_IMU", m.encode())
@@ -496,6 +534,7 @@ def simulate(args):
     daemon = Daemon(repo, args.lcm_url) if args.controller == "daemon" else None
     rover.settle(1.0)
     imu = Imu(args, rng, rover.t, *rover.attitude())
+    gyro = Gyro(args, rng) if args.gyro else None
     x_start = float(rover.data.xpos[rover.chassis][0])
     y_start = float(rover.data.xpos[rover.chassis][1])
     _, _, yaw0 = rover.attitude()
@@ -516,10 +555,11 @@ def simulate(args):
         roll, pitch, yaw = rover.attitude()
         q = rover.rocker()
         sample = (*imu.sample(rover.t, roll, pitch, yaw),
-                  round(q / quantum) * quantum if quantum else q)
+                  round(q / quantum) * quantum if quantum else q,
+                  gyro.sample(rover.t, rover.body_rates()) if gyro else None)
         delayed.append(sample)
-        roll_m, pitch_m, yaw_m, rocker_m = delayed.pop(0) if len(delayed) > args.delay_steps \
-            else delayed[0]
+        roll_m, pitch_m, yaw_m, rocker_m, rates_m = delayed.pop(0) \
+            if len(delayed) > args.delay_steps else delayed[0]
         # The wheel centres' heights above the chassis origin, now.
         zc = rover.data.xpos[rover.chassis][2]
         true_h = [c[2] - zc for c in rover.wheel_centres()]
@@ -530,7 +570,8 @@ def simulate(args):
         else:
             speeds = [s + args.wheel_speed_noise_mps * rng.standard_normal()
                       if args.wheel_speed_noise_mps > 0 else s for s in rover.wheel_speeds()]
-            cmd = daemon.step(utime, v, yaw_rate, roll_m, pitch_m, yaw_m, rocker_m, speeds)
+            cmd = daemon.step(utime, v, yaw_rate, roll_m, pitch_m, yaw_m, rocker_m, speeds,
+                              rates_m)
             if daemon.heights is not None and k > 0:
                 # Heights relative to their mean: the daemon's kinematic
                 # model against the physics (references cancel).
@@ -659,6 +700,14 @@ def main():
                    help="random walk of the IMU bias, degrees per sqrt(s)")
     p.add_argument("--wheel-speed-noise-mps", type=float, default=0.0,
                    help="RMS noise on the published wheel speeds, m/s")
+    p.add_argument("--gyro", action="store_true",
+                   help="publish the chassis' body rates on ROVER_GYRO")
+    p.add_argument("--gyro-noise-dps", type=float, default=0.0,
+                   help="RMS noise on each body rate, °/s")
+    p.add_argument("--gyro-bias-dps", type=float, nargs=3, default=[0.0, 0.0, 0.0],
+                   help="the gyro's bias at the start, °/s (x y z)")
+    p.add_argument("--gyro-bias-walk-dps", type=float, default=0.0,
+                   help="random walk of the gyro's bias, °/s per √s")
     p.add_argument("--rocker-bits", type=int, default=0, help="rocker encoder bits per turn (0: exact)")
     p.add_argument("--delay-steps", type=int, default=0,
                    help="sensor samples reach the controller this many control periods late")

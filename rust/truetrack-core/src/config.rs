@@ -7,6 +7,7 @@ use thiserror::Error;
 use crate::derivative::MAX_WINDOW;
 use crate::estimator::{EstimatorConfig, EstimatorKind};
 use crate::geometry::Geometry;
+use crate::heading::HeadingConfig;
 use crate::kinematics::KinematicModel;
 
 /// A configuration value that cannot be used. `key` is the dotted config
@@ -311,6 +312,8 @@ pub struct ControllerConfig {
     pub derivative: DerivativeConfig,
     /// The gyro, when there is one.
     pub gyro: GyroConfig,
+    /// Heading hold (closed loop on the IMU's yaw; off by default).
+    pub heading: HeadingConfig,
     /// Compensation and limits.
     pub compensation: CompensationConfig,
     /// One-step prediction.
@@ -387,6 +390,7 @@ impl ControllerConfig {
                 enabled: false,
                 ..GyroConfig::default()
             },
+            heading: HeadingConfig::default(),
             compensation: CompensationConfig {
                 mode: CompensationMode::Paper,
                 max_slope_deg: 90.0,
@@ -461,6 +465,12 @@ impl ControllerConfig {
         positive("compensation.max_speed_mps", c.max_speed_mps, 100.0)?;
         non_negative("compensation.max_accel_mps2", c.max_accel_mps2, 1000.0)?;
         positive("gyro.tau_s", self.gyro.tau_s, 100.0)?;
+        let h = &self.heading;
+        non_negative("heading.kp", h.kp, 100.0)?;
+        non_negative("heading.ki", h.ki, 100.0)?;
+        non_negative("heading.kd", h.kd, 100.0)?;
+        non_negative("heading.max_rate", h.max_rate, 3.0)?;
+        non_negative("heading.deadband_deg", h.deadband_deg, 45.0)?;
         non_negative("gyro.window_s", self.gyro.window_s, 5.0)?;
         non_negative("prediction.horizon_s", self.prediction.horizon_s, 2.0)?;
         non_negative("prediction.rate_span_s", self.prediction.rate_span_s, 1.0)?;

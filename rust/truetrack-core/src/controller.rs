@@ -13,6 +13,7 @@ use crate::derivative::Derivative;
 use crate::estimator::{Estimator, EstimatorKind};
 use crate::flags;
 use crate::geometry::WHEELS;
+use crate::heading::{HeadingConfig, HeadingHold};
 use crate::kinematics::Arm;
 use crate::noise::NoiseEstimator;
 use crate::preview::{seed_plane, TerrainMemory};
@@ -38,6 +39,9 @@ pub struct Sample {
     pub forward: f64,
     /// Desired yaw rate, rad/s, positive counter-clockwise.
     pub yaw_rate: f64,
+    /// The IMU's heading (yaw), rad, if known: heading hold's input. Not
+    /// finite counts as unknown.
+    pub yaw: Option<f64>,
 }
 
 /// What one step computed: the command and everything behind it.
@@ -76,6 +80,10 @@ pub struct Output {
     /// The roll and pitch the step used, rad: the sample's, or fused with
     /// the gyro's rates ([`flags::GYRO`]).
     pub attitude: [f64; 2],
+    /// Heading hold's yaw-rate correction, rad/s (in `base_velocity`).
+    pub yaw_correction: f64,
+    /// Heading hold's error, rad (reference minus measured; 0 when off).
+    pub heading_error: f64,
 }
 
 /// Why a sample was rejected. The controller's state is unchanged.
@@ -252,6 +260,8 @@ pub struct Controller {
     rate_noise: NoiseEstimator<3>,
     /// Roll and pitch fused with the gyro.
     fusion: AttitudeFilter,
+    /// Heading hold.
+    heading: HeadingHold,
     estimator: Estimator,
     /// Tracked heights (0..4), along-track offsets (4..8) and wheel speeds
     /// (8..12).
@@ -311,6 +321,7 @@ impl Controller {
             rates: None,
             rate_noise: NoiseEstimator::new(0.0, NOISE_TAU_S),
             fusion: AttitudeFilter::new(cfg.gyro.tau_s),
+            heading: HeadingHold::new(cfg.heading),
             estimator: Estimator::new(cfg.estimator),
             derivative: Derivative::new(d.window, d.window_s),
             memory: [
@@ -354,6 +365,7 @@ impl Controller {
         self.noise.reset();
         self.rate_noise.reset();
         self.fusion.reset();
+        self.heading.reset();
         for m in self.memory.iter_mut() {
             m.clear();
         }
@@ -388,6 +400,18 @@ impl Controller {
         if rates.iter().all(|x| x.is_finite()) {
             self.rates = Some(rates);
         }
+    }
+
+    /// Change heading hold's settings while running (a config reload):
+    /// switched on, it takes the next heading as its reference. Invalid
+    /// settings are refused and nothing changes.
+    pub fn set_heading_config(&mut self, cfg: HeadingConfig) -> Result<(), ConfigError> {
+        let mut next = self.cfg;
+        next.heading = cfg;
+        next.validate()?;
+        self.cfg.heading = cfg;
+        self.heading.set_config(cfg);
+        Ok(())
     }
 
     fn validate(&self, s: &Sample) -> Result<f64, StepError> {
@@ -441,8 +465,17 @@ impl Controller {
         let dt = self.validate(s)?;
         let epoch = *self.epoch.get_or_insert(s.utime);
         let t = (s.utime - epoch) as f64 * 1e-6;
-        let (attitude, noise, rate_noise, fused) = self.attitude(t, s, dt);
+        let (attitude, noise, rate_noise, rates) = self.attitude(t, s, dt);
+        let fused = rates.is_some();
         let [roll, pitch] = attitude;
+        // Heading hold's yaw rate: the gyro's Euler yaw rate when there is
+        // one (`ψ̇ = (q sin φ + r cos φ) / cos θ`).
+        let yaw_dot = rates.map(|[_, q, r]| {
+            let (sr, cr) = roll.sin_cos();
+            (q * sr + r * cr) / pitch.cos()
+        });
+        let yaw = s.yaw.filter(|y| y.is_finite());
+        let hold = self.heading.update(s.forward, s.yaw_rate, yaw, yaw_dot, dt);
         let (h, ax) = self
             .arm
             .heights_and_x(self.cfg.kinematics, roll, pitch, s.rocker);
@@ -453,7 +486,7 @@ impl Controller {
         series[WHEELS..2 * WHEELS].copy_from_slice(&ax);
         series[2 * WHEELS..].copy_from_slice(&self.wheel_speed);
         self.derivative.push(t, &series);
-        let base = base_speeds(&self.cfg.geometry, s.forward, s.yaw_rate);
+        let base = base_speeds(&self.cfg.geometry, s.forward, s.yaw_rate + hold.rate);
         let mut out = Output {
             base_velocity: base,
             kinematic_height: h,
@@ -466,10 +499,15 @@ impl Controller {
             window_s: self.derivative.span(),
             rate_noise_rad_s: rate_noise,
             attitude,
+            yaw_correction: hold.rate,
+            heading_error: hold.error,
             ..Output::default()
         };
         if fused {
             out.flags |= flags::GYRO;
+        }
+        if self.cfg.heading.enabled && yaw.is_some() && (s.forward != 0.0 || s.yaw_rate != 0.0) {
+            out.flags |= flags::HEADING;
         }
         let mut cmd = base;
         match self.derivative.slope() {
@@ -494,9 +532,9 @@ impl Controller {
 
     /// This step's roll and pitch (fused with the gyro's rates when they
     /// came), the attitude's noise (measured or configured) and the gyro's
-    /// (rad RMS per sample, rad/s), and whether the gyro was used; sets
+    /// (rad RMS per sample, rad/s), and the gyro's rates if used; sets
     /// the derivative's span for them.
-    fn attitude(&mut self, t: f64, s: &Sample, dt: f64) -> ([f64; 2], f64, f64, bool) {
+    fn attitude(&mut self, t: f64, s: &Sample, dt: f64) -> ([f64; 2], f64, f64, Option<[f64; 3]>) {
         let d = &self.cfg.derivative;
         let noise = match d.angle_noise_deg {
             Some(deg) => deg.to_radians(),
@@ -536,7 +574,7 @@ impl Controller {
                 self.derivative.set_span(span);
             }
         }
-        (attitude, noise, rate_noise, rates.is_some())
+        (attitude, noise, rate_noise, rates)
     }
 
     #[allow(clippy::too_many_arguments)]

@@ -31,9 +31,12 @@ pub const GUARDED: u32 = 1 << 10;
 pub const WATCHDOG: u32 = 1 << 11;
 /// Roll and pitch were fused with the gyro's body rates.
 pub const GYRO: u32 = 1 << 12;
+/// Heading hold is on and the rover is moving: the drive's yaw rate has
+/// its correction.
+pub const HEADING: u32 = 1 << 13;
 
 /// Every flag with its name, for printing.
-pub const NAMES: [(u32, &str); 13] = [
+pub const NAMES: [(u32, &str); 14] = [
     (STALE_IMU, "stale-imu"),
     (STALE_ROCKER, "stale-rocker"),
     (INPUT_REJECTED, "input-rejected"),
@@ -47,4 +50,5 @@ pub const NAMES: [(u32, &str); 13] = [
     (GUARDED, "guarded"),
     (WATCHDOG, "watchdog"),
     (GYRO, "gyro"),
+    (HEADING, "heading"),
 ];

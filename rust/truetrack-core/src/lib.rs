@@ -23,6 +23,7 @@ pub mod derivative;
 pub mod estimator;
 pub mod flags;
 pub mod geometry;
+pub mod heading;
 pub mod kinematics;
 pub mod noise;
 pub mod preview;

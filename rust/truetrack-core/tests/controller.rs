@@ -25,6 +25,7 @@ fn samples(n: usize, vd: f64, yaw_rate: f64, ground: impl Fn(usize) -> [f64; 4])
                 rocker: pose.rocker,
                 forward: vd,
                 yaw_rate,
+                yaw: None,
             }
         })
         .collect()
@@ -116,6 +117,7 @@ fn flat_ground_constant_attitude_gives_vd() {
                 rocker: 0.0,
                 forward: 0.13,
                 yaw_rate: 0.0,
+                yaw: None,
             };
             let o = c.step(&s).unwrap();
             if k > 10 {

@@ -82,6 +82,7 @@ fn long_run_allocates_nothing() {
                 rocker: 0.12 * (1.3 * x).sin(),
                 forward: 0.13,
                 yaw_rate: 0.05 * (0.1 * x).sin(),
+                yaw: None,
             };
             // The gyro's rates on half the steps: both attitude paths.
             if (k / 1000) % 2 == 1 {

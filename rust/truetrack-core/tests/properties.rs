@@ -49,6 +49,7 @@ fn run(cfg: ControllerConfig, steps: &[Step], mirror: bool) -> Vec<[f64; 4]> {
                     rocker: m * s.rocker,
                     forward: s.forward,
                     yaw_rate: m * s.yaw_rate,
+                    yaw: None,
                 })
                 .unwrap();
             o.wheel_velocity

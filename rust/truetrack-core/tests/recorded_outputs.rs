@@ -74,6 +74,7 @@ fn replay(path: &Path) -> (f64, usize) {
             rocker: v[2],
             forward: v[3],
             yaw_rate: v[4],
+            yaw: None,
         };
         let out = c
             .step(&s)

@@ -30,6 +30,8 @@ pub mod channels {
     pub const WHEEL_CMD: &str = "ROVER_WHEEL_CMD";
     /// `wheel_state_t`
     pub const WHEEL_STATE: &str = "ROVER_WHEEL_STATE";
+    /// `gyro_t`
+    pub const GYRO: &str = "ROVER_GYRO";
     /// `drive_status_t`
     pub const DRIVE_STATUS: &str = "ROVER_DRIVE_STATUS";
     /// `ff_status_t`

@@ -120,6 +120,18 @@ fn rust_side() -> BTreeMap<String, (u64, String)> {
             flags: 0x88,
             compute_time_us: 0.25,
             rejected_inputs: 17,
+            angle_noise_deg: 0.3,
+            rate_noise_dps: 0.05,
+            window_s: 0.35,
+        },
+    );
+    emit(
+        &mut out,
+        &GyroT {
+            utime: 19,
+            rate_x: 0.01,
+            rate_y: -0.125,
+            rate_z: 2.5,
         },
     );
     emit(
@@ -206,7 +218,7 @@ fn fingerprints_and_bytes_equal_lcm_gen_c() {
         .arg("-llcm"));
     let c = parse(&run(&mut Command::new(&exe)));
     let rust = rust_side();
-    assert_eq!(c.len(), 9);
+    assert_eq!(c.len(), 10);
     for (name, want) in &c {
         assert_eq!(
             rust.get(name),
@@ -225,7 +237,7 @@ fn fingerprints_and_bytes_equal_lcm_gen_python() {
         .arg(root().join("tests/lcmgen-compat/encode.py"))
         .arg(&dir)));
     let rust = rust_side();
-    assert_eq!(py.len(), 9);
+    assert_eq!(py.len(), 10);
     for (name, want) in &py {
         assert_eq!(
             rust.get(name),
@@ -263,7 +275,7 @@ fn round_trips_and_any_message() {
     assert!(truetrack_msgs::AnyMessage::decode(&[0u8; 16])
         .unwrap()
         .is_none());
-    assert_eq!(truetrack_msgs::AnyMessage::TYPES.len(), 8);
+    assert_eq!(truetrack_msgs::AnyMessage::TYPES.len(), 9);
 }
 
 #[test]
@@ -308,6 +320,9 @@ fn flag_constants_match_the_core() {
     assert_eq!(FfStatusT::FLAG_PREVIEW as u32, flags::PREVIEW);
     assert_eq!(FfStatusT::FLAG_UNCOMPENSATED as u32, flags::UNCOMPENSATED);
     assert_eq!(FfStatusT::FLAG_STOPPED as u32, flags::STOPPED);
+    assert_eq!(FfStatusT::FLAG_GUARDED as u32, flags::GUARDED);
+    assert_eq!(FfStatusT::FLAG_WATCHDOG as u32, flags::WATCHDOG);
+    assert_eq!(FfStatusT::FLAG_GYRO as u32, flags::GYRO);
     for k in truetrack_core::EstimatorKind::ALL {
         let code = match k {
             truetrack_core::EstimatorKind::Paper => FfStatusT::ESTIMATOR_PAPER,
@@ -341,7 +356,7 @@ fn cpp_headers_from_tools_encode_the_same_bytes() {
         assert_eq!(rust[name].1, hex, "{name}: Rust differs from lcm-gen C++");
         n += 1;
     }
-    assert_eq!(n, 3);
+    assert_eq!(n, 4);
     // The same run built the Python module and the Java jar.
     assert!(out.join("python/truetrack/imu_t.py").exists());
     assert!(

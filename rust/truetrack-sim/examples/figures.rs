@@ -1,7 +1,8 @@
 //! The home simulator's side of the README's figure table: the paper's
 //! trapezoid under each realism preset, and with the simulated rover on
 //! its true 0.76 m wheel track (the controller assumes the pivots' 0.861 m),
-//! for off, the paper's method, truetrack and an oracle that commands the
+//! for off, the paper's method, truetrack (feedforward only, and with
+//! heading hold on) and an oracle that commands the
 //! true path length under each wheel at the control rate. Mean |end yaw|
 //! (± one standard error) and mean max |yaw| over the evaluation seeds:
 //! `cargo run --release -p truetrack-sim --example figures [-- SEEDS]`.
@@ -48,17 +49,32 @@ fn main() {
         ..FIELD
     };
     cases.push(("paper-trapezoid-field, friction 0.8".into(), slippery, true));
+    // Noise the controller is not told (it measures it), and the gyro.
+    for noise in [0.3, 0.5] {
+        let mut sc = Scenario::builtin("paper-trapezoid-realistic").unwrap();
+        sc.realism.imu_noise_deg = noise;
+        cases.push((
+            format!("paper-trapezoid-realistic, {noise}° noise"),
+            sc,
+            true,
+        ));
+    }
+    let gyro = Scenario::builtin("paper-trapezoid-gyro").unwrap();
+    let mut track = gyro.clone();
+    track.truth.wheel_track_m = Some(0.76);
+    cases.push(("paper-trapezoid-gyro".into(), gyro, true));
+    cases.push(("paper-trapezoid-gyro, 0.76 m track".into(), track, true));
     println!(
         "mean |end yaw| ± standard error (mean max |yaw|), degrees; noisy rows over {n} evaluation seeds"
     );
     println!(
-        "{:<42} {:>24} {:>24} {:>24} {:>24}",
-        "scenario", "off", "paper", "truetrack", "oracle"
+        "{:<42} {:>24} {:>24} {:>24} {:>24} {:>24}",
+        "scenario", "off", "paper", "truetrack", "truetrack + hold", "oracle"
     );
     for (name, sc, noisy) in cases {
         let seeds = if noisy { evaluation(n) } else { evaluation(1) };
         print!("{name:<42}");
-        for c in ["off", "paper", "truetrack", "oracle"] {
+        for c in ["off", "paper", "truetrack", "hold", "oracle"] {
             let (ends, maxes): (Vec<f64>, Vec<f64>) = seeds
                 .clone()
                 .map(|seed| {
@@ -69,9 +85,14 @@ fn main() {
                         seed,
                         ..Default::default()
                     };
-                    let m = run(&sc, ControllerChoice::from_name(c).unwrap(), o)
-                        .unwrap()
-                        .metrics;
+                    let choice = if c == "hold" {
+                        let mut cfg = truetrack_core::ControllerConfig::truetrack();
+                        cfg.heading.enabled = true;
+                        ControllerChoice::Custom("truetrack-hold", cfg)
+                    } else {
+                        ControllerChoice::from_name(c).unwrap()
+                    };
+                    let m = run(&sc, choice, o).unwrap().metrics;
                     (m.end_yaw_deg.abs(), m.max_abs_yaw_deg)
                 })
                 .unzip();

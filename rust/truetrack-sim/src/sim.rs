@@ -806,6 +806,7 @@ pub fn run_sim(
                         rocker: s.rocker,
                         forward: scenario.forward_mps,
                         yaw_rate: scenario.yaw_rate,
+                        yaw: Some(s.yaw),
                     };
                     match c.step(&sample) {
                         Ok(o) => {

@@ -312,6 +312,34 @@ fn unknown_attitude_noise_figures() {
     }
 }
 
+/// Heading hold on the realistic and field trapezoids, over the 200
+/// evaluation seeds, against the feedforward alone: it must take off at
+/// least three quarters of what the feedforward leaves.
+#[test]
+fn heading_hold_figures() {
+    let n = 200;
+    let mut hold = ControllerConfig::truetrack();
+    hold.heading.enabled = true;
+    let hold = ControllerChoice::Custom("truetrack-hold", hold);
+    for name in ["paper-trapezoid-realistic", "paper-trapezoid-field"] {
+        let ff = builtin_on_evaluation(name, TT, n);
+        let held = builtin_on_evaluation(name, hold, n);
+        println!(
+            "{name}, {n} evaluation seeds: feedforward {:.3}° ± {:.3}, with heading hold {:.3}° ± {:.3}",
+            ff.mean(),
+            ff.se(),
+            held.mean(),
+            held.se()
+        );
+        assert!(
+            below(&held, 0.25, &ff),
+            "{name}: {:?} vs {:?}",
+            held.spread(),
+            ff.spread()
+        );
+    }
+}
+
 /// The gyro: 0.5° of angle noise, and body rates with 0.05°/s of noise
 /// and a drifting bias (`paper-trapezoid-gyro`). Fused, the attitude
 /// needs no long span: against the same rover with the gyro ignored, over

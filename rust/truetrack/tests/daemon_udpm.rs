@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use lcm::{Channel, EventLog, Lcm, Message, Mode, DEFAULT_QUEUE};
 use testnet::{isolate, LCM_URL};
-use truetrack_msgs::truetrack::{DriveCmdT, FfStatusT, ImuT, RockerT, WheelCmdT};
+use truetrack_msgs::truetrack::{DriveCmdT, FfStatusT, GyroT, ImuT, RockerT, WheelCmdT};
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -381,6 +381,105 @@ fn bad_messages_are_survived_counted_and_shutdown_ends_on_zero() {
     );
 }
 
+/// The optional gyro over the wire: its rates are fused when they belong
+/// to the IMU sample (same `utime`), and a step uses the angles alone when
+/// they do not, when they are NaN or beyond range (rejected and counted),
+/// or when none come. Never a stop or a fault: the gyro is optional.
+#[test]
+fn gyro_rates_are_used_only_when_they_belong_to_the_sample() {
+    if isolate("gyro_rates_are_used_only_when_they_belong_to_the_sample") {
+        return;
+    }
+    let mut lcm = Lcm::new(Some(LCM_URL)).unwrap();
+    let status: Rc<RefCell<Vec<FfStatusT>>> = Rc::default();
+    let s = status.clone();
+    lcm.subscribe::<FfStatusT, _>("ROVER_FF_STATUS", DEFAULT_QUEUE, move |_, m| {
+        s.borrow_mut().push(m.unwrap())
+    })
+    .unwrap();
+    let d = daemon(&[]);
+    pump(&mut lcm, Duration::from_millis(600));
+    let (imu, rocker, drive, gyro) = (
+        Channel::new("ROVER_IMU").unwrap(),
+        Channel::new("ROVER_ROCKER").unwrap(),
+        Channel::new("ROVER_DRIVE").unwrap(),
+        Channel::new("ROVER_GYRO").unwrap(),
+    );
+    // Phases of 40 samples: rates of the sample; rates 1 s old; NaN
+    // rates; none; 100 rad/s; rates of the sample again.
+    let phase = |k: i64| k / 40;
+    for k in 0..240i64 {
+        let utime = 1_000_000 + k * 50_000;
+        lcm.publish_message(
+            &drive,
+            &DriveCmdT {
+                utime,
+                forward_velocity: 0.13,
+                yaw_rate: 0.0,
+            },
+        )
+        .unwrap();
+        let rate = 0.02 * (k as f64 * 0.1).sin();
+        let g = |utime, x| GyroT {
+            utime,
+            rate_x: x,
+            rate_y: 0.0,
+            rate_z: 0.0,
+        };
+        match phase(k) {
+            0 | 5 => lcm.publish_message(&gyro, &g(utime, rate)).unwrap(),
+            1 => lcm
+                .publish_message(&gyro, &g(utime - 1_000_000, rate))
+                .unwrap(),
+            2 => lcm.publish_message(&gyro, &g(utime, f64::NAN)).unwrap(),
+            4 => lcm.publish_message(&gyro, &g(utime, 100.0)).unwrap(),
+            _ => {}
+        }
+        lcm.publish_message(&rocker, &RockerT { utime, angle: 0.0 })
+            .unwrap();
+        lcm.publish_message(
+            &imu,
+            &ImuT {
+                utime,
+                roll: 0.002 * (k as f64 * 0.1).cos(),
+                pitch: 0.0,
+                yaw: 0.0,
+            },
+        )
+        .unwrap();
+        pump(&mut lcm, Duration::from_millis(10));
+    }
+    pump(&mut lcm, Duration::from_millis(300));
+    let err = stop(d, "-INT");
+    pump(&mut lcm, Duration::from_millis(200));
+    let status = status.borrow();
+    let gyro_bit = truetrack_core::flags::GYRO;
+    let mut used = [0usize; 6];
+    let mut seen = [0usize; 6];
+    for st in status.iter().filter(|st| st.utime >= 1_000_000) {
+        let k = ((st.utime - 1_000_000) / 50_000) as usize;
+        if k >= 240 {
+            continue;
+        }
+        seen[k / 40] += 1;
+        if st.flags as u32 & gyro_bit != 0 {
+            used[k / 40] += 1;
+        }
+        assert_eq!(
+            st.flags as u32 & truetrack_core::flags::STOPPED,
+            0,
+            "no stop for a gyro fault: {st:?}"
+        );
+    }
+    assert!(seen.iter().all(|&n| n >= 38), "steps per phase: {seen:?}");
+    // The first step of a phase with rates has no fused attitude yet.
+    assert!(used[0] >= 38 && used[5] >= 38, "used: {used:?}");
+    assert_eq!(&used[1..5], &[0, 0, 0, 0], "used: {used:?}");
+    let rejected = status.iter().map(|s| s.rejected_inputs).max().unwrap();
+    assert_eq!(rejected, 80, "NaN and out-of-range rates are rejected");
+    assert!(err.contains("stopped after"), "{err}");
+}
+
 #[test]
 fn a_timer_trigger_config_replays_its_ticks() {
     let dir = tmp("timer-replay");
@@ -402,7 +501,15 @@ fn a_timer_trigger_config_replays_its_ticks() {
     let span_s = {
         let ts: Vec<i64> = EventLog::open(&golden(), Mode::Read)
             .unwrap()
-            .filter(|e| !e.channel.starts_with("ROVER_WHEEL_CMD") && e.channel != "ROVER_FF_STATUS")
+            .filter(|e| {
+                [
+                    "ROVER_IMU",
+                    "ROVER_ROCKER",
+                    "ROVER_DRIVE",
+                    "ROVER_WHEEL_STATE",
+                ]
+                .contains(&e.channel.as_str())
+            })
             .map(|e| e.timestamp)
             .collect();
         (ts[ts.len() - 1] - ts[0]) as f64 * 1e-6

@@ -26,5 +26,6 @@ pub fn sample(attitudes: &[(f64, f64, f64)], k: i64) -> Sample {
         rocker,
         forward: 0.13,
         yaw_rate: 0.0,
+        yaw: None,
     }
 }

@@ -20,6 +20,8 @@ pub struct Channels {
     pub drive: String,
     /// `wheel_state_t` in (measured wheel speeds).
     pub wheel_state: String,
+    /// `gyro_t` in (the IMU's body rates; optional).
+    pub gyro: String,
     /// `wheel_cmd_t` out.
     pub wheel_cmd: String,
     /// `ff_status_t` out.
@@ -34,6 +36,7 @@ impl Default for Channels {
             rocker: c::ROCKER.into(),
             drive: c::DRIVE.into(),
             wheel_state: c::WHEEL_STATE.into(),
+            gyro: c::GYRO.into(),
             wheel_cmd: c::WHEEL_CMD.into(),
             ff_status: c::FF_STATUS.into(),
         }
@@ -355,7 +358,7 @@ impl DaemonConfig {
         }
         let mut out = Vec::new();
         walk("", &self.to_table(), &mut out);
-        for key in ["lcm_url", "rt.cpu"] {
+        for key in ["lcm_url", "rt.cpu", "controller.derivative.angle_noise_deg"] {
             if !out.iter().any(|(k, _)| k == key) {
                 out.push((key.to_string(), None));
             }
@@ -467,6 +470,7 @@ impl DaemonConfig {
             ("channels.rocker", &self.channels.rocker),
             ("channels.drive", &self.channels.drive),
             ("channels.wheel_state", &self.channels.wheel_state),
+            ("channels.gyro", &self.channels.gyro),
             ("channels.wheel_cmd", &self.channels.wheel_cmd),
             ("channels.ff_status", &self.channels.ff_status),
         ] {

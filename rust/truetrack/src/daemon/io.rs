@@ -28,7 +28,9 @@ use anyhow::{bail, Context, Result};
 use crossbeam_channel::{bounded, Sender};
 use lcm::{Channel, Lcm, Message};
 use truetrack_core::flags;
-use truetrack_msgs::truetrack::{DriveCmdT, FfStatusT, ImuT, RockerT, WheelCmdT, WheelStateT};
+use truetrack_msgs::truetrack::{
+    DriveCmdT, FfStatusT, GyroT, ImuT, RockerT, WheelCmdT, WheelStateT,
+};
 
 use super::config::DaemonConfig;
 use super::os::{apply_rt, arrival_ns, block_stop_signals, monotonic_ns, poll_readable, Wake};
@@ -218,6 +220,19 @@ pub fn run(cfg: DaemonConfig) -> Result<()> {
         &counters,
         Source::Imu,
         Input::Imu,
+    )?;
+    // The gyro's rates go on the sensor queue, ahead of the IMU sample
+    // they belong to when published first (as every truetrack publisher
+    // does).
+    subscribe::<GyroT>(
+        &mut lcm,
+        &c.gyro,
+        SENSOR_QUEUE,
+        q.clone(),
+        &wake_rt,
+        &counters,
+        Source::Gyro,
+        Input::Gyro,
     )?;
     subscribe::<RockerT>(
         &mut lcm,

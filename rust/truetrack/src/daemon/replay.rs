@@ -9,7 +9,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use lcm::{LogWriter, Message};
-use truetrack_msgs::truetrack::{DriveCmdT, ImuT, RockerT, WheelStateT};
+use truetrack_msgs::truetrack::{DriveCmdT, GyroT, ImuT, RockerT, WheelStateT};
 
 use super::config::{DaemonConfig, TriggerMode};
 use super::os::monotonic_ns;
@@ -50,6 +50,8 @@ pub fn to_input(
         decode::<DriveCmdT>(at, data, Source::Drive, Input::Drive)
     } else if channel == c.wheel_state {
         decode::<WheelStateT>(at, data, Source::WheelState, Input::WheelState)
+    } else if channel == c.gyro {
+        decode::<GyroT>(at, data, Source::Gyro, Input::Gyro)
     } else {
         return None;
     })

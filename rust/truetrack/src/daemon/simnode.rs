@@ -15,7 +15,7 @@ use anyhow::Result;
 use clap::Args;
 use lcm::{Channel, Lcm, DEFAULT_QUEUE};
 use truetrack_core::geometry::Geometry;
-use truetrack_msgs::truetrack::{DriveCmdT, ImuT, RockerT, WheelCmdT, WheelStateT};
+use truetrack_msgs::truetrack::{DriveCmdT, GyroT, ImuT, RockerT, WheelCmdT, WheelStateT};
 use truetrack_sim::{Scenario, Sim};
 
 use super::os::{monotonic_ns, sleep_until};
@@ -94,6 +94,7 @@ pub fn run(a: SimNodeArgs) -> Result<()> {
         Channel::new(&ch.drive)?,
     );
     let state_ch = Channel::new(&ch.wheel_state)?;
+    let gyro_ch = Channel::new(&ch.gyro)?;
     let rate = sc.sensor_hz();
     let dt = 1.0 / f64::from(rate);
     let steps = (sc.duration_s * f64::from(rate)).round() as u64;
@@ -142,6 +143,19 @@ pub fn run(a: SimNodeArgs) -> Result<()> {
                 angle: s.rocker,
             },
         )?;
+        // The gyro's rates before the IMU sample they belong to: the
+        // daemon steps on the IMU sample.
+        if let Some([x, y, z]) = s.rates {
+            lcm.publish_message(
+                &gyro_ch,
+                &GyroT {
+                    utime,
+                    rate_x: x,
+                    rate_y: y,
+                    rate_z: z,
+                },
+            )?;
+        }
         lcm.publish_message(
             &imu_ch,
             &ImuT {

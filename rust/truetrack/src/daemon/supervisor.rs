@@ -27,7 +27,9 @@
 
 use truetrack_core::compensation::{base_speeds, limit};
 use truetrack_core::{flags, Controller, Sample, StepError, WHEELS};
-use truetrack_msgs::truetrack::{DriveCmdT, FfStatusT, ImuT, RockerT, WheelCmdT, WheelStateT};
+use truetrack_msgs::truetrack::{
+    DriveCmdT, FfStatusT, GyroT, ImuT, RockerT, WheelCmdT, WheelStateT,
+};
 
 use super::config::{DaemonConfig, Safety, Trigger, TriggerMode};
 
@@ -42,6 +44,8 @@ pub enum Source {
     Drive,
     /// Wheel state.
     WheelState,
+    /// Gyro body rates.
+    Gyro,
 }
 
 /// One input, with its arrival time (ns, any monotonic clock).
@@ -55,6 +59,8 @@ pub enum Input {
     Drive(i64, DriveCmdT),
     /// Measured wheel state.
     WheelState(i64, WheelStateT),
+    /// The gyro's body rates.
+    Gyro(i64, GyroT),
     /// A message that did not decode (wrong fingerprint, truncated...).
     Undecodable(i64, Source),
     /// A timer tick (timer trigger only).
@@ -85,6 +91,8 @@ pub struct Supervisor {
     rocker: Option<(i64, RockerT)>,
     drive: Option<(i64, DriveCmdT)>,
     wheels: Option<(i64, [f64; WHEELS])>,
+    /// The newest gyro sample: arrival (ns), its utime (µs) and rates.
+    gyro: Option<(i64, i64, [f64; 3])>,
     /// utime of the last IMU sample accepted.
     last_imu_utime: Option<i64>,
     /// A run of samples behind the current timeline: (last utime, count).
@@ -117,6 +125,10 @@ pub struct Supervisor {
 /// it holds the rate to `max_rate_hz`.
 const RATE_BURST: f64 = 10.0;
 
+/// Largest body rate accepted from the gyro, rad/s (2000°/s, a MEMS
+/// gyro's widest range): beyond it a sample is a fault.
+const MAX_BODY_RATE: f64 = 35.0;
+
 fn finite(xs: &[f64]) -> bool {
     xs.iter().all(|x| x.is_finite())
 }
@@ -132,6 +144,7 @@ impl Supervisor {
             rocker: None,
             drive: None,
             wheels: None,
+            gyro: None,
             last_imu_utime: None,
             new_timeline: None,
             rejected: 0,
@@ -277,6 +290,15 @@ impl Supervisor {
                 let max = 2.0 * self.safety.max_speed_mps;
                 if finite(&m.velocity) && m.velocity.iter().all(|v| v.abs() <= max) {
                     self.wheels = Some((at, m.velocity));
+                } else {
+                    self.reject();
+                }
+                None
+            }
+            Input::Gyro(at, ref m) => {
+                let r = [m.rate_x, m.rate_y, m.rate_z];
+                if finite(&r) && r.iter().all(|v| v.abs() <= MAX_BODY_RATE) {
+                    self.gyro = Some((at, m.utime, r));
                 } else {
                     self.reject();
                 }
@@ -455,6 +477,16 @@ impl Supervisor {
             (Some((_, i)), Some((_, r))) => (i, r),
             _ => unreachable!("ages above are infinite without samples"),
         };
+        // The gyro's rates count for this step only if they are of this
+        // IMU sample (within the trigger's skew on the sensor clock) and
+        // fresh; otherwise the step uses the angles alone.
+        if let Some((at, gyro_utime, r)) = self.gyro {
+            if ((gyro_utime - imu.utime) as f64 * 1e-6).abs() <= self.trigger.max_skew_s
+                && age(at) <= self.safety.stale_s
+            {
+                self.ctl.set_body_rates(r);
+            }
+        }
         let sample = Sample {
             utime,
             roll: imu.roll,
@@ -462,6 +494,7 @@ impl Supervisor {
             rocker: rocker.angle,
             forward,
             yaw_rate,
+            yaw: Some(imu.yaw),
         };
         let out = match self.ctl.step(&sample) {
             Err(StepError::Gap { .. }) => {
@@ -478,6 +511,9 @@ impl Supervisor {
                 s.status.vertical_velocity = o.vertical_velocity;
                 s.status.reference_wheel = o.reference as i8;
                 s.status.estimator = o.estimator.code() as i8;
+                s.status.angle_noise_deg = o.angle_noise_rad.to_degrees() as f32;
+                s.status.rate_noise_dps = o.rate_noise_rad_s.to_degrees() as f32;
+                s.status.window_s = o.window_s as f32;
                 s
             }
             Err(_) => {
