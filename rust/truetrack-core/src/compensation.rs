@@ -66,7 +66,7 @@ pub fn debias(vz: f64, var: f64) -> f64 {
 /// which doubles the variance.
 pub fn height_noise_var(g: &Geometry, angle_noise_rad: f64) -> f64 {
     let s2 = angle_noise_rad * angle_noise_rad;
-    let roll = 0.5 * g.rho_m;
+    let roll = g.wheel_y_m();
     let pitch = g.arm_m * g.phi_rad().cos();
     2.0 * s2 * (roll * roll + pitch * pitch)
 }

@@ -122,6 +122,21 @@ impl Default for DerivativeConfig {
     }
 }
 
+/// The sensors' zeros: what the IMU reads on level ground (its mounting)
+/// and what the rocker encoder reads with the rocker level. Each is taken
+/// off every sample before anything else. `truetrack calibrate LOG`
+/// measures them from a drive on level ground.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorConfig {
+    /// IMU roll on level ground, degrees.
+    pub imu_roll_offset_deg: f64,
+    /// IMU pitch on level ground, degrees.
+    pub imu_pitch_offset_deg: f64,
+    /// Rocker encoder reading with the rocker level, degrees.
+    pub rocker_zero_deg: f64,
+}
+
 /// Use of the IMU's gyro, when samples come with body rates
 /// ([`crate::Controller::set_body_rates`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -312,6 +327,8 @@ pub struct ControllerConfig {
     pub derivative: DerivativeConfig,
     /// The gyro, when there is one.
     pub gyro: GyroConfig,
+    /// The sensors' zeros.
+    pub sensors: SensorConfig,
     /// Heading hold (closed loop on the IMU's yaw; off by default).
     pub heading: HeadingConfig,
     /// Compensation and limits.
@@ -391,6 +408,7 @@ impl ControllerConfig {
                 ..GyroConfig::default()
             },
             heading: HeadingConfig::default(),
+            sensors: SensorConfig::default(),
             compensation: CompensationConfig {
                 mode: CompensationMode::Paper,
                 max_slope_deg: 90.0,
@@ -465,6 +483,19 @@ impl ControllerConfig {
         positive("compensation.max_speed_mps", c.max_speed_mps, 100.0)?;
         non_negative("compensation.max_accel_mps2", c.max_accel_mps2, 1000.0)?;
         positive("gyro.tau_s", self.gyro.tau_s, 100.0)?;
+        let z = &self.sensors;
+        for (key, v) in [
+            ("sensors.imu_roll_offset_deg", z.imu_roll_offset_deg),
+            ("sensors.imu_pitch_offset_deg", z.imu_pitch_offset_deg),
+            ("sensors.rocker_zero_deg", z.rocker_zero_deg),
+        ] {
+            if !(v.is_finite() && v.abs() <= 20.0) {
+                return Err(ConfigError::invalid(
+                    key,
+                    format!("{v} is outside ±20 degrees"),
+                ));
+            }
+        }
         let h = &self.heading;
         non_negative("heading.kp", h.kp, 100.0)?;
         non_negative("heading.ki", h.ki, 100.0)?;

@@ -108,6 +108,12 @@ pub struct Geometry {
     /// uncompensated paper trapezoid ends at 8.9° of yaw, inside the
     /// 7-9° that ORYX 2.0 showed (9.8° at χ = 1).
     pub icr_expansion: f64,
+    /// Lateral distance of each wheel centre from the chassis centre line,
+    /// m, for the exact kinematic model's roll term. Unset: the pivots'
+    /// `ρ/2`, as the paper's model has it. ORYX 2.0's wheels run on a
+    /// 0.76 m track (0.38 m) inside pivots 0.861 m apart; a roll then lifts
+    /// a wheel by 0.38 sin γ, not 0.4305 sin γ.
+    pub wheel_lateral_m: Option<f64>,
 }
 
 impl Default for Geometry {
@@ -125,6 +131,7 @@ impl Geometry {
         wheel_radius_m: 0.16,
         track_m: 0.76,
         icr_expansion: 1.1,
+        wheel_lateral_m: None,
     };
 
     /// φ in radians.
@@ -139,6 +146,12 @@ impl Geometry {
         2.0 * self.arm_m * self.phi_rad().cos()
     }
 
+    /// The wheel centres' lateral distance from the centre line the exact
+    /// model uses, m (`wheel_lateral_m`, else `ρ/2`).
+    pub fn wheel_y_m(&self) -> f64 {
+        self.wheel_lateral_m.unwrap_or(0.5 * self.rho_m)
+    }
+
     /// The track a yaw rate acts over, `χ · track_m`, m.
     pub fn effective_track_m(&self) -> f64 {
         self.icr_expansion * self.track_m
@@ -150,6 +163,9 @@ impl Geometry {
         positive("geometry.arm_m", self.arm_m, 10.0)?;
         positive("geometry.wheel_radius_m", self.wheel_radius_m, 5.0)?;
         positive("geometry.track_m", self.track_m, 10.0)?;
+        if let Some(y) = self.wheel_lateral_m {
+            positive("geometry.wheel_lateral_m", y, 5.0)?;
+        }
         if !(self.icr_expansion.is_finite() && (1.0..=3.0).contains(&self.icr_expansion)) {
             return Err(ConfigError::invalid(
                 "geometry.icr_expansion",

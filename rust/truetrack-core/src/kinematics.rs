@@ -89,7 +89,7 @@ impl KinematicModel {
 
 /// Wheel-centre positions in the body frame, m, FL, FR, RL, RR.
 pub fn body_positions(g: &Geometry, rocker: f64) -> [Vector3<f64>; WHEELS] {
-    let (l, a, phi, t) = (g.arm_m, g.rho_m / 2.0, g.phi_rad(), rocker);
+    let (l, a, phi, t) = (g.arm_m, g.wheel_y_m(), g.phi_rad(), rocker);
     [
         Vector3::new(l * (t + phi).cos(), a, -l * (t + phi).sin()),
         Vector3::new(l * (t - phi).cos(), -a, l * (t - phi).sin()),
@@ -175,7 +175,7 @@ pub fn exact_z_x(
     pitch: f64,
     rocker: f64,
 ) -> ([f64; WHEELS], [f64; WHEELS]) {
-    let (l, a, phi) = (g.arm_m, 0.5 * g.rho_m, g.phi_rad());
+    let (l, a, phi) = (g.arm_m, g.wheel_y_m(), g.phi_rad());
     let (sb, cb) = pitch.sin_cos();
     let (sg, cg) = roll.sin_cos();
     let (sp, cp) = (rocker + phi).sin_cos();
@@ -184,7 +184,7 @@ pub fn exact_z_x(
 }
 
 /// The exact model's heights and along-track x from the trigonometry: `ys`
-/// is `(ρ/2) sin γ`, then cos γ, (sin, cos) of β, of θ + φ and of θ - φ.
+/// is the wheels' lateral distance times sin γ, then cos γ, (sin, cos) of β, of θ + φ and of θ - φ.
 #[inline]
 fn exact_rows(
     l: f64,
@@ -220,7 +220,7 @@ pub fn exact_jacobian(
     pitch: f64,
     rocker: f64,
 ) -> ([[f64; 3]; WHEELS], [f64; WHEELS]) {
-    let (l, a, phi) = (g.arm_m, 0.5 * g.rho_m, g.phi_rad());
+    let (l, a, phi) = (g.arm_m, g.wheel_y_m(), g.phi_rad());
     let (sb, cb) = pitch.sin_cos();
     let (sg, cg) = roll.sin_cos();
     let (sp, cp) = (rocker + phi).sin_cos();
@@ -254,7 +254,7 @@ pub fn exact_jacobian(
 /// of [`positions_exact`] (tested), at the cost of four `sin_cos`.
 #[inline]
 pub fn heights_exact(g: &Geometry, roll: f64, pitch: f64, rocker: f64) -> [f64; WHEELS] {
-    let (l, a, phi) = (g.arm_m, 0.5 * g.rho_m, g.phi_rad());
+    let (l, a, phi) = (g.arm_m, g.wheel_y_m(), g.phi_rad());
     let (sb, cb) = pitch.sin_cos();
     let (sg, cg) = roll.sin_cos();
     let (sp, cp) = (rocker + phi).sin_cos();
@@ -289,7 +289,7 @@ pub fn heights_roll_after_pitch(g: &Geometry, roll: f64, pitch: f64, rocker: f64
 pub struct Arm {
     /// ℓ, m.
     l: f64,
-    /// ρ/2, m.
+    /// The wheels' lateral distance from the centre line, m.
     half_rho: f64,
     sin_phi: f64,
     cos_phi: f64,
@@ -302,7 +302,7 @@ impl Arm {
         let (sin_phi, cos_phi) = g.phi_rad().sin_cos();
         Self {
             l: g.arm_m,
-            half_rho: 0.5 * g.rho_m,
+            half_rho: g.wheel_y_m(),
             sin_phi,
             cos_phi,
             geometry: *g,

@@ -6,27 +6,41 @@
 //! construction. Daemons, simulators and replay tools are adapters around
 //! [`Controller::step`].
 //!
-//! Where to find the paper:
-//! - eqs. 1-4, the kinematic model: [`kinematics`] (eq. 4 is fixed there);
-//! - Algorithm 1, the ground plane: [`estimator`];
-//! - eq. 5, the compensation: [`compensation`];
-//! - the limitations and how they are beaten: [`derivative`] (noise),
-//!   [`preview`] (rear-wheel preview), [`config::PredictionConfig`] (delay),
-//!   [`config::CompensationMode::Slope`] (forward progress).
+//! The step runs its stages in order ([`controller`]), each in the module
+//! named after it:
+//! 1. the sensors' zeros, the attitude's noise ([`noise`]) and the gyro's
+//!    fusion ([`attitude`]); heading hold ([`heading`], off by default);
+//! 2. eqs. 1-4, the kinematic model: [`kinematics`] (eq. 4 is fixed there);
+//! 3. Algorithm 1, the ground plane: [`estimator`];
+//! 4. rates: [`derivative`] (a least-squares span that follows the noise);
+//! 5. the anchor on recorded ground: [`anchor`];
+//! 6. slopes and each side's progress, from the wheels' own speeds
+//!    ([`drive_model`]): [`slope`];
+//! 7. prediction against the delay: [`prediction`];
+//! 8. the rear wheels' preview of the ground the front wheels recorded:
+//!    [`preview`] (its memory: [`terrain_memory`]);
+//! 9. eq. 5, the compensation: [`compensation`];
+//! 10. the speed and rate limits: [`rate_limit`].
 #![warn(missing_docs)]
 
+pub mod anchor;
 pub mod attitude;
 pub mod compensation;
 pub mod config;
 pub mod controller;
 pub mod derivative;
+pub mod drive_model;
 pub mod estimator;
 pub mod flags;
 pub mod geometry;
 pub mod heading;
 pub mod kinematics;
 pub mod noise;
+pub mod prediction;
 pub mod preview;
+pub mod rate_limit;
+pub mod slope;
+pub mod terrain_memory;
 
 pub use config::{CompensationMode, ConfigError, ControllerConfig, Profile};
 pub use controller::{Controller, Output, Sample, StepError};

@@ -1,380 +1,202 @@
 //! Terrain preview: the rear wheel on each side later crosses the ground the
-//! front wheel already measured.
+//! front wheel already measured ([`crate::config::PreviewConfig`]).
 //!
-//! Each side keeps a memory of the height profile its leading wheel
-//! measured (its pseudo-global height), indexed by distance travelled along
-//! the track (odometry from the wheel speeds). The trailing wheel reads the
-//! profile where it is and where it will be one step later, and takes the
-//! secant slope between them: exactly the slope of the ground it is about to
-//! cross, with neither the one-step lag nor the smoothing of differencing.
-//! It works in reverse as well: then the rear wheel leads. The memory is a
-//! fixed ring of cells.
+//! Each side's leading wheel writes its height, where it is, into the
+//! side's memory ([`TerrainMemory`], by distance travelled); anchored, that
+//! height is the recorded ground under the trailing wheel plus the exact
+//! kinematic height difference of the two. The trailing wheel takes the
+//! slope of the ground it is about to cross, after the drives' lead time:
+//! a centred least-squares fit over the baseline (or the step, if longer),
+//! with neither the lag nor the smoothing of differencing its own height.
+//! It works in reverse as well: then the rear wheel leads.
 
+pub use crate::terrain_memory::{seed_plane, TerrainMemory, CELLS, SEED_OBSTACLE_M, TRACKED_FITS};
+
+use crate::config::{ControllerConfig, PreviewConfig};
 use crate::geometry::WHEELS;
 
-/// Cells in one side's memory. With the default 5 mm cell, 2.56 m of track.
-pub const CELLS: usize = 512;
-const _: () = assert!(CELLS.is_power_of_two());
+/// Front and rear wheel index of each side: left, right.
+pub(crate) const SIDES: [(usize, usize); 2] = [(0, 2), (1, 3)];
 
-/// Fits a [`TerrainMemory`] keeps up to date as their windows slide, one per
-/// caller ([`TerrainMemory::slope`]'s `which`).
-pub const TRACKED_FITS: usize = 2;
-
-/// Slides between full recomputations of a tracked fit: each slide adds
-/// and subtracts, so its rounding error walks; a recomputation resets it.
-const REFIT_EVERY: u32 = 256;
-
-/// A least-squares fit's running sums over the cells `lo..=hi`: `Σ y'` and
-/// `Σ (c - lo) y'`, with `y' = y - base` (a height from the window at the
-/// last refit: the slope is the same, and the sums stay the size of the
-/// window's relief, which keeps their difference from cancelling).
-#[derive(Debug, Clone, Copy)]
-struct Fit {
-    lo: i64,
-    hi: i64,
-    base: f64,
-    sy: f64,
-    sk: f64,
-    /// The memory's `epoch` the sums are valid at; `u64::MAX`: none.
-    epoch: u64,
-    slides: u32,
-}
-
-impl Fit {
-    const NONE: Fit = Fit {
-        lo: 0,
-        hi: -1,
-        base: 0.0,
-        sy: 0.0,
-        sk: 0.0,
-        epoch: u64::MAX,
-        slides: 0,
-    };
-
-    #[inline]
-    fn push_back(&mut self, y: f64) {
-        let y = y - self.base;
-        self.hi += 1;
-        self.sk += (self.hi - self.lo) as f64 * y;
-        self.sy += y;
-    }
-
-    #[inline]
-    fn pop_back(&mut self, y: f64) {
-        let y = y - self.base;
-        self.sk -= (self.hi - self.lo) as f64 * y;
-        self.sy -= y;
-        self.hi -= 1;
-    }
-
-    #[inline]
-    fn push_front(&mut self, y: f64) {
-        let y = y - self.base;
-        self.lo -= 1;
-        self.sk += self.sy;
-        self.sy += y;
-    }
-
-    #[inline]
-    fn pop_front(&mut self, y: f64) {
-        let y = y - self.base;
-        self.sy -= y;
-        self.lo += 1;
-        self.sk -= self.sy;
+/// A side's leading and trailing wheel for the direction of travel (the
+/// rear wheel leads in reverse); None at standstill.
+pub(crate) fn lead_trail(side: usize, base: &[f64; WHEELS]) -> Option<(usize, usize)> {
+    let (f, r) = SIDES[side];
+    match base[f] {
+        v if v > 0.0 => Some((f, r)),
+        v if v < 0.0 => Some((r, f)),
+        _ => None,
     }
 }
 
-/// Height memory for one side, indexed by terrain coordinate.
+/// The preview's state: each side's memory and odometry.
 #[derive(Debug, Clone)]
-pub struct TerrainMemory {
-    cell_m: f64,
-    /// `1 / cell_m`, per metre (a multiply where a divide would cost more).
-    per_m: f64,
-    id: [i64; CELLS],
-    value: [f64; CELLS],
-    /// The last point written, to fill the cells in between.
-    last: Option<(f64, f64)>,
-    /// `12 / (n (n² - 1) cell_m)` for a fit over `n` cells, 1/m (a table,
-    /// so that a fit takes no division).
-    fit_scale: [f64; CELLS / 2 + 1],
-    /// Counts the writes that set cells (and the clears).
-    epoch: u64,
-    /// The cells the latest write set, `lo..=hi`.
-    last_set: (i64, i64),
-    fits: [Fit; TRACKED_FITS],
+pub struct Preview {
+    /// Each side's recorded ground.
+    pub(crate) memory: [TerrainMemory; 2],
+    /// Each side's distance travelled, m.
+    pub(crate) odometry_m: [f64; 2],
 }
 
-impl TerrainMemory {
-    /// An empty memory with cells of `cell_m` metres.
+impl Preview {
+    /// Memories of `cell_m` cells, at zero distance.
     pub fn new(cell_m: f64) -> Self {
         Self {
-            cell_m,
-            per_m: 1.0 / cell_m,
-            id: [i64::MIN; CELLS],
-            value: [0.0; CELLS],
-            last: None,
-            fit_scale: std::array::from_fn(|n| {
-                let n = n as f64;
-                12.0 / (n * (n * n - 1.0) * cell_m)
-            }),
-            epoch: 0,
-            last_set: (0, -1),
-            fits: [Fit::NONE; TRACKED_FITS],
+            memory: [TerrainMemory::new(cell_m), TerrainMemory::new(cell_m)],
+            odometry_m: [0.0; 2],
         }
     }
 
-    /// Nothing written since the start or the last `clear`.
-    pub fn is_empty(&self) -> bool {
-        self.last.is_none()
-    }
-
-    /// Forget everything.
+    /// Forget the recorded ground (the odometry goes on).
     pub fn clear(&mut self) {
-        self.id = [i64::MIN; CELLS];
-        self.last = None;
-        // Two: no fit survives it, even one a single write behind.
-        self.epoch += 2;
+        for m in self.memory.iter_mut() {
+            m.clear();
+        }
     }
 
-    /// Ring slot of a cell: `CELLS` is a power of two, so masking the two's
-    /// complement bits is `rem_euclid`, negative cells included.
-    #[inline]
-    fn slot(c: i64) -> usize {
-        (c as u64 & (CELLS as u64 - 1)) as usize
+    /// Each side's distance travelled, m.
+    pub fn odometry_m(&self) -> [f64; 2] {
+        self.odometry_m
     }
 
-    /// Record the value (a height, m) measured at terrain coordinate `x_m`.
-    /// Each cell holds the value at its centre, interpolated along the
-    /// segment from the previous point written, so a wheel moving more than
-    /// a cell per step leaves no holes (a segment longer than a quarter of
-    /// the memory restarts it instead).
-    pub fn write(&mut self, x_m: f64, value: f64) {
-        if let Some((x0, v0)) = self.last {
-            let dx = x_m - x0;
-            if dx.abs() < 1e-12 {
-                return;
-            }
-            let (lo, hi) = if dx > 0.0 { (x0, x_m) } else { (x_m, x0) };
-            let first = floor_i64(lo * self.per_m - 0.5) + 1;
-            let last = floor_i64(hi * self.per_m - 0.5);
-            if last - first < (CELLS / 4) as i64 {
-                if first <= last {
-                    self.epoch += 1;
-                    self.last_set = (first, last);
+    /// Advance each side's odometry by its pivot speed (m/s) over `dt`.
+    pub fn advance(&mut self, pivot: [f64; 2], dt: f64) {
+        for side in 0..2 {
+            self.odometry_m[side] += pivot[side] * dt;
+        }
+    }
+
+    /// Record the leading wheels' heights and take the trailing wheels'
+    /// slopes into `used` (marked in `previewed`): `base` the wheels' base
+    /// speeds, `pivot` the sides' speeds (m/s), `ax` and `axr` the wheels'
+    /// along-track offsets (m) and their rates (m/s), `track` the tracked
+    /// heights (m), `dt` the step (s). Returns whether any wheel was
+    /// previewed.
+    #[allow(clippy::too_many_arguments)]
+    pub fn apply(
+        &mut self,
+        cfg: &ControllerConfig,
+        tan_max: f64,
+        base: &[f64; WHEELS],
+        pivot: [f64; 2],
+        ax: &[f64; WHEELS],
+        axr: &[f64; WHEELS],
+        track: &[f64; WHEELS],
+        dt: f64,
+        used: &mut [f64; WHEELS],
+        previewed: &mut [bool; WHEELS],
+    ) -> bool {
+        let preview: PreviewConfig = cfg.preview;
+        let mut any = false;
+        {
+            // The two sides' memories are independent: each phase runs for
+            // both before the next, so that their chains of reads, writes
+            // and fits overlap (the arithmetic is that of one side alone).
+            let sides = [lead_trail(0, base), lead_trail(1, base)];
+            let mut z = [0.0; 2];
+            for side in 0..2 {
+                let Some((lead, trail)) = sides[side] else {
+                    continue;
+                };
+                // The leading wheel's height, where it is now: anchored to
+                // the recorded ground under the trailing wheel (plus the
+                // exact height difference of the two wheels) when known.
+                if preview.anchor && self.memory[side].is_empty() {
+                    self.seed(cfg, side, lead, trail, ax, track);
                 }
-                let grad = (value - v0) / dx;
-                for c in first..=last {
-                    let xc = (c as f64 + 0.5) * self.cell_m;
-                    self.set(c, v0 + grad * (xc - x0));
+                z[side] = if preview.anchor {
+                    self.memory[side]
+                        .read(self.odometry_m[side] + ax[trail])
+                        .map_or(track[lead], |m| m + track[lead] - track[trail])
+                } else {
+                    track[lead]
+                };
+            }
+            for side in 0..2 {
+                if let Some((lead, _)) = sides[side] {
+                    self.memory[side].write(self.odometry_m[side] + ax[lead], z[side]);
+                }
+            }
+            for side in 0..2 {
+                let Some((_, trail)) = sides[side] else {
+                    continue;
+                };
+                // The slope under the trailing wheel over the next step,
+                // after the drives' lead time: a centred fit over the
+                // baseline (or the step, if longer).
+                let v = pivot[side] + axr[trail];
+                let x_mid = self.odometry_m[side] + ax[trail] + v * (preview.lead_s + 0.5 * dt);
+                let half = (0.5 * preview.baseline_m).max((0.5 * v * dt).abs());
+                if let Some(sx) = self.memory[side].slope(1, x_mid, half) {
+                    used[trail] = sx.clamp(-tan_max, tan_max);
+                    previewed[trail] = true;
+                    any = true;
                 }
             }
         }
-        self.last = Some((x_m, value));
+        any
     }
 
-    /// Record a straight profile from `a` to `b` ((x m, height m)), of any
-    /// length the memory holds, ending with `b` as the last point written.
-    pub fn write_line(&mut self, a: (f64, f64), b: (f64, f64)) {
-        let span = (b.0 - a.0).abs();
-        if span > 0.45 * CELLS as f64 * self.cell_m {
+    /// Start a side's memory, so that anchoring holds from the first step
+    /// (also for a rover that starts on a ramp or on an obstacle): the
+    /// ground is the plane [`seed_plane`] finds, from a little behind the
+    /// trailing wheel (so that its first reads and slope fits find ground)
+    /// to the leading wheel. A wheel off that plane stands on an obstacle
+    /// whose shape is unknown; it is written as a ramp to the wheel's
+    /// height over the distance a wheel of radius r rolls to climb a step
+    /// of that height, `sqrt(2 r p)` (on both sides of a trailing wheel,
+    /// which may be on either flank).
+    pub fn seed(
+        &mut self,
+        cfg: &ControllerConfig,
+        side: usize,
+        lead: usize,
+        trail: usize,
+        ax: &[f64; WHEELS],
+        track: &[f64; WHEELS],
+    ) {
+        let odo = self.odometry_m[side];
+        let (xt, xl) = (odo + ax[trail], odo + ax[lead]);
+        let span = xl - xt;
+        if span.abs() < 1e-6 {
             return;
         }
-        // Pieces shorter than `write`'s limit of a quarter of the memory.
-        let pieces = (span / (0.2 * CELLS as f64 * self.cell_m)).ceil().max(1.0) as usize;
-        self.last = None;
-        for k in 0..=pieces {
-            let f = k as f64 / pieces as f64;
-            self.write(a.0 + f * (b.0 - a.0), a.1 + f * (b.1 - a.1));
-        }
-    }
-
-    fn set(&mut self, c: i64, value: f64) {
-        let k = Self::slot(c);
-        self.id[k] = c;
-        self.value[k] = value;
-    }
-
-    /// The secant slope of the recorded profile from `x0` to `x1` (m), if
-    /// both ends are known and apart by at least a tenth of a cell.
-    pub fn secant(&self, x0: f64, x1: f64) -> Option<f64> {
-        if (x1 - x0).abs() < 0.1 * self.cell_m {
-            return None;
-        }
-        Some((self.read(x1)? - self.read(x0)?) / (x1 - x0))
-    }
-
-    /// The least-squares slope of the recorded profile over the cells within
-    /// `half_m` of `x_m`, if every one of them is known. Centred, so across
-    /// a kink it errs equally on both sides and the distance rolled still
-    /// comes out right; its noise falls as `half_m^-1.5`.
-    ///
-    /// The fit is kept up to date as its window slides: a caller that asks
-    /// for about the same window every step (`which`, below
-    /// [`TRACKED_FITS`], names its fit) pays for the cells that entered and
-    /// left it, not for the whole window. The sums are recomputed every 256
-    /// slides; `tests/terrain_fit.rs` finds the slope within 5e-13 of a
-    /// fit from scratch.
-    pub fn slope(&mut self, which: usize, x_m: f64, half_m: f64) -> Option<f64> {
-        let lo = floor_i64((x_m - half_m) * self.per_m - 0.5) + 1;
-        let hi = floor_i64((x_m + half_m) * self.per_m - 0.5);
-        if hi - lo < 1 || hi - lo >= (CELLS / 2) as i64 {
-            return None;
-        }
-        let mut f = self.fits[which];
-        let current = f.epoch == self.epoch
-            || (f.epoch.wrapping_add(1) == self.epoch && !self.aliases(self.last_set, f.lo, f.hi));
-        let slide = current
-            && f.slides < REFIT_EVERY
-            && lo <= f.hi
-            && hi >= f.lo
-            // Cells that enter must be known; those that stay are.
-            && (lo >= f.lo || self.known_cells(lo, f.lo - 1))
-            && (hi <= f.hi || self.known_cells(f.hi + 1, hi));
-        if slide {
-            while f.lo < lo {
-                f.pop_front(self.value[Self::slot(f.lo)]);
-            }
-            while f.hi > hi {
-                f.pop_back(self.value[Self::slot(f.hi)]);
-            }
-            while f.lo > lo {
-                f.push_front(self.value[Self::slot(f.lo - 1)]);
-            }
-            while f.hi < hi {
-                f.push_back(self.value[Self::slot(f.hi + 1)]);
-            }
-            f.slides += 1;
-        } else {
-            if !self.known_cells(lo, hi) {
-                self.fits[which] = Fit::NONE;
-                return None;
-            }
-            f = Fit {
-                lo,
-                hi: lo - 1,
-                base: self.value[Self::slot(lo)],
-                ..Fit::NONE
-            };
-            for c in lo..=hi {
-                f.push_back(self.value[Self::slot(c)]);
-            }
-        }
-        f.epoch = self.epoch;
-        self.fits[which] = f;
-        let n = (hi - lo + 1) as usize;
-        Some((f.sk - 0.5 * (n - 1) as f64 * f.sy) * self.fit_scale[n])
-    }
-
-    /// Whether every cell of `lo..=hi` (fewer than `CELLS`) is known.
-    fn known_cells(&self, lo: i64, hi: i64) -> bool {
-        let n = (hi - lo + 1) as usize;
-        let start = Self::slot(lo);
-        if start + n <= CELLS {
-            known(&self.id[start..start + n], lo)
-        } else {
-            let first = CELLS - start;
-            known(&self.id[start..], lo) && known(&self.id[..n - first], lo + first as i64)
-        }
-    }
-
-    /// Whether cells `set.0..=set.1` share a slot with any of `lo..=hi`.
-    fn aliases(&self, set: (i64, i64), lo: i64, hi: i64) -> bool {
-        let (a, b) = set;
-        if b < a || hi < lo {
-            return false;
-        }
-        if b - a + 1 >= CELLS as i64 || hi - lo + 1 >= CELLS as i64 {
-            return true;
-        }
-        let m = CELLS as i64;
-        (a - lo).rem_euclid(m) <= hi - lo || (lo - a).rem_euclid(m) <= b - a
-    }
-
-    /// The value recorded at `x_m`, if that cell was written during the
-    /// current pass (interpolated with its neighbour when both are known).
-    pub fn read(&self, x_m: f64) -> Option<f64> {
-        let u = x_m * self.per_m - 0.5;
-        let c0 = floor_i64(u);
-        let f = u - c0 as f64;
-        let get = |c: i64| {
-            let k = Self::slot(c);
-            (self.id[k] == c).then_some(self.value[k])
+        let plane = seed_plane(ax, track, cfg.geometry.track_m);
+        let dir = span.signum();
+        let grad = (plane[lead] - plane[trail]) / span;
+        let at = |x: f64| (x, plane[trail] + grad * (x - xt));
+        let ramp = |i: usize| {
+            let p = (track[i] - plane[i]).abs();
+            // max then min, not clamp: clamp panics if the bounds cross (a
+            // wheelbase under 6.7 cells), this takes the upper one.
+            dir * (2.0 * cfg.geometry.wheel_radius_m * p)
+                .sqrt()
+                .max(2.0 * cfg.preview.cell_m)
+                .min(0.3 * span.abs())
         };
-        match (get(c0), get(c0 + 1)) {
-            (Some(a), Some(b)) => Some(a + (b - a) * f),
-            (Some(a), None) => (f < 0.5).then_some(a),
-            (None, Some(b)) => (f >= 0.5).then_some(b),
-            (None, None) => None,
-        }
-    }
-}
-
-/// Off-plane height above which a wheel counts as on an obstacle at the
-/// start, m.
-pub const SEED_OBSTACLE_M: f64 = 0.003;
-
-/// The ground plane at the start, its height (m) at each wheel, from the
-/// wheels' heights `h` (m) and body-x positions `ax` (m). Four wheels on a
-/// plane (level or an incline) give their own heights. If they are not
-/// coplanar, the rocker has turned against the pitch and roll: one wheel is
-/// on an obstacle (or in a hole), but which one the heights cannot say, as
-/// the paper's Algorithm 1 also finds. The most level of the four planes
-/// through three wheels is taken: rough ground is mostly level, with
-/// obstacles on it. On a uniform incline all four planes are the incline.
-pub fn seed_plane(ax: &[f64; WHEELS], h: &[f64; WHEELS], track_m: f64) -> [f64; WHEELS] {
-    let y = [0.5 * track_m, -0.5 * track_m, 0.5 * track_m, -0.5 * track_m];
-    let mut best: Option<(f64, usize, f64)> = None;
-    for k in 0..WHEELS {
-        let idx: [usize; 3] = match k {
-            0 => [1, 2, 3],
-            1 => [0, 2, 3],
-            2 => [0, 1, 3],
-            _ => [0, 1, 2],
+        let x0 = xt - dir * (cfg.preview.baseline_m + 3.0 * cfg.preview.cell_m);
+        let mut pts = [(0.0, 0.0); 6];
+        let mut n = 0;
+        let mut push = |p: (f64, f64)| {
+            pts[n] = p;
+            n += 1;
         };
-        // z = a + b x + c y through the three.
-        let [i, j, l] = idx;
-        let (x1, y1, z1) = (ax[j] - ax[i], y[j] - y[i], h[j] - h[i]);
-        let (x2, y2, z2) = (ax[l] - ax[i], y[l] - y[i], h[l] - h[i]);
-        let det = x1 * y2 - x2 * y1;
-        if det.abs() < 1e-9 {
-            continue;
+        if track[trail] == plane[trail] {
+            push(at(x0));
+            push((xt, track[trail]));
+        } else {
+            let r = ramp(trail);
+            push(at(x0 - r));
+            push(at(xt - r));
+            push((xt, track[trail]));
+            push(at(xt + r));
         }
-        let b = (z1 * y2 - z2 * y1) / det;
-        let c = (x1 * z2 - x2 * z1) / det;
-        let zk = h[i] + b * (ax[k] - ax[i]) + c * (y[k] - y[i]);
-        let tilt = b * b + c * c;
-        if best.is_none_or(|(t, _, _)| tilt < t) {
-            best = Some((tilt, k, zk));
+        if track[lead] != plane[lead] {
+            push(at(xl - ramp(lead)));
         }
-    }
-    let mut plane = *h;
-    if let Some((_, k, zk)) = best {
-        if (h[k] - zk).abs() > SEED_OBSTACLE_M {
-            plane[k] = zk;
+        push((xl, track[lead]));
+        for w in pts[..n].windows(2) {
+            self.memory[side].write_line(w[0], w[1]);
         }
-    }
-    plane
-}
-
-/// Whether `ids` are the cells `c0, c0 + 1, ...` (each slot holds the cell
-/// it was last written for).
-#[inline]
-fn known(ids: &[i64], c0: i64) -> bool {
-    let mut bad = 0i64;
-    for (k, &id) in ids.iter().enumerate() {
-        bad |= id ^ (c0 + k as i64);
-    }
-    bad == 0
-}
-
-/// `x.floor() as i64` without libm's software `floor` (the baseline x86-64
-/// target has no SSE4.1 rounding instruction). Saturates like `as`.
-#[inline]
-fn floor_i64(x: f64) -> i64 {
-    let c = x as i64;
-    if (c as f64) > x {
-        c - 1
-    } else {
-        c
     }
 }

@@ -476,3 +476,45 @@ fn the_derivative_window_is_a_time_span() {
     let r = d.slope().unwrap().rate[0];
     assert!((r - 17_000.0).abs() < 1e-6, "{r}");
 }
+
+/// The sensors' zeros are taken off each sample: a controller told its
+/// IMU reads 0.8° of roll and -0.5° of pitch on level ground, and its
+/// encoder 0.7°, commands exactly what one with ideal sensors commands
+/// from the corrected samples.
+#[test]
+fn sensor_zeros_are_taken_off_every_sample() {
+    let mut told = ControllerConfig::truetrack();
+    told.sensors.imu_roll_offset_deg = 0.8;
+    told.sensors.imu_pitch_offset_deg = -0.5;
+    told.sensors.rocker_zero_deg = 0.7;
+    let mut a = Controller::new(told).unwrap();
+    let mut b = Controller::new(ControllerConfig::truetrack()).unwrap();
+    for k in 0..200i64 {
+        let x = k as f64 * 0.05;
+        let roll = 0.05 * x.sin();
+        let pitch = 0.04 * (0.7 * x).cos();
+        let rocker = 0.06 * (1.3 * x).sin();
+        let s = |r: f64, p: f64, q: f64| Sample {
+            utime: k * 50_000,
+            roll: r,
+            pitch: p,
+            rocker: q,
+            forward: 0.13,
+            yaw_rate: 0.0,
+            yaw: None,
+        };
+        let raw = s(
+            roll + 0.8f64.to_radians(),
+            pitch - 0.5f64.to_radians(),
+            rocker + 0.7f64.to_radians(),
+        );
+        let oa = a.step(&raw).unwrap();
+        let ob = b.step(&s(roll, pitch, rocker)).unwrap();
+        for i in 0..4 {
+            assert!(
+                (oa.wheel_velocity[i] - ob.wheel_velocity[i]).abs() < 1e-9,
+                "step {k} wheel {i}"
+            );
+        }
+    }
+}

@@ -68,7 +68,7 @@ impl Body {
             arm_m: g.arm_m,
             arm_angle_rad: g.phi_rad(),
             wheel_radius_m: g.wheel_radius_m,
-            wheel_lateral_m: 0.5 * g.rho_m,
+            wheel_lateral_m: g.wheel_y_m(),
             rocker_zero_rad: 0.0,
             skid_track_m: g.icr_expansion * g.track_m,
             rear_track_offset_m: 0.0,

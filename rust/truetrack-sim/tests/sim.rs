@@ -340,6 +340,41 @@ fn heading_hold_figures() {
     }
 }
 
+/// The wheels' lateral position as it is: a rover whose wheels run on a
+/// 0.76 m track inside pivots 0.861 m apart, with the controller told
+/// (`geometry.wheel_lateral_m = 0.38`) or not (ρ/2), over the evaluation
+/// seeds. Told, it must do better on every noisy trapezoid.
+#[test]
+fn the_wheels_lateral_position_is_its_own_parameter() {
+    let n = 200;
+    let mut told = ControllerConfig::truetrack();
+    told.geometry.wheel_lateral_m = Some(0.38);
+    let told = ControllerChoice::Custom("wheels-0.38", told);
+    for name in [
+        "paper-trapezoid-realistic",
+        "paper-trapezoid-field",
+        "paper-trapezoid-gyro",
+    ] {
+        let mut sc = Scenario::builtin(name).unwrap();
+        sc.truth.wheel_track_m = Some(0.76);
+        let assumed = on_evaluation(&sc, TT, n);
+        let right = on_evaluation(&sc, told, n);
+        println!(
+            "{name}, wheels on 0.76 m, {n} evaluation seeds: assumed at ρ/2 {:.3}° ± {:.3}, told 0.38 m {:.3}° ± {:.3}",
+            assumed.mean(),
+            assumed.se(),
+            right.mean(),
+            right.se()
+        );
+        assert!(
+            below(&right, 1.0, &assumed),
+            "{name}: {:?} vs {:?}",
+            right.spread(),
+            assumed.spread()
+        );
+    }
+}
+
 /// The gyro: 0.5° of angle noise, and body rates with 0.05°/s of noise
 /// and a drifting bias (`paper-trapezoid-gyro`). Fused, the attitude
 /// needs no long span: against the same rover with the gyro ignored, over

@@ -25,10 +25,11 @@ pub struct DemoArgs {
 }
 
 /// Scenarios in the demo, and whether they run over all seeds.
-const ROWS: [(&str, bool); 8] = [
+const ROWS: [(&str, bool); 9] = [
     ("paper-trapezoid", false),
     ("paper-trapezoid-realistic", true),
     ("paper-trapezoid-field", true),
+    ("paper-trapezoid-gyro", true),
     ("pit", false),
     ("bumps", false),
     ("step", false),
@@ -193,6 +194,7 @@ fn short(name: &str) -> &str {
         "paper-trapezoid" => "trapezoid",
         "paper-trapezoid-realistic" => "realistic",
         "paper-trapezoid-field" => "field",
+        "paper-trapezoid-gyro" => "gyro",
         "turning-trapezoid" => "turning",
         n => n,
     }

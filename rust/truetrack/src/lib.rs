@@ -2,6 +2,7 @@
 //! benchmarks drive the same code: the daemon (`run`, `replay`,
 //! `simnode`), the simulator front end and the demo.
 
+pub mod calibrate;
 pub mod daemon;
 pub mod demo;
 pub mod doctor;

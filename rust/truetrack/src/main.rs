@@ -1,7 +1,7 @@
 //! `truetrack`: one binary for the rover-side controller (the daemon), its
 //! replay and analysis tools, the simulator and the demo.
 
-use truetrack::{daemon, demo, doctor, export, plot_log, sim_cmd};
+use truetrack::{calibrate, daemon, demo, doctor, export, plot_log, sim_cmd};
 
 use std::path::PathBuf;
 
@@ -36,6 +36,9 @@ enum Cmd {
     Plot(PlotArgs),
     /// Export a log, one CSV, JSON or Parquet file per channel.
     Export(ExportArgs),
+    /// The sensors' zeros (IMU mounting, rocker encoder) and the skid-steer
+    /// factor from a log of a drive on level ground, as config lines.
+    Calibrate(calibrate::CalibrateArgs),
     /// Print the effective configuration (a file, a profile, the defaults)
     /// as TOML, or every key with its value.
     Config(ConfigArgs),
@@ -202,9 +205,17 @@ fn main() -> Result<()> {
         Cmd::Run(a) => {
             let mut cfg = load_config(a.config.as_ref(), a.profile.as_deref())?;
             if a.lcm_url.is_some() {
-                cfg.lcm_url = a.lcm_url;
+                cfg.lcm_url = a.lcm_url.clone();
             }
-            daemon::io::run(cfg)
+            let reload = a.config.clone().map(|path| daemon::io::Reload {
+                path,
+                profile: a
+                    .profile
+                    .as_deref()
+                    .and_then(truetrack_core::Profile::from_name),
+                lcm_url: a.lcm_url.clone(),
+            });
+            daemon::io::run(cfg, reload)
         }
         Cmd::Replay(a) => {
             anyhow::ensure!(
@@ -306,6 +317,7 @@ fn main() -> Result<()> {
             Ok(())
         }
         Cmd::Assets(a) => write_assets(&a.out),
+        Cmd::Calibrate(a) => calibrate::run(a),
         Cmd::Doctor(a) => {
             let cfg = load_config(a.config.as_ref(), None)?;
             let (url, from) = cfg.url_in_use();

@@ -480,6 +480,108 @@ fn gyro_rates_are_used_only_when_they_belong_to_the_sample() {
     assert!(err.contains("stopped after"), "{err}");
 }
 
+/// Heading hold switched on and off while running: SIGHUP re-reads the
+/// config file; a file that does not load is refused and the running
+/// configuration kept.
+#[test]
+fn sighup_reloads_heading_hold() {
+    if isolate("sighup_reloads_heading_hold") {
+        return;
+    }
+    let dir = tmp("reload");
+    let cfg = dir.join("daemon.toml");
+    std::fs::write(&cfg, "[controller.heading]\nenabled = false\n").unwrap();
+    let mut lcm = Lcm::new(Some(LCM_URL)).unwrap();
+    let status: Rc<RefCell<Vec<FfStatusT>>> = Rc::default();
+    let s = status.clone();
+    lcm.subscribe::<FfStatusT, _>("ROVER_FF_STATUS", DEFAULT_QUEUE, move |_, m| {
+        s.borrow_mut().push(m.unwrap())
+    })
+    .unwrap();
+    let d = daemon(&["--config", cfg.to_str().unwrap()]);
+    pump(&mut lcm, Duration::from_millis(600));
+    let (imu, rocker, drive) = (
+        Channel::new("ROVER_IMU").unwrap(),
+        Channel::new("ROVER_ROCKER").unwrap(),
+        Channel::new("ROVER_DRIVE").unwrap(),
+    );
+    let hup = |child: &Child| {
+        Command::new("kill")
+            .args(["-HUP", &child.id().to_string()])
+            .status()
+            .unwrap();
+    };
+    // Phases of 30 samples: as started (off); after a reload that turns
+    // it on; after a bad file (still on); after a reload that turns it off.
+    for k in 0..120i64 {
+        match k {
+            30 => {
+                std::fs::write(&cfg, "[controller.heading]\nenabled = true\n").unwrap();
+                hup(&d);
+            }
+            60 => {
+                std::fs::write(&cfg, "[controller.heading]\nenabled = 3\n").unwrap();
+                hup(&d);
+            }
+            90 => {
+                std::fs::write(&cfg, "[controller.heading]\nenabled = false\n").unwrap();
+                hup(&d);
+            }
+            _ => {}
+        }
+        if k % 30 == 0 {
+            // The signal is handled between two samples.
+            pump(&mut lcm, Duration::from_millis(150));
+        }
+        let utime = 1_000_000 + k * 50_000;
+        lcm.publish_message(
+            &drive,
+            &DriveCmdT {
+                utime,
+                forward_velocity: 0.13,
+                yaw_rate: 0.0,
+            },
+        )
+        .unwrap();
+        lcm.publish_message(&rocker, &RockerT { utime, angle: 0.0 })
+            .unwrap();
+        lcm.publish_message(
+            &imu,
+            &ImuT {
+                utime,
+                roll: 0.0,
+                pitch: 0.0,
+                // Drifting left: heading hold steers right.
+                yaw: 0.001 * k as f64,
+            },
+        )
+        .unwrap();
+        pump(&mut lcm, Duration::from_millis(10));
+    }
+    pump(&mut lcm, Duration::from_millis(300));
+    let err = stop(d, "-INT");
+    let status = status.borrow();
+    let mut on = [0usize; 4];
+    let mut seen = [0usize; 4];
+    for st in status.iter().filter(|st| st.utime >= 1_000_000) {
+        let k = ((st.utime - 1_000_000) / 50_000) as usize;
+        if k >= 120 {
+            continue;
+        }
+        seen[k / 30] += 1;
+        if st.flags as u32 & truetrack_core::flags::HEADING != 0 {
+            on[k / 30] += 1;
+        }
+    }
+    assert!(seen.iter().all(|&n| n >= 29), "{seen:?}");
+    assert_eq!(on[0], 0, "{on:?}");
+    assert!(on[1] >= 29 && on[2] >= 29, "{on:?}\n{err}");
+    assert_eq!(on[3], 0, "{on:?}");
+    assert!(err.contains("heading hold on"), "{err}");
+    assert!(err.contains("reload refused"), "{err}");
+    assert!(err.contains("heading hold off"), "{err}");
+}
+
 #[test]
 fn a_timer_trigger_config_replays_its_ticks() {
     let dir = tmp("timer-replay");

@@ -358,7 +358,12 @@ impl DaemonConfig {
         }
         let mut out = Vec::new();
         walk("", &self.to_table(), &mut out);
-        for key in ["lcm_url", "rt.cpu", "controller.derivative.angle_noise_deg"] {
+        for key in [
+            "lcm_url",
+            "rt.cpu",
+            "controller.derivative.angle_noise_deg",
+            "controller.geometry.wheel_lateral_m",
+        ] {
             if !out.iter().any(|(k, _)| k == key) {
                 out.push((key.to_string(), None));
             }

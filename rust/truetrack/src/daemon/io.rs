@@ -177,8 +177,60 @@ fn emergency_zero(utime: i64) -> Step {
     }
 }
 
-/// Run the daemon until SIGINT or SIGTERM.
-pub fn run(cfg: DaemonConfig) -> Result<()> {
+/// Where a running daemon re-reads its configuration on SIGHUP: the file,
+/// and the command line's overrides.
+#[derive(Debug, Clone)]
+pub struct Reload {
+    /// The config file.
+    pub path: std::path::PathBuf,
+    /// `--profile`, if given.
+    pub profile: Option<truetrack_core::Profile>,
+    /// `--lcm-url`, if given.
+    pub lcm_url: Option<String>,
+}
+
+/// Re-read the config for `reload` against the one in use: the new
+/// heading-hold settings if they changed, and a line saying what else
+/// changed (which needs a restart) or why the file was refused.
+fn reread(
+    current: &DaemonConfig,
+    reload: &Reload,
+) -> (Option<truetrack_core::heading::HeadingConfig>, String) {
+    let mut next = match DaemonConfig::load_with_profile(&reload.path, reload.profile) {
+        Ok(c) => c,
+        Err(e) => {
+            return (
+                None,
+                format!("reload refused, the configuration in use is kept: {e}"),
+            )
+        }
+    };
+    if reload.lcm_url.is_some() {
+        next.lcm_url = reload.lcm_url.clone();
+    }
+    let heading = next.controller.heading;
+    let changed = heading != current.controller.heading;
+    next.controller.heading = current.controller.heading;
+    let rest = if next == *current {
+        String::new()
+    } else {
+        " (other changes in the file need a restart)".to_string()
+    };
+    let what = if changed {
+        format!(
+            "reloaded {}: heading hold {}{rest}",
+            reload.path.display(),
+            if heading.enabled { "on" } else { "off" }
+        )
+    } else {
+        format!("reloaded {}: nothing to apply{rest}", reload.path.display())
+    };
+    (changed.then_some(heading), what)
+}
+
+/// Run the daemon until SIGINT or SIGTERM. With `reload`, SIGHUP re-reads
+/// the config file and applies heading hold's settings while running.
+pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
     let mut lcm = Lcm::new(cfg.lcm_url.as_deref())?;
     let cap = cfg.rt.queue_capacity;
     let (in_tx, in_rx) = bounded::<Input>(cap);
@@ -276,6 +328,10 @@ pub fn run(cfg: DaemonConfig) -> Result<()> {
     for s in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::low_level::pipe::register(s, sig_w.try_clone()?)?;
     }
+    let (hup_r, hup_w) = std::os::unix::net::UnixStream::pair()?;
+    hup_r.set_nonblocking(true)?;
+    signal_hook::low_level::pipe::register(signal_hook::consts::SIGHUP, hup_w)?;
+    let mut pending_heading = None;
 
     let sup = Supervisor::new(&cfg)
         .map_err(|e| anyhow::anyhow!("invalid `controller.{}`: {}", e.key, e.reason))?;
@@ -370,8 +426,39 @@ pub fn run(cfg: DaemonConfig) -> Result<()> {
     let mut last_utime = 0;
     let mut failure: Option<String> = None;
     loop {
-        let [lcm_ready, io_ready, sig] =
-            poll_readable([lcm.fileno(), wake_io.fd(), sig_r.as_raw_fd()], 100);
+        let [lcm_ready, io_ready, sig, hup] = poll_readable(
+            [
+                lcm.fileno(),
+                wake_io.fd(),
+                sig_r.as_raw_fd(),
+                hup_r.as_raw_fd(),
+            ],
+            100,
+        );
+        if hup {
+            let mut b = [0u8; 16];
+            while std::io::Read::read(&mut &hup_r, &mut b).is_ok_and(|n| n > 0) {}
+            match &reload {
+                Some(r) => {
+                    let (heading, what) = reread(&cfg, r);
+                    eprintln!("truetrack: {what}");
+                    if let Some(h) = heading {
+                        cfg.controller.heading = h;
+                        pending_heading = Some(h);
+                    }
+                }
+                None => eprintln!(
+                    "truetrack: SIGHUP: no config file to reload (started without --config)"
+                ),
+            }
+        }
+        if let Some(h) = pending_heading {
+            // Through the input queue, as any input; retried while full.
+            if in_tx.try_send(Input::Heading(h)).is_ok() {
+                pending_heading = None;
+                wake_rt.notify();
+            }
+        }
         if lcm_ready {
             let mut handled = 0;
             let mut err = None;

@@ -156,7 +156,7 @@ pub fn poll_readable<const N: usize>(fds: [RawFd; N], timeout_ms: i32) -> [bool;
     p.map(|x| x.revents & (libc::POLLIN | libc::POLLERR | libc::POLLHUP) != 0)
 }
 
-/// Block SIGINT and SIGTERM on the calling thread, so that the process's
+/// Block SIGINT, SIGTERM and SIGHUP on the calling thread, so that the process's
 /// signals go to another thread (the I/O thread handles them) and never
 /// interrupt this one.
 pub fn block_stop_signals() {
@@ -167,6 +167,7 @@ pub fn block_stop_signals() {
         libc::sigemptyset(&mut set);
         libc::sigaddset(&mut set, libc::SIGINT);
         libc::sigaddset(&mut set, libc::SIGTERM);
+        libc::sigaddset(&mut set, libc::SIGHUP);
         libc::pthread_sigmask(libc::SIG_BLOCK, &set, std::ptr::null_mut());
     }
 }

@@ -61,6 +61,8 @@ pub enum Input {
     WheelState(i64, WheelStateT),
     /// The gyro's body rates.
     Gyro(i64, GyroT),
+    /// New heading-hold settings (a config reload, validated).
+    Heading(truetrack_core::heading::HeadingConfig),
     /// A message that did not decode (wrong fingerprint, truncated...).
     Undecodable(i64, Source),
     /// A timer tick (timer trigger only).
@@ -300,6 +302,12 @@ impl Supervisor {
                 if finite(&r) && r.iter().all(|v| v.abs() <= MAX_BODY_RATE) {
                     self.gyro = Some((at, m.utime, r));
                 } else {
+                    self.reject();
+                }
+                None
+            }
+            Input::Heading(h) => {
+                if self.ctl.set_heading_config(h).is_err() {
                     self.reject();
                 }
                 None

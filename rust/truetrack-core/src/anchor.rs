@@ -1,0 +1,101 @@
+//! The anchor: the leading wheels' vertical velocities corrected with the
+//! ground the trailing wheels are on ([`crate::config::PreviewConfig::anchor`]).
+//!
+//! On ground that is not a plane, every ground-plane estimator has an
+//! error in the common vertical motion of the four wheels. But the height
+//! differences between the wheels are exact kinematics, and the rear wheel
+//! on each side rolls over the ground its front wheel recorded: so the
+//! trailing wheel's true vertical velocity (the recorded slope times its
+//! speed) measures the estimator's common error, which is then taken off
+//! the leading wheels.
+
+use crate::config::PreviewConfig;
+use crate::geometry::WHEELS;
+use crate::preview::{lead_trail, Preview};
+use crate::slope::Progress;
+
+/// The anchor's state: the estimator's common error, smoothed.
+#[derive(Debug, Clone)]
+pub struct Anchor {
+    /// The estimator's common error in vertical velocity, m/s, as the
+    /// trailing wheels on recorded ground show it (smoothed).
+    err: f64,
+    /// Last (dt, 1 - exp(-dt/τ)) of the smoothing, to skip `exp` when the
+    /// rate is steady.
+    cache: (f64, f64),
+}
+
+impl Default for Anchor {
+    fn default() -> Self {
+        Self {
+            err: 0.0,
+            cache: (f64::NAN, 0.0),
+        }
+    }
+}
+
+impl Anchor {
+    /// Forget the error.
+    pub fn reset(&mut self) {
+        self.err = 0.0;
+    }
+
+    /// Correct the leading wheels' vertical velocities with the trailing
+    /// wheels' recorded ground. A trailing wheel's true vertical velocity
+    /// is M'(x_trail) ẋ_trail (M: the profile its leading wheel recorded);
+    /// the estimator's differs from it by the estimator's common error,
+    /// which is then taken off the leading wheels too. Equivalently, the
+    /// leading wheel's height is M(x_trail) plus the exact kinematic height
+    /// difference of the two wheels.
+    #[allow(clippy::too_many_arguments)]
+    pub fn apply(
+        &mut self,
+        cfg: &PreviewConfig,
+        preview: &mut Preview,
+        progress: &Progress,
+        dt: f64,
+        ax: &[f64; WHEELS],
+        axr: &[f64; WHEELS],
+        base: &[f64; WHEELS],
+        vz: &mut [f64; WHEELS],
+    ) {
+        let mut err = [0.0; 2];
+        let mut n = 0.0;
+        let mut leads = [None; 2];
+        for side in 0..2 {
+            let Some((lead, trail)) = lead_trail(side, base) else {
+                continue;
+            };
+            let x_trail = preview.odometry_m[side] + ax[trail];
+            let half = 0.5 * cfg.baseline_m;
+            if let Some(m) = preview.memory[side].slope(0, x_trail, half) {
+                let v_trail = progress.last(side).unwrap_or(base[trail]) + axr[trail];
+                err[side] = vz[trail] - m * v_trail;
+                leads[side] = Some(lead);
+                n += 1.0;
+            }
+        }
+        if n == 0.0 {
+            return;
+        }
+        // The estimator's error is one vertical velocity shared by all
+        // wheels (its ground-plane offset rate): average the sides, then
+        // smooth it, since each side's reading carries the IMU's noise twice.
+        let tau = cfg.anchor_tau_s;
+        let alpha = if tau <= 0.0 {
+            1.0
+        } else if dt == self.cache.0 {
+            self.cache.1
+        } else {
+            let alpha = 1.0 - (-dt / tau).exp();
+            self.cache = (dt, alpha);
+            alpha
+        };
+        // n is 1 or 2: a multiply, exactly the division.
+        let common = (err[0] + err[1]) * if n == 2.0 { 0.5 } else { 1.0 };
+        self.err += alpha * (common - self.err);
+        for lead in leads.into_iter().flatten() {
+            vz[lead] -= self.err;
+        }
+    }
+}
