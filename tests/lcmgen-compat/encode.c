@@ -66,7 +66,8 @@ int main(void) {
                               .rejected_inputs = 17,
                               .angle_noise_deg = 0.3f,
                               .rate_noise_dps = 0.05f,
-                              .window_s = 0.35f};
+                              .window_s = 0.35f,
+                              .odometry_m = {12.5, -0.25}};
   EMIT(truetrack_ff_status_t, "truetrack.ff_status_t", ff);
   truetrack_gyro_t gy = {.utime = 19, .rate_x = 0.01, .rate_y = -0.125, .rate_z = 2.5};
   EMIT(truetrack_gyro_t, "truetrack.gyro_t", gy);

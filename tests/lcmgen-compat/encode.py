@@ -50,6 +50,7 @@ ff.wheel_velocity = [0.13, 0.1838, 0.13, 0.13]
 ff.reference_wheel, ff.estimator, ff.flags = 2, 3, 0x88
 ff.compute_time_us, ff.rejected_inputs = 0.25, 17
 ff.angle_noise_deg, ff.rate_noise_dps, ff.window_s = 0.3, 0.05, 0.35
+ff.odometry_m = [12.5, -0.25]
 emit("truetrack.ff_status_t", ff)
 gy = truetrack.gyro_t()
 gy.utime, gy.rate_x, gy.rate_y, gy.rate_z = 19, 0.01, -0.125, 2.5

@@ -88,6 +88,10 @@ pub struct Output {
     pub yaw_correction: f64,
     /// Heading hold's error, rad (reference minus measured; 0 when off).
     pub heading_error: f64,
+    /// Distance each side's pivot has moved along x (left, right), m,
+    /// since the controller started: its slope-aware odometry, from the
+    /// wheels' speeds and their paths' slopes.
+    pub odometry_m: [f64; 2],
 }
 
 /// Why a sample was rejected. The controller's state is unchanged.
@@ -558,6 +562,7 @@ impl Controller {
             }
         }
         out.slope = used;
+        out.odometry_m = self.preview.odometry_m();
     }
 
     /// Stage 8: the speed and rate limits; records the command. Returns

@@ -123,6 +123,7 @@ fn rust_side() -> BTreeMap<String, (u64, String)> {
             angle_noise_deg: 0.3,
             rate_noise_dps: 0.05,
             window_s: 0.35,
+            odometry_m: [12.5, -0.25],
         },
     );
     emit(

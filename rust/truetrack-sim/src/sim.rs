@@ -643,6 +643,9 @@ pub struct TraceRow {
     pub angle_noise_deg: f64,
     /// The controller's derivative span, s (0 when off).
     pub window_s: f64,
+    /// The controller's odometry, each side's pivot along x, m (0 when
+    /// off).
+    pub odometry_m: [f64; 2],
 }
 
 /// Options of a batch run.
@@ -815,6 +818,7 @@ pub fn run_sim(
                             row.flags = o.flags;
                             row.angle_noise_deg = o.angle_noise_rad.to_degrees();
                             row.window_s = o.window_s;
+                            row.odometry_m = o.odometry_m;
                             Some(o.wheel_velocity)
                         }
                         Err(_) => {

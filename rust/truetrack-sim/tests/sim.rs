@@ -375,6 +375,88 @@ fn the_wheels_lateral_position_is_its_own_parameter() {
     }
 }
 
+/// Model mismatch: the simulated rover differs from the controller's
+/// geometry by ρ and ℓ ±3 %, φ ±1°, the wheel radius ±5 mm and the
+/// rocker encoder's zero ±0.5°, all at once, both ways, over the
+/// evaluation seeds. The aim is 0.5° on the realistic trapezoid and 15 %
+/// of `off` on rough ground; measured (see the printout), the shorter arm
+/// misses it (ℓ − 3 % alone: 0.59° and 24 % on the tuning seeds, as the
+/// preview then reads the recorded ground 2 cm from where the trailing
+/// wheel is). The bounds are the measured figures with three standard
+/// errors to spare: a regression gate, not the aim.
+#[test]
+fn model_mismatch_figures() {
+    const BOUND: [f64; 2] = [0.63, 0.35];
+    let g = Geometry::ORYX2;
+    for sign in [1.0, -1.0] {
+        let truth = truetrack_sim::body::Truth {
+            pivot_spacing_m: Some(g.rho_m * (1.0 + 0.03 * sign)),
+            arm_m: Some(g.arm_m * (1.0 - 0.03 * sign)),
+            arm_angle_deg: Some(g.phi_deg + sign),
+            wheel_radius_m: Some(g.wheel_radius_m + 0.005 * sign),
+            rocker_zero_deg: Some(0.5 * sign),
+            ..Default::default()
+        };
+        let mut realistic = Scenario::builtin("paper-trapezoid-realistic").unwrap();
+        realistic.truth = truth;
+        let mut rough = Scenario::builtin("rough").unwrap();
+        rough.truth = truth;
+        let n = 200;
+        let tt = on_evaluation(&realistic, TT, n);
+        let rough_tt = on_evaluation(&rough, TT, n);
+        let rough_off = on_evaluation(&rough, OFF, n);
+        println!(
+            "mismatch {sign:+}: realistic {:.3}° ± {:.3}, rough {:.3}° ± {:.3} against off {:.3}° ({:.1} %)",
+            tt.mean(),
+            tt.se(),
+            rough_tt.mean(),
+            rough_tt.se(),
+            rough_off.mean(),
+            100.0 * rough_tt.mean() / rough_off.mean()
+        );
+        assert!(at_most(&tt, BOUND[0]), "{sign}: {:?}", tt.spread());
+        assert!(
+            below(&rough_tt, BOUND[1], &rough_off),
+            "{sign}: {:?} vs {:?}",
+            rough_tt.spread(),
+            rough_off.spread()
+        );
+    }
+}
+
+/// The controller's odometry is slope-aware: on the paper's trapezoid the
+/// right wheels roll up and down 45° faces, so they roll further than the
+/// rover moves; each side's odometry must follow the distance the rover's
+/// centre actually moved along the track (within 1 %), not the rolled
+/// distance (8 % longer on the right).
+#[test]
+fn odometry_follows_the_ground_not_the_wheels() {
+    let sc = Scenario::builtin("paper-trapezoid").unwrap();
+    let r = run(
+        &sc,
+        TT,
+        RunOptions {
+            record: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let first = r.trace.first().unwrap();
+    let last = r.trace.last().unwrap();
+    let moved = last.x_m - first.x_m;
+    let rolled: f64 = r
+        .trace
+        .windows(2)
+        .map(|w| w[1].wheel_speed[1] * (w[1].t_s - w[0].t_s))
+        .sum();
+    let odo = [0, 1].map(|k| last.odometry_m[k] - first.odometry_m[k]);
+    println!("moved {moved:.4} m, odometry {odo:?} m, the right wheels rolled {rolled:.4} m");
+    for o in odo {
+        assert!((o / moved - 1.0).abs() < 0.01, "{o} against {moved}");
+    }
+    assert!(rolled / moved > 1.05, "{rolled} {moved}");
+}
+
 /// The gyro: 0.5° of angle noise, and body rates with 0.05°/s of noise
 /// and a drifting bias (`paper-trapezoid-gyro`). Fused, the attitude
 /// needs no long span: against the same rover with the gyro ignored, over

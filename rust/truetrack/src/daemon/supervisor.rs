@@ -522,6 +522,7 @@ impl Supervisor {
                 s.status.angle_noise_deg = o.angle_noise_rad.to_degrees() as f32;
                 s.status.rate_noise_dps = o.rate_noise_rad_s.to_degrees() as f32;
                 s.status.window_s = o.window_s as f32;
+                s.status.odometry_m = o.odometry_m;
                 s
             }
             Err(_) => {
