@@ -49,6 +49,9 @@ pub struct NoiseEstimator<const M: usize> {
     count: u32,
     /// Time constant of the running mean, s.
     tau_s: f64,
+    /// Last (interval, 1 - exp(-interval/τ)), to skip `exp` at a steady
+    /// rate.
+    beta_cache: (f64, f64),
 }
 
 impl<const M: usize> NoiseEstimator<M> {
@@ -62,6 +65,7 @@ impl<const M: usize> NoiseEstimator<M> {
             var: prior * prior,
             count: 0,
             tau_s: tau_s.max(1e-3),
+            beta_cache: (f64::NAN, 0.0),
         }
     }
 
@@ -112,7 +116,14 @@ impl<const M: usize> NoiseEstimator<M> {
                 // counted as one of them.
                 self.var += (z - self.var) / f64::from(self.count + 1);
             } else {
-                let beta = 1.0 - (-(t - t1) / self.tau_s).exp();
+                let h = t - t1;
+                let beta = if h == self.beta_cache.0 {
+                    self.beta_cache.1
+                } else {
+                    let b = 1.0 - (-h / self.tau_s).exp();
+                    self.beta_cache = (h, b);
+                    b
+                };
                 self.var += beta * (zc - self.var);
             }
         }
