@@ -72,6 +72,35 @@ fn below(a: &Runs, k: f64, b: &Runs) -> bool {
     d.mean + Z * d.standard_error() <= 0.0
 }
 
+/// `better` against `base` on `sc` over `n` evaluation seeds: print both
+/// under `what`, check that `better` is below `k` times `base` (paired),
+/// and return `better`'s runs.
+fn compare(
+    what: &str,
+    sc: &Scenario,
+    (better, better_name): (ControllerChoice, &str),
+    (base, base_name): (ControllerChoice, &str),
+    k: f64,
+    n: u64,
+) -> Runs {
+    let b = on_evaluation(sc, better, n);
+    let a = on_evaluation(sc, base, n);
+    println!(
+        "{what}, {n} evaluation seeds: {better_name} {:.3}° ± {:.3}, {base_name} {:.3}° ± {:.3}",
+        b.mean(),
+        b.se(),
+        a.mean(),
+        a.se()
+    );
+    assert!(
+        below(&b, k, &a),
+        "{what}: {better_name} {:?} vs {base_name} {:?}",
+        b.spread(),
+        a.spread()
+    );
+    b
+}
+
 const OFF: ControllerChoice = ControllerChoice::Off;
 const PAPER: ControllerChoice = ControllerChoice::Profile(Profile::Paper);
 const TT: ControllerChoice = ControllerChoice::Profile(Profile::Truetrack);
@@ -293,22 +322,10 @@ fn unknown_attitude_noise_figures() {
     for (noise, bound) in [(0.3, 0.47), (0.5, 0.50)] {
         let mut sc = Scenario::builtin("paper-trapezoid-realistic").unwrap();
         sc.realism.imu_noise_deg = noise;
-        let tt = on_evaluation(&sc, TT, n);
-        let fixed = on_evaluation(&sc, told, n);
-        println!(
-            "{noise}° noise, {n} evaluation seeds: truetrack {:.3}° ± {:.3}, told 0.1° with a fixed span {:.3}° ± {:.3}",
-            tt.mean(),
-            tt.se(),
-            fixed.mean(),
-            fixed.se()
-        );
+        let what = format!("{noise}° noise");
+        let f = (told, "told 0.1° with a fixed span");
+        let tt = compare(&what, &sc, (TT, "truetrack"), f, 0.5, n);
         assert!(at_most(&tt, bound), "{noise}°: {:?}", tt.spread());
-        assert!(
-            below(&tt, 0.5, &fixed),
-            "{noise}°: {:?} vs {:?}",
-            tt.spread(),
-            fixed.spread()
-        );
     }
 }
 
@@ -322,21 +339,9 @@ fn heading_hold_figures() {
     hold.heading.enabled = true;
     let hold = ControllerChoice::Custom("truetrack-hold", hold);
     for name in ["paper-trapezoid-realistic", "paper-trapezoid-field"] {
-        let ff = builtin_on_evaluation(name, TT, n);
-        let held = builtin_on_evaluation(name, hold, n);
-        println!(
-            "{name}, {n} evaluation seeds: feedforward {:.3}° ± {:.3}, with heading hold {:.3}° ± {:.3}",
-            ff.mean(),
-            ff.se(),
-            held.mean(),
-            held.se()
-        );
-        assert!(
-            below(&held, 0.25, &ff),
-            "{name}: {:?} vs {:?}",
-            held.spread(),
-            ff.spread()
-        );
+        let sc = Scenario::builtin(name).unwrap();
+        let (h, f) = ((hold, "with heading hold"), (TT, "feedforward"));
+        compare(name, &sc, h, f, 0.25, n);
     }
 }
 
@@ -357,21 +362,9 @@ fn the_wheels_lateral_position_is_its_own_parameter() {
     ] {
         let mut sc = Scenario::builtin(name).unwrap();
         sc.truth.wheel_track_m = Some(0.76);
-        let assumed = on_evaluation(&sc, TT, n);
-        let right = on_evaluation(&sc, told, n);
-        println!(
-            "{name}, wheels on 0.76 m, {n} evaluation seeds: assumed at ρ/2 {:.3}° ± {:.3}, told 0.38 m {:.3}° ± {:.3}",
-            assumed.mean(),
-            assumed.se(),
-            right.mean(),
-            right.se()
-        );
-        assert!(
-            below(&right, 1.0, &assumed),
-            "{name}: {:?} vs {:?}",
-            right.spread(),
-            assumed.spread()
-        );
+        let what = format!("{name}, wheels on 0.76 m");
+        let (r, a) = ((told, "told 0.38 m"), (TT, "assumed at ρ/2"));
+        compare(&what, &sc, r, a, 1.0, n);
     }
 }
 
@@ -467,28 +460,22 @@ fn gyro_figures() {
     let mut blind = ControllerConfig::truetrack();
     blind.gyro.enabled = false;
     let blind = ControllerChoice::Custom("no-gyro", blind);
-    let tt = builtin_on_evaluation("paper-trapezoid-gyro", TT, n);
-    let without = builtin_on_evaluation("paper-trapezoid-gyro", blind, n);
-    println!(
-        "gyro, {n} evaluation seeds: truetrack {:.3}° ± {:.3}, gyro ignored {:.3}° ± {:.3}",
-        tt.mean(),
-        tt.se(),
-        without.mean(),
-        without.se()
+    let sc = Scenario::builtin("paper-trapezoid-gyro").unwrap();
+    let tt = compare(
+        "gyro",
+        &sc,
+        (TT, "truetrack"),
+        (blind, "gyro ignored"),
+        0.5,
+        n,
     );
     assert!(at_most(&tt, 0.25), "{:?}", tt.spread());
-    assert!(
-        below(&tt, 0.5, &without),
-        "{:?} vs {:?}",
-        tt.spread(),
-        without.spread()
-    );
 }
 
-/// The field trapezoid: noise three times what the controller is told,
+/// The field trapezoid: noise three times the defaults' reference,
 /// correlated, filtered, late and drifting, and wheels that slip.
 /// Measured over 200 evaluation seeds: off 8.822°, paper 3.95°, truetrack
-/// 0.981° ± 0.051. The claim here is only that truetrack stays far ahead of
+/// 0.505° ± 0.028. The claim here is only that truetrack stays far ahead of
 /// the paper's method and of `off`; the figures are the controller's to
 /// improve.
 #[test]

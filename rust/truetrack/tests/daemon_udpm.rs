@@ -136,6 +136,78 @@ fn pump(lcm: &mut Lcm, dur: Duration) {
 const GOLDEN_TOLERANCE: f64 = 1e-12;
 
 /// The golden log's inputs replayed by this build, into `dir`.
+/// The daemon's inputs for one sample at `1 s + k × 50 ms` on the sensor
+/// clock: a drive command of 0.13 m/s and a level rocker, then (after
+/// anything the caller publishes between) the IMU sample.
+struct Inputs {
+    imu: Channel,
+    rocker: Channel,
+    drive: Channel,
+}
+
+impl Inputs {
+    fn new() -> Self {
+        Self {
+            imu: Channel::new("ROVER_IMU").unwrap(),
+            rocker: Channel::new("ROVER_ROCKER").unwrap(),
+            drive: Channel::new("ROVER_DRIVE").unwrap(),
+        }
+    }
+
+    fn utime(k: i64) -> i64 {
+        1_000_000 + k * 50_000
+    }
+
+    fn drive_and_rocker(&self, lcm: &Lcm, k: i64) {
+        let utime = Self::utime(k);
+        let d = DriveCmdT {
+            utime,
+            forward_velocity: 0.13,
+            yaw_rate: 0.0,
+        };
+        lcm.publish_message(&self.drive, &d).unwrap();
+        lcm.publish_message(&self.rocker, &RockerT { utime, angle: 0.0 })
+            .unwrap();
+    }
+
+    fn imu(&self, lcm: &Lcm, k: i64, roll: f64, yaw: f64) {
+        let m = ImuT {
+            utime: Self::utime(k),
+            roll,
+            pitch: 0.0,
+            yaw,
+        };
+        lcm.publish_message(&self.imu, &m).unwrap();
+    }
+
+    fn sample(&self, lcm: &Lcm, k: i64, roll: f64) {
+        self.drive_and_rocker(lcm, k);
+        self.imu(lcm, k, roll, 0.0);
+    }
+}
+
+/// Of the statuses of samples `0..phases × len` (by their `utime`), how
+/// many each phase of `len` samples has, and how many carry `flag`.
+fn per_phase(
+    status: &[FfStatusT],
+    len: usize,
+    phases: usize,
+    flag: u32,
+) -> (Vec<usize>, Vec<usize>) {
+    let (mut seen, mut with) = (vec![0; phases], vec![0; phases]);
+    for st in status.iter().filter(|st| st.utime >= 1_000_000) {
+        let k = ((st.utime - 1_000_000) / 50_000) as usize;
+        if k >= phases * len {
+            continue;
+        }
+        seen[k / len] += 1;
+        if st.flags as u32 & flag != 0 {
+            with[k / len] += 1;
+        }
+    }
+    (seen, with)
+}
+
 fn replayed_golden(dir: &Path) -> Vec<(i64, [u64; 4])> {
     let out = dir.join("replayed.lcmlog");
     let o = Command::new(env!("CARGO_BIN_EXE_truetrack"))
@@ -274,35 +346,8 @@ fn bad_messages_are_survived_counted_and_shutdown_ends_on_zero() {
         .spawn()
         .unwrap();
     pump(&mut lcm, Duration::from_millis(600));
-    let (imu, rocker, drive) = (
-        Channel::new("ROVER_IMU").unwrap(),
-        Channel::new("ROVER_ROCKER").unwrap(),
-        Channel::new("ROVER_DRIVE").unwrap(),
-    );
-    let send = |lcm: &Lcm, k: i64, roll: f64| {
-        let utime = 1_000_000 + k * 50_000;
-        lcm.publish_message(
-            &drive,
-            &DriveCmdT {
-                utime,
-                forward_velocity: 0.13,
-                yaw_rate: 0.0,
-            },
-        )
-        .unwrap();
-        lcm.publish_message(&rocker, &RockerT { utime, angle: 0.0 })
-            .unwrap();
-        lcm.publish_message(
-            &imu,
-            &ImuT {
-                utime,
-                roll,
-                pitch: 0.0,
-                yaw: 0.0,
-            },
-        )
-        .unwrap();
-    };
+    let inputs = Inputs::new();
+    let imu = inputs.imu.clone();
     for k in 0..200 {
         match k {
             100 => lcm
@@ -315,9 +360,9 @@ fn bad_messages_are_survived_counted_and_shutdown_ends_on_zero() {
                 )
                 .unwrap(), // wrong fingerprint
             101 => lcm.publish(&imu, &[1, 2, 3]).unwrap(), // truncated
-            102 => send(&lcm, k, f64::NAN),
-            103 => send(&lcm, k, 2.0), // 115° of roll
-            _ => send(&lcm, k, 0.0),
+            102 => inputs.sample(&lcm, k, f64::NAN),
+            103 => inputs.sample(&lcm, k, 2.0), // 115° of roll
+            _ => inputs.sample(&lcm, k, 0.0),
         }
         pump(&mut lcm, Duration::from_millis(10));
     }
@@ -399,26 +444,14 @@ fn gyro_rates_are_used_only_when_they_belong_to_the_sample() {
     .unwrap();
     let d = daemon(&[]);
     pump(&mut lcm, Duration::from_millis(600));
-    let (imu, rocker, drive, gyro) = (
-        Channel::new("ROVER_IMU").unwrap(),
-        Channel::new("ROVER_ROCKER").unwrap(),
-        Channel::new("ROVER_DRIVE").unwrap(),
-        Channel::new("ROVER_GYRO").unwrap(),
-    );
+    let inputs = Inputs::new();
+    let gyro = Channel::new("ROVER_GYRO").unwrap();
     // Phases of 40 samples: rates of the sample; rates 1 s old; NaN
     // rates; none; 100 rad/s; rates of the sample again.
     let phase = |k: i64| k / 40;
     for k in 0..240i64 {
-        let utime = 1_000_000 + k * 50_000;
-        lcm.publish_message(
-            &drive,
-            &DriveCmdT {
-                utime,
-                forward_velocity: 0.13,
-                yaw_rate: 0.0,
-            },
-        )
-        .unwrap();
+        let utime = Inputs::utime(k);
+        inputs.drive_and_rocker(&lcm, k);
         let rate = 0.02 * (k as f64 * 0.1).sin();
         let g = |utime, x| GyroT {
             utime,
@@ -435,42 +468,24 @@ fn gyro_rates_are_used_only_when_they_belong_to_the_sample() {
             4 => lcm.publish_message(&gyro, &g(utime, 100.0)).unwrap(),
             _ => {}
         }
-        lcm.publish_message(&rocker, &RockerT { utime, angle: 0.0 })
-            .unwrap();
-        lcm.publish_message(
-            &imu,
-            &ImuT {
-                utime,
-                roll: 0.002 * (k as f64 * 0.1).cos(),
-                pitch: 0.0,
-                yaw: 0.0,
-            },
-        )
-        .unwrap();
+        inputs.imu(&lcm, k, 0.002 * (k as f64 * 0.1).cos(), 0.0);
         pump(&mut lcm, Duration::from_millis(10));
     }
     pump(&mut lcm, Duration::from_millis(300));
     let err = stop(d, "-INT");
     pump(&mut lcm, Duration::from_millis(200));
     let status = status.borrow();
-    let gyro_bit = truetrack_core::flags::GYRO;
-    let mut used = [0usize; 6];
-    let mut seen = [0usize; 6];
-    for st in status.iter().filter(|st| st.utime >= 1_000_000) {
-        let k = ((st.utime - 1_000_000) / 50_000) as usize;
-        if k >= 240 {
-            continue;
-        }
-        seen[k / 40] += 1;
-        if st.flags as u32 & gyro_bit != 0 {
-            used[k / 40] += 1;
-        }
+    // The samples' steps (the watchdog's zeros before the first and
+    // after the last are not theirs).
+    let samples = Inputs::utime(0)..Inputs::utime(240);
+    for st in status.iter().filter(|st| samples.contains(&st.utime)) {
         assert_eq!(
             st.flags as u32 & truetrack_core::flags::STOPPED,
             0,
             "no stop for a gyro fault: {st:?}"
         );
     }
+    let (seen, used) = per_phase(&status, 40, 6, truetrack_core::flags::GYRO);
     assert!(seen.iter().all(|&n| n >= 38), "steps per phase: {seen:?}");
     // The first step of a phase with rates has no fused attitude yet.
     assert!(used[0] >= 38 && used[5] >= 38, "used: {used:?}");
@@ -500,11 +515,7 @@ fn sighup_reloads_heading_hold() {
     .unwrap();
     let d = daemon(&["--config", cfg.to_str().unwrap()]);
     pump(&mut lcm, Duration::from_millis(600));
-    let (imu, rocker, drive) = (
-        Channel::new("ROVER_IMU").unwrap(),
-        Channel::new("ROVER_ROCKER").unwrap(),
-        Channel::new("ROVER_DRIVE").unwrap(),
-    );
+    let inputs = Inputs::new();
     let hup = |child: &Child| {
         Command::new("kill")
             .args(["-HUP", &child.id().to_string()])
@@ -533,46 +544,15 @@ fn sighup_reloads_heading_hold() {
             // The signal is handled between two samples.
             pump(&mut lcm, Duration::from_millis(150));
         }
-        let utime = 1_000_000 + k * 50_000;
-        lcm.publish_message(
-            &drive,
-            &DriveCmdT {
-                utime,
-                forward_velocity: 0.13,
-                yaw_rate: 0.0,
-            },
-        )
-        .unwrap();
-        lcm.publish_message(&rocker, &RockerT { utime, angle: 0.0 })
-            .unwrap();
-        lcm.publish_message(
-            &imu,
-            &ImuT {
-                utime,
-                roll: 0.0,
-                pitch: 0.0,
-                // Drifting left: heading hold steers right.
-                yaw: 0.001 * k as f64,
-            },
-        )
-        .unwrap();
+        inputs.drive_and_rocker(&lcm, k);
+        // Drifting left: heading hold steers right.
+        inputs.imu(&lcm, k, 0.0, 0.001 * k as f64);
         pump(&mut lcm, Duration::from_millis(10));
     }
     pump(&mut lcm, Duration::from_millis(300));
     let err = stop(d, "-INT");
     let status = status.borrow();
-    let mut on = [0usize; 4];
-    let mut seen = [0usize; 4];
-    for st in status.iter().filter(|st| st.utime >= 1_000_000) {
-        let k = ((st.utime - 1_000_000) / 50_000) as usize;
-        if k >= 120 {
-            continue;
-        }
-        seen[k / 30] += 1;
-        if st.flags as u32 & truetrack_core::flags::HEADING != 0 {
-            on[k / 30] += 1;
-        }
-    }
+    let (seen, on) = per_phase(&status, 30, 4, truetrack_core::flags::HEADING);
     assert!(seen.iter().all(|&n| n >= 29), "{seen:?}");
     assert_eq!(on[0], 0, "{on:?}");
     assert!(on[1] >= 29 && on[2] >= 29, "{on:?}\n{err}");
