@@ -101,6 +101,15 @@ fn compare(
     b
 }
 
+/// truetrack's run of `sc` (seed 0), with its trace.
+fn recorded(sc: &Scenario) -> RunResult {
+    let o = RunOptions {
+        record: true,
+        ..Default::default()
+    };
+    run(sc, TT, o).unwrap()
+}
+
 const OFF: ControllerChoice = ControllerChoice::Off;
 const PAPER: ControllerChoice = ControllerChoice::Profile(Profile::Paper);
 const TT: ControllerChoice = ControllerChoice::Profile(Profile::Truetrack);
@@ -425,15 +434,7 @@ fn model_mismatch_figures() {
 #[test]
 fn odometry_follows_the_ground_not_the_wheels() {
     let sc = Scenario::builtin("paper-trapezoid").unwrap();
-    let r = run(
-        &sc,
-        TT,
-        RunOptions {
-            record: true,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let r = recorded(&sc);
     let first = r.trace.first().unwrap();
     let last = r.trace.last().unwrap();
     let moved = last.x_m - first.x_m;
@@ -766,15 +767,7 @@ fn commands_do_not_alternate_on_steep_ramps() {
             },
             ..Scenario::builtin("paper-trapezoid").unwrap()
         };
-        let r = run(
-            &sc,
-            TT,
-            RunOptions {
-                record: true,
-                ..Default::default()
-            },
-        )
-        .unwrap();
+        let r = recorded(&sc);
         let (mut alternations, mut worst) = (0, 0.0f64);
         for w in 0..4 {
             let v: Vec<f64> = r.trace.iter().map(|t| t.command[w]).collect();

@@ -136,6 +136,17 @@ fn pump(lcm: &mut Lcm, dur: Duration) {
 const GOLDEN_TOLERANCE: f64 = 1e-12;
 
 /// The golden log's inputs replayed by this build, into `dir`.
+/// Every `ff_status_t` the daemon publishes, as it comes.
+fn statuses(lcm: &mut Lcm) -> Rc<RefCell<Vec<FfStatusT>>> {
+    let status: Rc<RefCell<Vec<FfStatusT>>> = Rc::default();
+    let s = status.clone();
+    lcm.subscribe::<FfStatusT, _>("ROVER_FF_STATUS", DEFAULT_QUEUE, move |_, m| {
+        s.borrow_mut().push(m.unwrap())
+    })
+    .unwrap();
+    status
+}
+
 /// The daemon's inputs for one sample at `1 s + k × 50 ms` on the sensor
 /// clock: a drive command of 0.13 m/s and a level rocker, then (after
 /// anything the caller publishes between) the IMU sample.
@@ -329,12 +340,7 @@ fn bad_messages_are_survived_counted_and_shutdown_ends_on_zero() {
     }
     let mut lcm = Lcm::new(Some(LCM_URL)).unwrap();
     let got = collect(&mut lcm);
-    let status: Rc<RefCell<Vec<FfStatusT>>> = Rc::default();
-    let s = status.clone();
-    lcm.subscribe::<FfStatusT, _>("ROVER_FF_STATUS", DEFAULT_QUEUE, move |_, m| {
-        s.borrow_mut().push(m.unwrap())
-    })
-    .unwrap();
+    let status = statuses(&mut lcm);
     // Under strace, to see the RT thread's system calls.
     let trace = tmp("strace").join("futex.txt");
     let d = Command::new("strace")
@@ -436,12 +442,7 @@ fn gyro_rates_are_used_only_when_they_belong_to_the_sample() {
         return;
     }
     let mut lcm = Lcm::new(Some(LCM_URL)).unwrap();
-    let status: Rc<RefCell<Vec<FfStatusT>>> = Rc::default();
-    let s = status.clone();
-    lcm.subscribe::<FfStatusT, _>("ROVER_FF_STATUS", DEFAULT_QUEUE, move |_, m| {
-        s.borrow_mut().push(m.unwrap())
-    })
-    .unwrap();
+    let status = statuses(&mut lcm);
     let d = daemon(&[]);
     pump(&mut lcm, Duration::from_millis(600));
     let inputs = Inputs::new();
@@ -507,12 +508,7 @@ fn sighup_reloads_heading_hold() {
     let cfg = dir.join("daemon.toml");
     std::fs::write(&cfg, "[controller.heading]\nenabled = false\n").unwrap();
     let mut lcm = Lcm::new(Some(LCM_URL)).unwrap();
-    let status: Rc<RefCell<Vec<FfStatusT>>> = Rc::default();
-    let s = status.clone();
-    lcm.subscribe::<FfStatusT, _>("ROVER_FF_STATUS", DEFAULT_QUEUE, move |_, m| {
-        s.borrow_mut().push(m.unwrap())
-    })
-    .unwrap();
+    let status = statuses(&mut lcm);
     let d = daemon(&["--config", cfg.to_str().unwrap()]);
     pump(&mut lcm, Duration::from_millis(600));
     let inputs = Inputs::new();
