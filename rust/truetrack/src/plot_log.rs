@@ -1,7 +1,9 @@
 //! `truetrack plot LOG [--out DIR] [--compare OTHER]`: the figures a field
 //! engineer looks at first, from any truetrack log (live or simulated):
 //! attitude and rocker, kinematic and pseudo-global wheel heights,
-//! commanded against measured wheel velocities, yaw, and the status flags.
+//! commanded against measured wheel velocities, yaw, the measured attitude
+//! noise and the derivative's span, each side's odometry, and the status
+//! flags.
 //! With `--compare`, the commands of OTHER (a replay with another config,
 //! say) against this log's.
 
@@ -162,6 +164,54 @@ pub fn plot(
             points: s.imu.iter().map(|(t, m)| (*t, m.yaw * deg)).collect(),
         }],
         SeriesLabelPosition::UpperRight,
+    )?;
+    // The controller's own figures come with its steps only: the
+    // supervisor's (the watchdog's, a stop, base speeds, a rejected sample,
+    // the last zero) carry none.
+    let none = flags::WATCHDOG | flags::STOPPED | flags::UNCOMPENSATED | flags::INPUT_REJECTED;
+    let stepped: Vec<&(f64, FfStatusT)> = s
+        .status
+        .iter()
+        .filter(|(_, m)| m.flags as u32 & none == 0)
+        .collect();
+    chart(
+        "noise",
+        "Measured attitude noise (deg RMS) and the derivative's span (s)",
+        "deg, s",
+        vec![
+            Series {
+                name: "roll/pitch noise (deg)".into(),
+                color: WHEEL_COLORS[0],
+                points: stepped
+                    .iter()
+                    .map(|(t, m)| (*t, f64::from(m.angle_noise_deg)))
+                    .collect(),
+            },
+            Series {
+                name: "derivative span (s)".into(),
+                color: WHEEL_COLORS[1],
+                points: stepped
+                    .iter()
+                    .map(|(t, m)| (*t, f64::from(m.window_s)))
+                    .collect(),
+            },
+        ],
+        SeriesLabelPosition::UpperRight,
+    )?;
+    chart(
+        "odometry",
+        "Each side's distance along the ground (slope-aware odometry)",
+        "distance (m)",
+        ["left", "right"]
+            .iter()
+            .enumerate()
+            .map(|(k, name)| Series {
+                name: (*name).to_string(),
+                color: WHEEL_COLORS[k],
+                points: stepped.iter().map(|(t, m)| (*t, m.odometry_m[k])).collect(),
+            })
+            .collect(),
+        SeriesLabelPosition::UpperLeft,
     )?;
     let flag_series: Vec<Series> = flags::NAMES
         .iter()
