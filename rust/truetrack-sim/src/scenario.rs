@@ -53,6 +53,11 @@ pub struct Realism {
     pub gyro_bias_dps: [f64; 3],
     /// Random walk of the gyro's bias, degrees per second per √s.
     pub gyro_bias_walk_dps: f64,
+    /// RMS white noise on the IMU's yaw, degrees.
+    pub imu_yaw_noise_deg: f64,
+    /// Drift of the IMU's yaw (an AHRS without a magnetometer), degrees
+    /// per second.
+    pub imu_yaw_drift_dps: f64,
 }
 
 /// [`REALISTIC`] on a vibrating rover whose IMU also reports its gyro:
@@ -125,6 +130,8 @@ pub const REALISTIC: Realism = Realism {
     gyro_noise_dps: 0.0,
     gyro_bias_dps: [0.0; 3],
     gyro_bias_walk_dps: 0.0,
+    imu_yaw_noise_deg: 0.0,
+    imu_yaw_drift_dps: 0.0,
 };
 
 /// What a field rover's sensors and ground add to [`REALISTIC`], at levels
@@ -384,6 +391,12 @@ impl Scenario {
         }
         if !span(r.gyro_bias_walk_dps, 10.0) {
             return bad("realism.gyro_bias_walk_dps", "must be in [0, 10) °/s/√s");
+        }
+        if !span(r.imu_yaw_noise_deg, 10.0) {
+            return bad("realism.imu_yaw_noise_deg", "must be in [0, 10)");
+        }
+        if !(r.imu_yaw_drift_dps.is_finite() && r.imu_yaw_drift_dps.abs() < 10.0) {
+            return bad("realism.imu_yaw_drift_dps", "must be within ±10 °/s");
         }
         Ok(())
     }

@@ -320,6 +320,10 @@ impl Sim {
         } else {
             read
         };
+        let mut yaw = yaw + (re.imu_yaw_drift_dps * self.t_us as f64 * 1e-6).to_radians();
+        if re.imu_yaw_noise_deg > 0.0 {
+            yaw += re.imu_yaw_noise_deg.to_radians() * self.rng.normal();
+        }
         let rates = re.gyro.then(|| {
             let sigma = re.gyro_noise_dps.to_radians();
             [0, 1, 2].map(|j| self.body_rates[j] + self.gyro_bias[j] + sigma * self.rng.normal())

@@ -354,6 +354,25 @@ fn heading_hold_figures() {
     }
 }
 
+/// Heading hold follows the IMU's yaw, so that yaw's noise and drift are
+/// its limits: with 0.1° of yaw noise and a drift of 0.01°/s (an AHRS
+/// without a magnetometer) it must still beat the feedforward alone on the
+/// realistic trapezoid (measured: 0.138° ± 0.007 against 0.230° ± 0.013).
+/// At 0.03°/s of drift it no longer does (0.401° ± 0.008; docs/paper.md).
+#[test]
+fn heading_hold_on_a_drifting_yaw() {
+    let n = 200;
+    let mut hold = ControllerConfig::truetrack();
+    hold.heading.enabled = true;
+    let hold = ControllerChoice::Custom("truetrack-hold", hold);
+    let mut sc = Scenario::builtin("paper-trapezoid-realistic").unwrap();
+    sc.realism.imu_yaw_noise_deg = 0.1;
+    sc.realism.imu_yaw_drift_dps = 0.01;
+    let what = "yaw noise 0.1°, drift 0.01°/s";
+    let (h, f) = ((hold, "with heading hold"), (TT, "feedforward"));
+    compare(what, &sc, h, f, 1.0, n);
+}
+
 /// The wheels' lateral position as it is: a rover whose wheels run on a
 /// 0.76 m track inside pivots 0.861 m apart, with the controller told
 /// (`geometry.wheel_lateral_m = 0.38`) or not (ρ/2), over the evaluation
