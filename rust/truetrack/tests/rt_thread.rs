@@ -160,6 +160,54 @@ impl Feeder {
 /// The daemon's default anticipation, ns.
 const ANTICIPATE_NS: i64 = 1_000_000;
 
+/// An RT loop for `cfg` and the feeder that drives it: an input queue of
+/// `cap`, the loop's `mode`, `inject`, `spin_ns` and anticipation; and its
+/// stop flag.
+fn rig(
+    cfg: &DaemonConfig,
+    cap: usize,
+    out_cap: usize,
+    (mode, inject, spin_ns, anticipate_ns): (TriggerMode, Inject, i64, i64),
+) -> (RtLoop, Feeder, Arc<AtomicBool>) {
+    let (in_tx, in_rx) = bounded(cap);
+    let (out_tx, out_rx) = bounded(out_cap);
+    let wake_rt = Arc::new(Wake::new().unwrap());
+    let stop = Arc::new(AtomicBool::new(false));
+    let counters = Arc::new(Counters::default());
+    let (drive, wheel) = (Latest::default(), Latest::default());
+    let rt = RtLoop {
+        sup: Supervisor::new(cfg).unwrap(),
+        rx: in_rx,
+        tx: out_tx,
+        wake_rt: wake_rt.clone(),
+        wake_io: Arc::new(Wake::new().unwrap()),
+        stop: stop.clone(),
+        counters: counters.clone(),
+        mode,
+        period_ns: 1_000_000,
+        drive: drive.clone(),
+        wheel_state: wheel.clone(),
+        inject,
+        spin_ns,
+        anticipation: Anticipation::new(anticipate_ns),
+    };
+    let f = Feeder {
+        in_tx,
+        drive,
+        wheel,
+        wake_rt,
+        counters,
+        out_rx,
+        seen: Seen {
+            allocs: 0,
+            published: 0,
+            flags: 0,
+            rejected: 0,
+        },
+    };
+    (rt, f, stop)
+}
+
 fn run(mode: TriggerMode, inject: Inject) -> Seen {
     run_spinning(mode, inject, 0)
 }
@@ -177,47 +225,11 @@ fn run_spinning(mode: TriggerMode, inject: Inject, spin_ns: i64) -> Seen {
     cfg.safety.drive_timeout_s = 0.05;
     cfg.safety.watchdog_hz = 200.0;
     let cap = 64;
-    let (in_tx, in_rx) = bounded(cap);
-    let (out_tx, out_rx) = bounded(4096);
-    let wake_rt = Arc::new(Wake::new().unwrap());
-    let wake_io = Arc::new(Wake::new().unwrap());
-    let stop = Arc::new(AtomicBool::new(false));
-    let counters = Arc::new(Counters::default());
-    let (drive, wheel) = (Latest::default(), Latest::default());
-    let rt = RtLoop {
-        sup: Supervisor::new(&cfg).unwrap(),
-        rx: in_rx,
-        tx: out_tx,
-        wake_rt: wake_rt.clone(),
-        wake_io,
-        stop: stop.clone(),
-        counters: counters.clone(),
-        mode,
-        period_ns: 1_000_000,
-        drive: drive.clone(),
-        wheel_state: wheel.clone(),
-        inject,
-        spin_ns,
-        anticipation: Anticipation::new(ANTICIPATE_NS),
-    };
+    let (rt, mut f, stop) = rig(&cfg, cap, 4096, (mode, inject, spin_ns, ANTICIPATE_NS));
     let handle = std::thread::spawn(move || {
         IS_RT.with(|c| c.set(true));
         rt.run()
     });
-    let mut f = Feeder {
-        in_tx,
-        drive,
-        wheel,
-        wake_rt,
-        counters,
-        out_rx,
-        seen: Seen {
-            allocs: 0,
-            published: 0,
-            flags: 0,
-            rejected: 0,
-        },
-    };
     RT_ALLOCS.store(0, Ordering::SeqCst);
     let utime = Cell::new(1_000_000i64);
     let tick = |f: &mut Feeder, imu: bool, drive: bool, roll: f64, pace: bool| {
@@ -359,43 +371,10 @@ fn rt_thread_allocates_nothing_in_steady_state_or_on_fault_paths() {
 fn paced(hz: f64, seconds: f64, anticipate_ns: i64) -> (u64, u64) {
     let mut cfg = DaemonConfig::default();
     cfg.trigger.max_rate_hz = 1e9;
-    let (in_tx, in_rx) = bounded(1024);
-    let (out_tx, out_rx) = bounded(1 << 16);
-    let wake_rt = Arc::new(Wake::new().unwrap());
-    let stop = Arc::new(AtomicBool::new(false));
-    let counters = Arc::new(Counters::default());
-    let (drive, wheel) = (Latest::default(), Latest::default());
-    let rt = RtLoop {
-        sup: Supervisor::new(&cfg).unwrap(),
-        rx: in_rx,
-        tx: out_tx,
-        wake_rt: wake_rt.clone(),
-        wake_io: Arc::new(Wake::new().unwrap()),
-        stop: stop.clone(),
-        counters: counters.clone(),
-        mode: TriggerMode::Sensor,
-        period_ns: 1_000_000,
-        drive: drive.clone(),
-        wheel_state: wheel.clone(),
-        inject: Inject::default(),
-        spin_ns: 0,
-        anticipation: Anticipation::new(anticipate_ns),
-    };
+    let sensor = (TriggerMode::Sensor, Inject::default(), 0, anticipate_ns);
+    let (rt, mut f, stop) = rig(&cfg, 1024, 1 << 16, sensor);
+    let counters = f.counters.clone();
     let handle = std::thread::spawn(move || rt.run());
-    let mut f = Feeder {
-        in_tx,
-        drive,
-        wheel,
-        wake_rt,
-        counters: counters.clone(),
-        out_rx,
-        seen: Seen {
-            allocs: 0,
-            published: 0,
-            flags: 0,
-            rejected: 0,
-        },
-    };
     let period_ns = (1e9 / hz) as i64;
     let start = truetrack::daemon::os::monotonic_ns();
     let n = (hz * seconds) as i64;
