@@ -60,9 +60,9 @@ pub fn debias(vz: f64, var: f64) -> f64 {
 }
 
 /// Noise variance of a pseudo-global height (m²) for an attitude noise of
-/// `angle_noise_rad` RMS on roll and pitch. A wheel's height moves by
-/// `ρ/2` per radian of roll and `ℓ cos φ` per radian of pitch (eqs. 1-4
-/// at zero angles); a pseudo-global height is the difference of two wheels,
+/// `angle_noise_rad` RMS on roll and pitch. A wheel's height moves by its
+/// lateral distance (`ρ/2` unless `wheel_lateral_m` is set) per radian of
+/// roll and `ℓ cos φ` per radian of pitch (eqs. 1-4 at zero angles); a pseudo-global height is the difference of two wheels,
 /// which doubles the variance.
 pub fn height_noise_var(g: &Geometry, angle_noise_rad: f64) -> f64 {
     let s2 = angle_noise_rad * angle_noise_rad;

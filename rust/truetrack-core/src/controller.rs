@@ -386,7 +386,7 @@ impl Controller {
         if fused {
             out.flags |= flags::GYRO;
         }
-        if self.cfg.heading.enabled && yaw.is_some() && (s.forward != 0.0 || s.yaw_rate != 0.0) {
+        if hold.active {
             out.flags |= flags::HEADING;
         }
         let mut cmd = base;
@@ -445,14 +445,12 @@ impl Controller {
                 ([s.roll, s.pitch], 0.0, d.span_for(noise, period))
             }
         };
-        if d.adaptive_span || rates.is_some() {
-            // Hysteresis: the estimate wanders by a few per cent, and each
-            // change of span can change the window's sample count, a step
-            // in the rate's lag. So the span moves only for a real change.
-            let now = self.derivative.span();
-            if (span - now).abs() > SPAN_HYSTERESIS * now {
-                self.derivative.set_span(span);
-            }
+        // Hysteresis: the estimate wanders by a few per cent, and each
+        // change of span can change the window's sample count, a step in
+        // the rate's lag. So the span moves only for a real change.
+        let now = self.derivative.span();
+        if (span - now).abs() > SPAN_HYSTERESIS * now {
+            self.derivative.set_span(span);
         }
         (attitude, noise, rate_noise, rates)
     }

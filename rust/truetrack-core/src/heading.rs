@@ -88,8 +88,8 @@ pub struct Correction {
     pub rate: f64,
     /// Heading error, rad (reference minus measured).
     pub error: f64,
-    /// Whether the output was at its limit.
-    pub saturated: bool,
+    /// Whether the hold acted: on, with a heading, and moving.
+    pub active: bool,
 }
 
 impl HeadingHold {
@@ -181,7 +181,7 @@ impl HeadingHold {
         Correction {
             rate: out,
             error,
-            saturated,
+            active: true,
         }
     }
 }

@@ -290,7 +290,7 @@ pub struct Arm {
     /// ℓ, m.
     l: f64,
     /// The wheels' lateral distance from the centre line, m.
-    half_rho: f64,
+    wheel_y: f64,
     sin_phi: f64,
     cos_phi: f64,
     geometry: Geometry,
@@ -302,7 +302,7 @@ impl Arm {
         let (sin_phi, cos_phi) = g.phi_rad().sin_cos();
         Self {
             l: g.arm_m,
-            half_rho: g.wheel_y_m(),
+            wheel_y: g.wheel_y_m(),
             sin_phi,
             cos_phi,
             geometry: *g,
@@ -328,6 +328,6 @@ impl Arm {
         let (st, ct) = rocker.sin_cos();
         let plus = (st * cf + ct * sf, ct * cf - st * sf); // θ + φ
         let minus = (st * cf - ct * sf, ct * cf + st * sf); // θ - φ
-        exact_rows(l, self.half_rho * sg, cg, (sb, cb), plus, minus)
+        exact_rows(l, self.wheel_y * sg, cg, (sb, cb), plus, minus)
     }
 }

@@ -80,11 +80,6 @@ impl<const M: usize> NoiseEstimator<M> {
         self.var.sqrt()
     }
 
-    /// Measurements taken so far.
-    pub fn count(&self) -> u32 {
-        self.count
-    }
-
     /// Add a sample at time `t` (s, increasing) and return the estimate.
     pub fn update(&mut self, t: f64, x: [f64; M]) -> f64 {
         if self.held < 2 {

@@ -88,50 +88,48 @@ impl Preview {
     ) -> bool {
         let preview: PreviewConfig = cfg.preview;
         let mut any = false;
-        {
-            // The two sides' memories are independent: each phase runs for
-            // both before the next, so that their chains of reads, writes
-            // and fits overlap (the arithmetic is that of one side alone).
-            let sides = [lead_trail(0, base), lead_trail(1, base)];
-            let mut z = [0.0; 2];
-            for side in 0..2 {
-                let Some((lead, trail)) = sides[side] else {
-                    continue;
-                };
-                // The leading wheel's height, where it is now: anchored to
-                // the recorded ground under the trailing wheel (plus the
-                // exact height difference of the two wheels) when known.
-                if preview.anchor && self.memory[side].is_empty() {
-                    self.seed(cfg, side, lead, trail, ax, track);
-                }
-                z[side] = if preview.anchor {
-                    self.memory[side]
-                        .read(self.odometry_m[side] + ax[trail])
-                        .map_or(track[lead], |m| m + track[lead] - track[trail])
-                } else {
-                    track[lead]
-                };
+        // The two sides' memories are independent: each phase runs for
+        // both before the next, so that their chains of reads, writes
+        // and fits overlap (the arithmetic is that of one side alone).
+        let sides = [lead_trail(0, base), lead_trail(1, base)];
+        let mut z = [0.0; 2];
+        for side in 0..2 {
+            let Some((lead, trail)) = sides[side] else {
+                continue;
+            };
+            // The leading wheel's height, where it is now: anchored to
+            // the recorded ground under the trailing wheel (plus the
+            // exact height difference of the two wheels) when known.
+            if preview.anchor && self.memory[side].is_empty() {
+                self.seed(cfg, side, lead, trail, ax, track);
             }
-            for side in 0..2 {
-                if let Some((lead, _)) = sides[side] {
-                    self.memory[side].write(self.odometry_m[side] + ax[lead], z[side]);
-                }
+            z[side] = if preview.anchor {
+                self.memory[side]
+                    .read(self.odometry_m[side] + ax[trail])
+                    .map_or(track[lead], |m| m + track[lead] - track[trail])
+            } else {
+                track[lead]
+            };
+        }
+        for side in 0..2 {
+            if let Some((lead, _)) = sides[side] {
+                self.memory[side].write(self.odometry_m[side] + ax[lead], z[side]);
             }
-            for side in 0..2 {
-                let Some((_, trail)) = sides[side] else {
-                    continue;
-                };
-                // The slope under the trailing wheel over the next step,
-                // after the drives' lead time: a centred fit over the
-                // baseline (or the step, if longer).
-                let v = pivot[side] + axr[trail];
-                let x_mid = self.odometry_m[side] + ax[trail] + v * (preview.lead_s + 0.5 * dt);
-                let half = (0.5 * preview.baseline_m).max((0.5 * v * dt).abs());
-                if let Some(sx) = self.memory[side].slope(1, x_mid, half) {
-                    used[trail] = sx.clamp(-tan_max, tan_max);
-                    previewed[trail] = true;
-                    any = true;
-                }
+        }
+        for side in 0..2 {
+            let Some((_, trail)) = sides[side] else {
+                continue;
+            };
+            // The slope under the trailing wheel over the next step,
+            // after the drives' lead time: a centred fit over the
+            // baseline (or the step, if longer).
+            let v = pivot[side] + axr[trail];
+            let x_mid = self.odometry_m[side] + ax[trail] + v * (preview.lead_s + 0.5 * dt);
+            let half = (0.5 * preview.baseline_m).max((0.5 * v * dt).abs());
+            if let Some(sx) = self.memory[side].slope(1, x_mid, half) {
+                used[trail] = sx.clamp(-tan_max, tan_max);
+                previewed[trail] = true;
+                any = true;
             }
         }
         any

@@ -518,3 +518,33 @@ fn sensor_zeros_are_taken_off_every_sample() {
         }
     }
 }
+
+/// The derivative's span is the gyro's while its rates come, and returns
+/// to the configured span when they stop (with the adaptation off too).
+#[test]
+fn the_span_follows_the_gyro_in_and_out() {
+    let mut cfg = ControllerConfig::truetrack();
+    cfg.derivative.adaptive_span = false;
+    cfg.derivative.window_s = 0.3;
+    cfg.gyro.window_s = 0.1;
+    let mut c = Controller::new(cfg).unwrap();
+    let sample = |k: i64| Sample {
+        utime: k * 50_000,
+        roll: 0.0,
+        pitch: 0.0,
+        rocker: 0.0,
+        forward: 0.13,
+        yaw_rate: 0.0,
+        yaw: None,
+    };
+    for k in 0..60 {
+        let gyro = (20..40).contains(&k);
+        if gyro {
+            c.set_body_rates([0.0; 3]);
+        }
+        let o = c.step(&sample(k)).unwrap();
+        let want = if gyro { 0.1 } else { 0.3 };
+        assert_eq!(o.window_s, want, "step {k}");
+        assert_eq!(o.flags & truetrack_core::flags::GYRO != 0, gyro, "step {k}");
+    }
+}

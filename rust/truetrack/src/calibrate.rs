@@ -155,7 +155,8 @@ pub fn estimate(
     imu.sort_by_key(|e| e.0);
     let (roll, roll_s) = centre(imu.iter().map(|e| e.1[0]).collect());
     let (pitch, pitch_s) = centre(imu.iter().map(|e| e.1[1]).collect());
-    let (rocker_zero, rocker_spread) = centre(rocker.clone());
+    let rocker_samples = rocker.len();
+    let (rocker_zero, rocker_spread) = centre(rocker);
     // The skid-steer factor over turning intervals.
     let g = &cfg.controller.geometry;
     let measured = !wheels.is_empty();
@@ -198,7 +199,7 @@ pub fn estimate(
         imu_samples: imu.len(),
         imu_offset: [roll, pitch],
         imu_spread: [roll_s, pitch_s],
-        rocker_samples: rocker.len(),
+        rocker_samples,
         rocker_zero,
         rocker_spread,
         icr_expansion: icr,

@@ -341,33 +341,49 @@ impl DaemonConfig {
     }
 
     /// Every key, dotted (`controller.derivative.window_s`), with its value
-    /// in TOML; the optional keys that are unset have `None`.
+    /// in TOML; the optional keys that are unset have `None`. TOML has no
+    /// null, so the keys come from the config as JSON (where an unset
+    /// option is `null`) and the values from its TOML.
     pub fn keys(&self) -> Vec<(String, Option<String>)> {
-        fn walk(prefix: &str, t: &toml::Table, out: &mut Vec<(String, Option<String>)>) {
-            for (k, v) in t {
+        fn walk(
+            prefix: &str,
+            j: &serde_json::Map<String, serde_json::Value>,
+            t: Option<&toml::Table>,
+            out: &mut Vec<(String, Option<String>)>,
+        ) {
+            for (k, v) in j {
                 let key = if prefix.is_empty() {
                     k.clone()
                 } else {
                     format!("{prefix}.{k}")
                 };
+                let tv = t.and_then(|t| t.get(k));
                 match v {
-                    toml::Value::Table(sub) => walk(&key, sub, out),
-                    v => out.push((key, Some(v.to_string()))),
+                    serde_json::Value::Object(sub) => {
+                        walk(&key, sub, tv.and_then(toml::Value::as_table), out)
+                    }
+                    serde_json::Value::Null => out.push((key, None)),
+                    _ => out.push((key, tv.map(toml::Value::to_string))),
                 }
             }
         }
+        let json = serde_json::json!({
+            "profile": self.profile.name(),
+            "lcm_url": self.lcm_url,
+            "channels": self.channels,
+            "trigger": self.trigger,
+            "safety": self.safety,
+            "rt": self.rt,
+            "controller": self.controller,
+        });
         let mut out = Vec::new();
-        walk("", &self.to_table(), &mut out);
-        for key in [
-            "lcm_url",
-            "rt.cpu",
-            "controller.derivative.angle_noise_deg",
-            "controller.geometry.wheel_lateral_m",
-        ] {
-            if !out.iter().any(|(k, _)| k == key) {
-                out.push((key.to_string(), None));
-            }
-        }
+        let table = self.to_table();
+        walk(
+            "",
+            json.as_object().expect("an object"),
+            Some(&table),
+            &mut out,
+        );
         out.sort();
         out
     }
