@@ -548,3 +548,33 @@ fn the_span_follows_the_gyro_in_and_out() {
         assert_eq!(o.flags & truetrack_core::flags::GYRO != 0, gyro, "step {k}");
     }
 }
+
+/// The new settings' bad values are refused at construction, each naming
+/// its key.
+#[test]
+fn bad_noise_gyro_heading_and_sensor_settings_name_their_key() {
+    let cases: [(&str, fn(&mut ControllerConfig)); 7] = [
+        ("derivative.min_window_s", |c| {
+            c.derivative.min_window_s = 0.6;
+            c.derivative.max_window_s = 0.5;
+        }),
+        ("derivative.angle_noise_deg", |c| {
+            c.derivative.angle_noise_deg = Some(f64::NAN)
+        }),
+        ("gyro.tau_s", |c| c.gyro.tau_s = 0.0),
+        ("heading.kp", |c| c.heading.kp = -1.0),
+        ("heading.max_rate", |c| c.heading.max_rate = 5.0),
+        ("sensors.rocker_zero_deg", |c| {
+            c.sensors.rocker_zero_deg = 30.0
+        }),
+        ("geometry.wheel_lateral_m", |c| {
+            c.geometry.wheel_lateral_m = Some(-0.38)
+        }),
+    ];
+    for (key, spoil) in cases {
+        let mut c = ControllerConfig::truetrack();
+        spoil(&mut c);
+        let e = Controller::new(c).unwrap_err();
+        assert_eq!(e.key, key, "{e}");
+    }
+}
