@@ -553,7 +553,8 @@ fn the_span_follows_the_gyro_in_and_out() {
 /// its key.
 #[test]
 fn bad_noise_gyro_heading_and_sensor_settings_name_their_key() {
-    let cases: [(&str, fn(&mut ControllerConfig)); 7] = [
+    type Spoil = fn(&mut ControllerConfig);
+    let cases: [(&str, Spoil); 7] = [
         ("derivative.min_window_s", |c| {
             c.derivative.min_window_s = 0.6;
             c.derivative.max_window_s = 0.5;
