@@ -1,6 +1,8 @@
 //! Runs the truetrack profile's step over the step benchmark's inputs for
 //! a few seconds, for a sampling profiler:
-//! `perf record -g target/release/examples/profile_step`.
+//! `perf record -g target/release/examples/profile_step`, or fewer steps
+//! under an instruction counter:
+//! `valgrind --tool=callgrind target/release/examples/profile_step 100000`.
 
 use truetrack_core::{Controller, ControllerConfig};
 
@@ -12,7 +14,10 @@ fn main() {
     let inputs = common::attitudes();
     let mut acc = 0.0;
     let t = std::time::Instant::now();
-    let n = 10_000_000i64;
+    let n: i64 = match std::env::args().nth(1) {
+        Some(a) => a.parse().expect("a number of steps"),
+        None => 10_000_000,
+    };
     for k in 1..=n {
         let s = common::sample(&inputs, k);
         acc += ctl.step(&s).unwrap().wheel_velocity[0];

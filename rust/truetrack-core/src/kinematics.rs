@@ -323,9 +323,9 @@ impl Arm {
             return model.heights_and_x(&self.geometry, roll, pitch, rocker);
         }
         let (l, sf, cf) = (self.l, self.sin_phi, self.cos_phi);
-        let (sg, cg) = roll.sin_cos();
-        let (sb, cb) = pitch.sin_cos();
-        let (st, ct) = rocker.sin_cos();
+        let (sg, cg) = crate::trig::sin_cos(roll);
+        let (sb, cb) = crate::trig::sin_cos(pitch);
+        let (st, ct) = crate::trig::sin_cos(rocker);
         let plus = (st * cf + ct * sf, ct * cf - st * sf); // θ + φ
         let minus = (st * cf - ct * sf, ct * cf + st * sf); // θ - φ
         exact_rows(l, self.wheel_y * sg, cg, (sb, cb), plus, minus)

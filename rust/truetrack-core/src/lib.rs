@@ -41,6 +41,7 @@ pub mod preview;
 pub mod rate_limit;
 pub mod slope;
 pub mod terrain_memory;
+pub mod trig;
 
 pub use config::{CompensationMode, ConfigError, ControllerConfig, Profile};
 pub use controller::{Controller, Output, Sample, StepError};

@@ -8,54 +8,46 @@
 
 use crate::geometry::WHEELS;
 
-/// `[f(0), f(1)]`, written so that the compiler keeps the two lanes side by
-/// side (one SIMD instruction for both sides' divisions and roots).
+/// Path slope `vz / g` per wheel, clamped to `±tan_max`, and 0 where the
+/// wheel barely moves along x (|g| ≤ 1 µm/s). Branch-free, so the four
+/// wheels go through the divisions side by side.
 #[inline(always)]
-fn lanes(f: impl Fn(usize) -> f64) -> [f64; 2] {
-    [f(0), f(1)]
+fn path_slopes(vz: &[f64; WHEELS], g: &[f64; WHEELS], tan_max: f64) -> [f64; WHEELS] {
+    let mut q = [0.0; WHEELS];
+    for i in 0..WHEELS {
+        let moving = g[i].abs() > 1e-6;
+        let s = (vz[i] / select(moving, g[i], 1.0)).clamp(-tan_max, tan_max);
+        q[i] = select(moving, s, 0.0);
+    }
+    q
 }
 
-/// Path slope `vz / g` per lane, clamped to `±tan_max`, and 0 where the
-/// wheel barely moves along x (|g| ≤ 1 µm/s). Branch-free, so both lanes
-/// go through one division.
+/// `if c { a } else { b }` without a branch, so that the wheels' lanes
+/// stay side by side in vector registers.
 #[inline(always)]
-fn path_slopes(vz: [f64; 2], g: [f64; 2], tan_max: f64) -> [f64; 2] {
-    let moving = [g[0].abs() > 1e-6, g[1].abs() > 1e-6];
-    let q = [
-        vz[0] / if moving[0] { g[0] } else { 1.0 },
-        vz[1] / if moving[1] { g[1] } else { 1.0 },
-    ];
-    lanes(|k| {
-        if moving[k] {
-            q[k].clamp(-tan_max, tan_max)
-        } else {
-            0.0
-        }
-    })
+fn select(c: bool, a: f64, b: f64) -> f64 {
+    let m = (c as u64).wrapping_neg();
+    f64::from_bits((a.to_bits() & m) | (b.to_bits() & !m))
 }
 
-/// `1 / sqrt(1 + s²)` per lane for the path slope `s` that
+/// `1 / sqrt(1 + s²)` per wheel for the path slope `s` that
 /// [`path_slopes`] gives, without its division: `|g| / sqrt(g² + vz²)`
 /// where the slope is within `±tan_max`, `cos_max` (`1 / sqrt(1 +
 /// tan_max²)`) where it is clamped, and 1 where the wheel barely moves.
 /// A wheel of surface speed `w` then moves along x at `w` times this.
+/// Branch-free: the four wheels' roots and divisions side by side.
 #[inline(always)]
-fn path_cos(vz: [f64; 2], g: [f64; 2], tan_max: f64, cos_max: f64) -> [f64; 2] {
-    let mut num = [1.0; 2];
-    let mut d2 = [1.0; 2];
-    for k in 0..2 {
-        let ga = g[k].abs();
-        if ga > 1e-6 {
-            if vz[k].abs() > tan_max * ga {
-                num[k] = cos_max;
-            } else {
-                num[k] = ga;
-                d2[k] = g[k] * g[k] + vz[k] * vz[k];
-            }
-        }
+fn path_cos(vz: &[f64; WHEELS], g: &[f64; WHEELS], tan_max: f64, cos_max: f64) -> [f64; WHEELS] {
+    let mut c = [0.0; WHEELS];
+    for i in 0..WHEELS {
+        let ga = g[i].abs();
+        let moving = ga > 1e-6;
+        let clamped = vz[i].abs() > tan_max * ga;
+        let num = select(moving, select(clamped, cos_max, ga), 1.0);
+        let d2 = select(moving & !clamped, g[i] * g[i] + vz[i] * vz[i], 1.0);
+        c[i] = num / d2.sqrt();
     }
-    let d = [d2[0].sqrt(), d2[1].sqrt()];
-    [num[0] / d[0], num[1] / d[1]]
+    c
 }
 
 /// Each side's progress: the pivots' speeds along x, warm-started from
@@ -118,49 +110,34 @@ impl Progress {
         wheel_speed: [f64; WHEELS],
         s: &mut [f64; WHEELS],
     ) -> [f64; 2] {
-        // Both sides at once, lane by lane: two independent chains of
-        // divisions and square roots overlap (the arithmetic of each side is
-        // exactly that of one side alone).
-        const F: [usize; 2] = [0, 1];
-        const R: [usize; 2] = [2, 3];
+        // All four wheels at once (FL, FR, RL, RR; side = index & 1): the
+        // arithmetic of each wheel is exactly that of one wheel alone.
         let t = self.tan_max;
-        let pick = |a: &[f64; WHEELS], idx: [usize; 2]| [a[idx[0]], a[idx[1]]];
-        let (vf, vr) = (pick(vz, F), pick(vz, R));
-        let (af, ar) = (pick(axr, F), pick(axr, R));
         // The wheels' speeds over the derivative's window, the same window
         // the vertical velocities come from (see the doc above).
-        let wf = [mean[2 * WHEELS], mean[2 * WHEELS + 1]];
-        let wr = [mean[2 * WHEELS + 2], mean[2 * WHEELS + 3]];
-        let swing = lanes(|k| 0.5 * (af[k] + ar[k]));
+        let w: [f64; WHEELS] = std::array::from_fn(|i| mean[2 * WHEELS + i]);
+        let swing = [0.5 * (axr[0] + axr[2]), 0.5 * (axr[1] + axr[3])];
         let mut p = [0.0; 2];
         for k in 0..2 {
             p[k] = match self.last[k] {
                 Some(p) => p,
-                None => 0.5 * (wf[k] + wr[k]) - swing[k],
+                None => 0.5 * (w[k] + w[k + 2]) - swing[k],
             };
         }
         let cos_max = self.cos_max;
-        let cosines = |p: [f64; 2]| {
-            (
-                path_cos(vf, lanes(|k| p[k] + af[k]), t, cos_max),
-                path_cos(vr, lanes(|k| p[k] + ar[k]), t, cos_max),
-            )
+        let ground = |p: [f64; 2]| -> [f64; WHEELS] { std::array::from_fn(|i| p[i & 1] + axr[i]) };
+        let side_speed = |w: &[f64; WHEELS], c: &[f64; WHEELS]| -> [f64; 2] {
+            std::array::from_fn(|k| 0.5 * (w[k] * c[k] + w[k + 2] * c[k + 2]) - swing[k])
         };
         for _ in 0..2 {
-            let (cf, cr) = cosines(p);
-            p = lanes(|k| 0.5 * (wf[k] * cf[k] + wr[k] * cr[k]) - swing[k]);
+            let c = path_cos(vz, &ground(p), t, cos_max);
+            p = side_speed(&w, &c);
         }
-        let sf = path_slopes(vf, lanes(|k| p[k] + af[k]), t);
-        let sr = path_slopes(vr, lanes(|k| p[k] + ar[k]), t);
-        for k in 0..2 {
-            s[F[k]] = sf[k];
-            s[R[k]] = sr[k];
-            self.last[k] = Some(p[k]);
-        }
+        let g = ground(p);
+        *s = path_slopes(vz, &g, t);
+        self.last = [Some(p[0]), Some(p[1])];
         // The pivot's speed now, for the odometry: the newest speeds.
-        let w = wheel_speed;
-        let (cf, cr) = cosines(p);
-        lanes(|k| 0.5 * (w[F[k]] * cf[k] + w[R[k]] * cr[k]) - swing[k])
+        side_speed(&wheel_speed, &path_cos(vz, &g, t, cos_max))
     }
 }
 

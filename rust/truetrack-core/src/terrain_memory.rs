@@ -265,7 +265,12 @@ impl TerrainMemory {
     }
 
     /// Whether every cell of `lo..=hi` (fewer than `CELLS`) is known.
+    #[inline]
     fn known_cells(&self, lo: i64, hi: i64) -> bool {
+        // One or two cells (those a sliding window takes in): directly.
+        if hi - lo < 2 {
+            return self.id[Self::slot(lo)] == lo && self.id[Self::slot(hi)] == hi;
+        }
         let n = (hi - lo + 1) as usize;
         let start = Self::slot(lo);
         if start + n <= CELLS {
