@@ -19,4 +19,4 @@ pub use error::{Error, Result};
 pub use eventlog::{Event, EventLog, Mode};
 pub use handle::{Channel, Lcm, Received, SubscriptionId, DEFAULT_QUEUE};
 pub use lcm_codec::{DecodeError, EncodeError, Message};
-pub use logfile::{LogError, LogReader, LogWriter, SYNC};
+pub use logfile::{LogError, LogReader, LogWriter, Record, SYNC};

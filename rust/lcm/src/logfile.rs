@@ -12,6 +12,11 @@
 //! are not a sync word (liblcm drops that record too, and reads no
 //! further). Where liblcm only stops, [`LogReader`] says why and where: a
 //! [`LogError`] naming the byte offset.
+//!
+//! A regular file is read through a read-only memory mapping of the bytes
+//! it holds when opened (the kernel copies nothing; bytes appended later,
+//! by a logger still writing, are not seen). Anything else, or a file the
+//! kernel will not map, is read through the buffer.
 
 use std::fs::File;
 use std::io::{self, Read};
@@ -84,11 +89,74 @@ pub enum LogError {
     },
 }
 
+/// A read-only, private mapping of a file's first `len` bytes, unmapped on
+/// drop.
+struct Mapping {
+    ptr: *mut libc::c_void,
+    len: usize,
+}
+
+impl Mapping {
+    /// Map all of `f` (a regular, non-empty file), or None.
+    fn new(f: &File) -> Option<Self> {
+        use std::os::fd::AsRawFd;
+        let meta = f.metadata().ok()?;
+        let len = usize::try_from(meta.len()).ok()?;
+        if !meta.is_file() || len == 0 {
+            return None;
+        }
+        // SAFETY: a fresh read-only private mapping of an open descriptor;
+        // the kernel checks the descriptor and the length, and the result
+        // is checked for MAP_FAILED before use.
+        let ptr = unsafe {
+            libc::mmap(
+                std::ptr::null_mut(),
+                len,
+                libc::PROT_READ,
+                libc::MAP_PRIVATE,
+                f.as_raw_fd(),
+                0,
+            )
+        };
+        if ptr == libc::MAP_FAILED {
+            return None;
+        }
+        // SAFETY: the range is the mapping just made. The advice only
+        // tunes read-ahead; its failure changes nothing.
+        unsafe { libc::madvise(ptr, len, libc::MADV_SEQUENTIAL) };
+        Some(Self { ptr, len })
+    }
+
+    fn bytes(&self) -> &[u8] {
+        // SAFETY: `ptr` is a live mapping of `len` readable bytes, unmapped
+        // only when `self` drops. The file's bytes are not changed in
+        // place by the programs that write logs (lcm-logger appends; a
+        // shorter file is a new one), which is the mapping's one hazard.
+        unsafe { std::slice::from_raw_parts(self.ptr as *const u8, self.len) }
+    }
+}
+
+impl Drop for Mapping {
+    fn drop(&mut self) {
+        // SAFETY: the mapping made in `new`, unmapped once.
+        unsafe { libc::munmap(self.ptr, self.len) };
+    }
+}
+
+// SAFETY: the mapping is read-only and owned: nothing aliases it mutably.
+unsafe impl Send for Mapping {}
+
 /// An event log opened for reading.
 pub struct LogReader<R = File> {
     src: R,
     path: String,
+    /// The file's bytes, mapped: then `pos` and `end` index them, and `buf`
+    /// is unused.
+    map: Option<Mapping>,
     buf: Box<[u8]>,
+    /// A buffered record's channel and data bytes.
+    channel: Vec<u8>,
+    data: Vec<u8>,
     /// `buf[pos..end]` holds the bytes read but not used.
     pos: usize,
     end: usize,
@@ -101,13 +169,36 @@ pub struct LogReader<R = File> {
 }
 
 impl LogReader<File> {
-    /// Open `path`.
+    /// Open `path`: mapped if it is a regular file that can be, buffered
+    /// if not.
     pub fn open(path: &Path) -> Result<Self, LogError> {
         let f = File::open(path).map_err(|source| LogError::Io {
             path: path.display().to_string(),
             source,
         })?;
+        let map = Mapping::new(&f);
+        let mut r = Self::new(f, &path.display().to_string());
+        if let Some(m) = map {
+            r.end = m.len;
+            r.eof = true;
+            r.buf = Box::new([]);
+            r.map = Some(m);
+        }
+        Ok(r)
+    }
+
+    /// Open `path` through the buffer, never mapped.
+    pub fn open_buffered(path: &Path) -> Result<Self, LogError> {
+        let f = File::open(path).map_err(|source| LogError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
         Ok(Self::new(f, &path.display().to_string()))
+    }
+
+    /// Whether the file is read through a memory mapping.
+    pub fn is_mapped(&self) -> bool {
+        self.map.is_some()
     }
 }
 
@@ -117,7 +208,10 @@ impl<R: Read> LogReader<R> {
         Self {
             src,
             path: name.to_string(),
+            map: None,
             buf: vec![0; BUFFER].into_boxed_slice(),
+            channel: Vec::new(),
+            data: Vec::new(),
             pos: 0,
             end: 0,
             base: 0,
@@ -172,9 +266,18 @@ impl<R: Read> LogReader<R> {
         Ok(self.end - self.pos)
     }
 
+    /// The bytes `pos` and `end` index: the mapping's or the buffer's.
+    #[inline]
+    fn bytes(&self) -> &[u8] {
+        match &self.map {
+            Some(m) => m.bytes(),
+            None => &self.buf,
+        }
+    }
+
     fn word(&self) -> u32 {
         u32::from_be_bytes(
-            self.buf[self.pos..self.pos + 4]
+            self.bytes()[self.pos..self.pos + 4]
                 .try_into()
                 .expect("4 bytes"),
         )
@@ -184,23 +287,106 @@ impl<R: Read> LogReader<R> {
     /// `Ok(false)` at the end of the log. After an error, every later call
     /// gives `Ok(false)`.
     pub fn read_into(&mut self, ev: &mut Event) -> Result<bool, LogError> {
-        if self.done {
+        let Some(r) = self.next_record()? else {
             return Ok(false);
+        };
+        let (eventnum, timestamp, channel, data) = (r.eventnum, r.timestamp, r.channel, r.data);
+        // All the channel's bytes, invalid UTF-8 replaced, as
+        // [`crate::EventLog`] gives them.
+        if ev.channel.as_bytes() != channel {
+            ev.channel.clear();
+            match std::str::from_utf8(channel) {
+                Ok(c) => ev.channel.push_str(c),
+                Err(_) => ev.channel.push_str(&String::from_utf8_lossy(channel)),
+            }
         }
-        let r = self.read_record(ev);
-        if !matches!(r, Ok(true)) {
-            self.done = true;
-        }
-        r
+        ev.data.clear();
+        ev.data.extend_from_slice(data);
+        ev.eventnum = eventnum;
+        ev.timestamp = timestamp;
+        Ok(true)
     }
 
-    fn read_record(&mut self, ev: &mut Event) -> Result<bool, LogError> {
+    /// The next record, borrowed from the reader until the next call: no
+    /// copy of its bytes when the file is mapped. `Ok(None)` at the end of
+    /// the log; after an error, every later call gives `Ok(None)`. The
+    /// same records as [`LogReader::read_into`], with the channel's bytes
+    /// as the file holds them.
+    pub fn next_record(&mut self) -> Result<Option<Record<'_>>, LogError> {
+        if self.done {
+            return Ok(None);
+        }
+        let next = match self.mapped_record() {
+            Some(r) => Ok(Some(r)),
+            None => self.read_record(),
+        };
+        match next {
+            Ok(Some((eventnum, timestamp, at))) => {
+                let (channel, data) = match at {
+                    Some((c, d)) => {
+                        let b = self.bytes();
+                        (&b[c.0..c.1], &b[d.0..d.1])
+                    }
+                    None => (&self.channel[..], &self.data[..]),
+                };
+                Ok(Some(Record {
+                    eventnum,
+                    timestamp,
+                    channel,
+                    data,
+                }))
+            }
+            Ok(None) => {
+                self.done = true;
+                Ok(None)
+            }
+            Err(e) => {
+                self.done = true;
+                Err(e)
+            }
+        }
+    }
+
+    /// The common case of a mapped log, in one pass over the bytes: a
+    /// well-formed record right at `pos`, followed by the next one's sync
+    /// word or the end of the file. Anything else (bytes to skip, a bad
+    /// length, a record cut short) is left to [`LogReader::read_record`],
+    /// which then finds exactly what it always found.
+    #[inline]
+    fn mapped_record(&mut self) -> Option<(i64, i64, Option<Spans>)> {
+        let b = self.map.as_ref()?.bytes();
+        let p = self.pos;
+        let h = b.get(p..p + 4 + HEADER)?;
+        let be32 = |o: usize| u32::from_be_bytes(h[o..o + 4].try_into().expect("4 bytes"));
+        let be64 = |o: usize| i64::from_be_bytes(h[o..o + 8].try_into().expect("8 bytes"));
+        let (clen, dlen) = (be32(20) as i32, be32(24) as i32);
+        if be32(0) != SYNC || !(1..1000).contains(&clen) || dlen < 0 {
+            return None;
+        }
+        let c = p + 4 + HEADER;
+        let d = c + clen as usize;
+        let next = d + dlen as usize;
+        match b.get(next..next + 4) {
+            Some(w) if w != SYNC.to_be_bytes() => return None,
+            None if next > b.len() => return None,
+            _ => {}
+        }
+        let r = (be64(4), be64(12), Some(((c, d), (d, next))));
+        self.pos = next;
+        Some(r)
+    }
+
+    /// Read one record: its event number and timestamp, and where its
+    /// channel's and data's bytes are in [`LogReader::bytes`] (mapped), or
+    /// None when they were copied to `channel` and `data` (buffered).
+    #[allow(clippy::type_complexity)]
+    fn read_record(&mut self) -> Result<Option<(i64, i64, Option<Spans>)>, LogError> {
         // The sync word: a window sliding one byte at a time, as liblcm's.
         loop {
             if self.ensure(4)? < 4 {
                 self.skipped += (self.end - self.pos) as u64;
                 self.pos = self.end;
-                return Ok(false);
+                return Ok(None);
             }
             if self.word() == SYNC {
                 break;
@@ -215,7 +401,7 @@ impl<R: Read> LogReader<R> {
             self.pos = self.end;
             return Err(self.truncated(at, HEADER - have));
         }
-        let h = &self.buf[self.pos..self.pos + HEADER];
+        let h = &self.bytes()[self.pos..self.pos + HEADER];
         let i64_at = |o: usize| i64::from_be_bytes(h[o..o + 8].try_into().expect("8 bytes"));
         let i32_at = |o: usize| i32::from_be_bytes(h[o..o + 4].try_into().expect("4 bytes"));
         let (eventnum, timestamp, clen, dlen) = (i64_at(0), i64_at(8), i32_at(16), i32_at(20));
@@ -240,37 +426,45 @@ impl<R: Read> LogReader<R> {
             self.pos = self.end;
             return Err(self.truncated(at, clen - have + dlen));
         }
-        // All `clen` bytes, invalid UTF-8 replaced, as [`crate::EventLog`]
-        // gives them.
-        let channel = &self.buf[self.pos..self.pos + clen];
-        if ev.channel.as_bytes() != channel {
-            ev.channel.clear();
-            match std::str::from_utf8(channel) {
-                Ok(c) => ev.channel.push_str(c),
-                Err(_) => ev.channel.push_str(&String::from_utf8_lossy(channel)),
+        let spans = if self.map.is_some() {
+            // Mapped: every byte the file held is there, in place.
+            let c = (self.pos, self.pos + clen);
+            self.pos += clen;
+            if self.end - self.pos < dlen {
+                let missing = dlen - (self.end - self.pos);
+                self.pos = self.end;
+                return Err(self.truncated(at, missing));
             }
-        }
-        self.pos += clen;
-        // The data: from the buffer, and past it straight from the file,
-        // grown as the bytes arrive (a corrupt length costs no more memory
-        // than the file holds).
-        ev.data.clear();
-        let from_buf = dlen.min(self.end - self.pos);
-        ev.data
-            .extend_from_slice(&self.buf[self.pos..self.pos + from_buf]);
-        self.pos += from_buf;
-        if from_buf < dlen {
-            let rest = (dlen - from_buf) as u64;
-            let got = (&mut self.src)
-                .take(rest)
-                .read_to_end(&mut ev.data)
-                .map_err(|e| self.io(e))? as u64;
-            self.base += got;
-            if got < rest {
-                self.eof = true;
-                return Err(self.truncated(at, (rest - got) as usize));
+            let d = (self.pos, self.pos + dlen);
+            self.pos += dlen;
+            Some((c, d))
+        } else {
+            self.channel.clear();
+            self.channel
+                .extend_from_slice(&self.buf[self.pos..self.pos + clen]);
+            self.pos += clen;
+            // The data: from the buffer, and past it straight from the
+            // file, grown as the bytes arrive (a corrupt length costs no
+            // more memory than the file holds).
+            self.data.clear();
+            let from_buf = dlen.min(self.end - self.pos);
+            self.data
+                .extend_from_slice(&self.buf[self.pos..self.pos + from_buf]);
+            self.pos += from_buf;
+            if from_buf < dlen {
+                let rest = (dlen - from_buf) as u64;
+                let got = (&mut self.src)
+                    .take(rest)
+                    .read_to_end(&mut self.data)
+                    .map_err(|e| self.io(e))? as u64;
+                self.base += got;
+                if got < rest {
+                    self.eof = true;
+                    return Err(self.truncated(at, (rest - got) as usize));
+                }
             }
-        }
+            None
+        };
         // liblcm 1.3 looks at the next four bytes: unless the file ends
         // first, they must be a sync word, or it drops this record and
         // stops.
@@ -281,10 +475,25 @@ impl<R: Read> LogReader<R> {
                 next: self.offset(),
             });
         }
-        ev.eventnum = eventnum;
-        ev.timestamp = timestamp;
-        Ok(true)
+        Ok(Some((eventnum, timestamp, spans)))
     }
+}
+
+/// Where a mapped record's channel and data are: `(start, end)` byte
+/// offsets of each.
+type Spans = ((usize, usize), (usize, usize));
+
+/// One record of a log, borrowed from its [`LogReader`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Record<'a> {
+    /// The event number the logger gave it.
+    pub eventnum: i64,
+    /// Receive time, µs since the epoch.
+    pub timestamp: i64,
+    /// The channel's bytes (UTF-8 in any log LCM wrote).
+    pub channel: &'a [u8],
+    /// The message's bytes.
+    pub data: &'a [u8],
 }
 
 /// An event log opened for writing, natively: the records liblcm's
@@ -292,7 +501,9 @@ impl<R: Read> LogReader<R> {
 /// through one large buffer. Flushed on [`LogWriter::finish`] (or drop,
 /// where an error can only be lost).
 pub struct LogWriter {
-    w: std::io::BufWriter<File>,
+    file: File,
+    /// Records not yet written; written when they pass [`BUFFER`] bytes.
+    buf: Vec<u8>,
     path: String,
     next: i64,
 }
@@ -305,7 +516,8 @@ impl LogWriter {
             source,
         })?;
         Ok(Self {
-            w: std::io::BufWriter::with_capacity(BUFFER, f),
+            file: f,
+            buf: Vec::with_capacity(2 * BUFFER),
             path: path.display().to_string(),
             next: 0,
         })
@@ -320,7 +532,16 @@ impl LogWriter {
 
     /// Append an event, numbered after the last.
     pub fn write(&mut self, timestamp: i64, channel: &str, data: &[u8]) -> Result<(), LogError> {
-        use std::io::Write;
+        self.write_bytes(timestamp, channel.as_bytes(), data)
+    }
+
+    /// [`LogWriter::write`] with the channel as bytes (a [`Record`]'s).
+    pub fn write_bytes(
+        &mut self,
+        timestamp: i64,
+        channel: &[u8],
+        data: &[u8],
+    ) -> Result<(), LogError> {
         let (Ok(clen), Ok(dlen)) = (i32::try_from(channel.len()), i32::try_from(data.len())) else {
             return Err(self.io(io::Error::new(
                 io::ErrorKind::InvalidInput,
@@ -333,20 +554,39 @@ impl LogWriter {
         h[12..20].copy_from_slice(&timestamp.to_be_bytes());
         h[20..24].copy_from_slice(&clen.to_be_bytes());
         h[24..28].copy_from_slice(&dlen.to_be_bytes());
-        let r = self
-            .w
-            .write_all(&h)
-            .and_then(|_| self.w.write_all(channel.as_bytes()))
-            .and_then(|_| self.w.write_all(data));
-        r.map_err(|e| self.io(e))?;
+        // Appended to the buffer (three copies of a few dozen bytes, with
+        // no call into the writer's machinery per part), which goes to the
+        // file in pieces of about a megabyte.
+        self.buf.extend_from_slice(&h);
+        self.buf.extend_from_slice(channel);
+        self.buf.extend_from_slice(data);
         self.next += 1;
+        if self.buf.len() >= BUFFER {
+            self.flush()?;
+        }
         Ok(())
+    }
+
+    fn flush(&mut self) -> Result<(), LogError> {
+        use std::io::Write;
+        let r = self.file.write_all(&self.buf);
+        self.buf.clear();
+        r.map_err(|e| self.io(e))
     }
 
     /// Flush and close, reporting a failure to write.
     pub fn finish(mut self) -> Result<(), LogError> {
-        use std::io::Write;
-        self.w.flush().map_err(|e| self.io(e))
+        self.flush()
+    }
+}
+
+impl Drop for LogWriter {
+    fn drop(&mut self) {
+        // What `finish` was not called for (an error elsewhere): written
+        // if it can be; a failure here has nobody to tell.
+        if !self.buf.is_empty() {
+            self.flush().ok();
+        }
     }
 }
 

@@ -18,20 +18,47 @@ fn liblcm(path: &Path) -> Vec<Event> {
     EventLog::open(path, Mode::Read).unwrap().collect()
 }
 
-/// The native reader's events, and its error (if any) as text.
+/// The native reader's events, and its error (if any) as text. The file
+/// is read three ways, which must agree: mapped (`open`), buffered
+/// (`open_buffered`), and as borrowed records (`next_record`).
 fn native(path: &Path) -> (Vec<Event>, Option<String>) {
-    let mut evs = Vec::new();
-    let mut err = None;
-    for e in LogReader::open(path).unwrap() {
-        match e {
-            Ok(e) => evs.push(e),
-            Err(e) => {
-                assert!(err.is_none(), "a second error after {err:?}");
-                err = Some(e.to_string());
+    let read = |mut r: LogReader| {
+        let mut evs = Vec::new();
+        let mut err = None;
+        for e in r.by_ref() {
+            match e {
+                Ok(e) => evs.push(e),
+                Err(e) => {
+                    assert!(err.is_none(), "a second error after {err:?}");
+                    err = Some(e.to_string());
+                }
             }
         }
-    }
-    (evs, err)
+        (evs, err)
+    };
+    let mapped = LogReader::open(path).unwrap();
+    let len = std::fs::metadata(path).unwrap().len();
+    assert_eq!(mapped.is_mapped(), len > 0, "a non-empty file is mapped");
+    let a = read(mapped);
+    let b = read(LogReader::open_buffered(path).unwrap());
+    assert_eq!(a, b, "mapped and buffered reads differ");
+    let mut r = LogReader::open(path).unwrap();
+    let mut records = Vec::new();
+    let err = loop {
+        match r.next_record() {
+            Ok(Some(rec)) => records.push(Event {
+                eventnum: rec.eventnum,
+                timestamp: rec.timestamp,
+                channel: String::from_utf8_lossy(rec.channel).into_owned(),
+                data: rec.data.to_vec(),
+            }),
+            Ok(None) => break None,
+            Err(e) => break Some(e.to_string()),
+        }
+    };
+    assert!(matches!(r.next_record(), Ok(None)), "nothing after the end");
+    assert_eq!((&records, &err), (&a.0, &a.1), "records differ from events");
+    a
 }
 
 fn tmp(name: &str) -> PathBuf {
