@@ -37,6 +37,18 @@ impl Events {
         }
     }
 
+    /// The next record, borrowed (no copy of a mapped log's bytes): None
+    /// at the end, or at damage, which is reported.
+    pub fn next_record(&mut self) -> Option<lcm::Record<'_>> {
+        match self.reader.next_record() {
+            Ok(r) => r,
+            Err(e) => {
+                warn(&e);
+                None
+            }
+        }
+    }
+
     /// Bytes read so far.
     pub fn offset(&self) -> u64 {
         self.reader.offset()

@@ -33,24 +33,25 @@ fn decode<M: Message>(at: i64, data: &[u8], src: Source, make: fn(i64, M) -> Inp
     }
 }
 
-/// Turn one log event into an input, if it is on an input channel.
+/// Turn one log event into an input, if it is on an input channel (the
+/// channel's bytes, as the log holds them).
 pub fn to_input(
     cfg: &DaemonConfig,
-    channel: &str,
+    channel: &[u8],
     timestamp_us: i64,
     data: &[u8],
 ) -> Option<Input> {
     let at = timestamp_us * 1000;
     let c = &cfg.channels;
-    Some(if channel == c.imu {
+    Some(if channel == c.imu.as_bytes() {
         decode::<ImuT>(at, data, Source::Imu, Input::Imu)
-    } else if channel == c.rocker {
+    } else if channel == c.rocker.as_bytes() {
         decode::<RockerT>(at, data, Source::Rocker, Input::Rocker)
-    } else if channel == c.drive {
+    } else if channel == c.drive.as_bytes() {
         decode::<DriveCmdT>(at, data, Source::Drive, Input::Drive)
-    } else if channel == c.wheel_state {
+    } else if channel == c.wheel_state.as_bytes() {
         decode::<WheelStateT>(at, data, Source::WheelState, Input::WheelState)
-    } else if channel == c.gyro {
+    } else if channel == c.gyro.as_bytes() {
         decode::<GyroT>(at, data, Source::Gyro, Input::Gyro)
     } else {
         return None;
@@ -98,20 +99,14 @@ pub fn replay(
     let mut first_at: Option<i64> = None;
     let period_ns = (1e9 / cfg.trigger.rate_hz).round() as i64;
     let mut next_tick = 1i64;
-    // One event's buffers, reused for every record.
-    let mut ev = lcm::Event {
-        eventnum: 0,
-        timestamp: 0,
-        channel: String::new(),
-        data: Vec::new(),
-    };
-    while log.read_into(&mut ev) {
+    // Records borrowed from the (mapped) log: no copy before the output's.
+    while let Some(ev) = log.next_record() {
         stats.events += 1;
-        if ev.channel == cmd_ch || ev.channel == st_ch {
+        if ev.channel == cmd_ch.as_bytes() || ev.channel == st_ch.as_bytes() {
             continue;
         }
-        out.write(ev.timestamp, &ev.channel, &ev.data)?;
-        let Some(input) = to_input(cfg, &ev.channel, ev.timestamp, &ev.data) else {
+        out.write_bytes(ev.timestamp, ev.channel, ev.data)?;
+        let Some(input) = to_input(cfg, ev.channel, ev.timestamp, ev.data) else {
             continue;
         };
         // What the live daemon's own clock would have done before this
