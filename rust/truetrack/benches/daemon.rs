@@ -112,9 +112,13 @@ fn measure(
     stop.store(true, Ordering::Relaxed);
     rx.join().unwrap();
     let sent = sent.lock().unwrap();
+    // The first reply to each sample is its step's. A later one with the
+    // same sample time is not a reply: the watchdog's stop after the last
+    // sample names that sample too.
+    let mut got = got.lock().unwrap().clone();
+    got.sort_unstable();
+    got.dedup_by_key(|&mut (u, _)| u);
     let mut lat: Vec<f64> = got
-        .lock()
-        .unwrap()
         .iter()
         .filter_map(|&(u, t)| {
             let k = (u - 1_000_000) / period_us;
@@ -129,9 +133,34 @@ fn measure(
 
 fn spawn(cmd: &mut Command) -> Child {
     cmd.stdout(Stdio::null())
-        .stderr(Stdio::null())
+        .stderr(Stdio::piped())
         .spawn()
         .unwrap()
+}
+
+/// Stop a target politely (SIGTERM) and read what it said: for the
+/// daemon, its shutdown line's count of IMU samples the RT thread met
+/// awake, as a share of its steps.
+fn stop_target(child: Child) -> Option<(u64, u64)> {
+    Command::new("kill")
+        .arg(child.id().to_string())
+        .status()
+        .ok();
+    let out = child.wait_with_output().ok()?;
+    let text = String::from_utf8_lossy(&out.stderr);
+    let line = text.lines().rev().find(|l| l.contains("met awake"))?;
+    let number_before = |key: &str| -> Option<u64> {
+        let head = &line[..line.find(key)?];
+        head.split_whitespace().last()?.parse().ok()
+    };
+    let steps = line
+        .split("stopped after ")
+        .nth(1)?
+        .split_whitespace()
+        .next()?
+        .parse()
+        .ok()?;
+    Some((number_before(" met awake")?, steps))
 }
 
 fn latency() {
@@ -264,37 +293,76 @@ fn latency() {
     ];
     println!("End-to-end latency, IMU publish -> reply receive, udpm on loopback in a network namespace, µs");
     println!(
-        "{:<28} {:>7} {:>8} {:>9} {:>9} {:>9} {:>7}",
-        "target", "rate", "samples", "median", "p99", "p99.9", "lost"
+        "{:<28} {:>7} {:>8} {:>9} {:>9} {:>9} {:>7} {:>7}",
+        "target", "rate", "samples", "median", "p99", "p99.9", "lost", "awake"
     );
+    println!("(awake: the steps whose IMU sample the RT thread was busy-waiting for, from the daemon's shutdown line)");
+    // Each rate runs in rounds, every target once a round, in turn: this
+    // machine's speed drifts over minutes, and interleaving shares the
+    // drift out, so that a difference between two targets is measured
+    // round by round (paired), not between two stretches of time.
+    const ROUNDS: i64 = 4;
     for (rate, n) in [(20u32, 400i64), (200, 2000), (1000, 10_000)] {
-        let mut medians = Vec::new();
-        for (name, start, reply, f) in &targets {
-            let mut child = start();
-            std::thread::sleep(Duration::from_millis(900));
-            let (lat, sent) = measure(rate, n, reply, *f);
-            child.kill().ok();
-            child.wait().ok();
-            let med = percentile(&lat, 0.5);
-            medians.push(med);
+        let mut all: Vec<Vec<f64>> = vec![Vec::new(); targets.len()];
+        let mut lost = vec![0i64; targets.len()];
+        let mut round_medians: Vec<Vec<f64>> = vec![Vec::new(); targets.len()];
+        let mut awake = vec![(0u64, 0u64); targets.len()];
+        for _ in 0..ROUNDS {
+            for (i, (_, start, reply, f)) in targets.iter().enumerate() {
+                let child = start();
+                std::thread::sleep(Duration::from_millis(900));
+                let (lat, sent) = measure(rate, n / ROUNDS, reply, *f);
+                if let Some((a, s)) = stop_target(child) {
+                    awake[i].0 += a;
+                    awake[i].1 += s;
+                }
+                round_medians[i].push(percentile(&lat, 0.5));
+                lost[i] += sent - lat.len() as i64;
+                all[i].extend(lat);
+            }
+        }
+        for (i, (name, ..)) in targets.iter().enumerate() {
+            all[i].sort_by(f64::total_cmp);
+            let lat = &all[i];
+            let (a, st) = awake[i];
+            let met = if st > 0 {
+                format!("{:.0} %", 100.0 * a as f64 / st as f64)
+            } else {
+                "-".to_string()
+            };
             println!(
-                "{:<28} {:>5}Hz {:>8} {:>9.1} {:>9.1} {:>9.1} {:>7}",
+                "{:<28} {:>5}Hz {:>8} {:>9.1} {:>9.1} {:>9.1} {:>7} {:>7}",
                 name,
                 rate,
                 lat.len(),
-                med,
-                percentile(&lat, 0.99),
-                percentile(&lat, 0.999),
-                sent - lat.len() as i64
+                percentile(lat, 0.5),
+                percentile(lat, 0.99),
+                percentile(lat, 0.999),
+                lost[i],
+                met
             );
         }
+        // Against the echo (b), round by round: the median of the rounds'
+        // differences of medians, and their range.
+        let over_echo = |i: usize| {
+            let mut d: Vec<f64> = (0..ROUNDS as usize)
+                .map(|r| round_medians[i][r] - round_medians[3][r])
+                .collect();
+            d.sort_by(f64::total_cmp);
+            format!(
+                "{:+.1} ({:+.1} to {:+.1})",
+                percentile(&d, 0.5),
+                d[0],
+                d[d.len() - 1]
+            )
+        };
         println!(
-            "{:<28} {:>5}Hz  truetrack adds {:.1} µs median over the C echo ({:.1} µs spinning, {:.1} µs sleeping)",
+            "{:<28} {:>5}Hz  over the C echo, median of {ROUNDS} rounds' differences (range), µs: defaults {}, spinning {}, sleeping {}",
             "",
             rate,
-            medians[0] - medians[3],
-            medians[1] - medians[3],
-            medians[2] - medians[3]
+            over_echo(0),
+            over_echo(1),
+            over_echo(2)
         );
     }
 }
@@ -406,9 +474,9 @@ fn replay() {
     }
     let size = std::fs::metadata(&log).unwrap().len();
     // The readers alone, side by side: liblcm's (the peer) and the native
-    // one that replay uses, each over the whole log, best of three.
+    // one that replay uses, each over the whole log, best of five (the least disturbed run).
     let best = |f: &dyn Fn() -> usize| {
-        (0..3)
+        (0..5)
             .map(|_| {
                 let t = Instant::now();
                 let n = f();
@@ -446,9 +514,9 @@ fn replay() {
         events / t_nat / 1e6,
         t_lib / t_nat
     );
-    // Replay, best of three like the readers.
+    // Replay, best of five like the readers.
     let cfg = DaemonConfig::default();
-    let (secs, stats) = (0..3)
+    let (secs, stats) = (0..5)
         .map(|_| {
             let t = Instant::now();
             let stats =
