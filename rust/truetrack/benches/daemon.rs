@@ -518,10 +518,12 @@ fn replay() {
     let cfg = DaemonConfig::default();
     let (secs, stats) = (0..5)
         .map(|_| {
+            // The last run's output is removed first, untimed: truncating
+            // its 46 MB in the page cache is not this run's work.
+            let out = tmp.join("out.lcmlog");
+            std::fs::remove_file(&out).ok();
             let t = Instant::now();
-            let stats =
-                truetrack::daemon::replay::replay(&cfg, &log, &tmp.join("out.lcmlog"), |_| {})
-                    .unwrap();
+            let stats = truetrack::daemon::replay::replay(&cfg, &log, &out, |_| {}).unwrap();
             (t.elapsed().as_secs_f64(), stats)
         })
         .fold((f64::MAX, Default::default()), |a, b| {
