@@ -12,7 +12,7 @@
 //! `lcm` wheel, (d) the daemon with both threads spinning for the
 //! hand-over (`rt.rt_spin_us`, `rt.io_spin_us`) and (e) the daemon with
 //! both sleeping (`rt.anticipate_us = 0`, `rt.io_spin_us = 0`), at 20 Hz,
-//! 200 Hz and 1 kHz.
+//! 200 Hz and 1 kHz, in four interleaved rounds per rate.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -296,7 +296,7 @@ fn latency() {
         "{:<28} {:>7} {:>8} {:>9} {:>9} {:>9} {:>7} {:>7}",
         "target", "rate", "samples", "median", "p99", "p99.9", "lost", "awake"
     );
-    println!("(awake: the steps whose IMU sample the RT thread was busy-waiting for, from the daemon's shutdown line)");
+    println!("(awake: the steps whose IMU sample the RT thread was busy-waiting for in its anticipation window, rt.anticipate_us, from the daemon's shutdown line; a thread that spins throughout, rt.rt_spin_us, counts none)");
     // Each rate runs in rounds, every target once a round, in turn: this
     // machine's speed drifts over minutes, and interleaving shares the
     // drift out, so that a difference between two targets is measured
