@@ -11,8 +11,10 @@
 //! floor), (c) the paper's controller as a plain Python node on the PyPI
 //! `lcm` wheel, (d) the daemon with both threads spinning for the
 //! hand-over (`rt.rt_spin_us`, `rt.io_spin_us`) and (e) the daemon with
-//! both sleeping (`rt.anticipate_us = 0`, `rt.io_spin_us = 0`), at 20 Hz,
-//! 200 Hz and 1 kHz, in four interleaved rounds per rate.
+//! both sleeping (`rt.anticipate_us = 0`, `rt.io_spin_us = 0`) and (f) the
+//! defaults with the RT and I/O threads pinned to two cores (`rt.cpu`,
+//! `rt.io_cpu`), at 20 Hz, 200 Hz and 1 kHz, in four interleaved rounds
+//! per rate.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -233,7 +235,23 @@ fn latency() {
     )
     .unwrap();
     let truetrack_spin = truetrack.clone();
+    // The defaults with each thread pinned to a core of its own (the RT
+    // thread to the last, the I/O thread to the one before): the
+    // anticipating RT thread then never holds the core the I/O thread
+    // needs when the sample comes.
+    let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let pinned_cfg = tmp.join("pinned.toml");
+    std::fs::write(
+        &pinned_cfg,
+        format!(
+            "[trigger]\nmax_rate_hz = 5000.0\n[rt]\ncpu = {}\nio_cpu = {}\n",
+            cpus.saturating_sub(1),
+            cpus.saturating_sub(2)
+        ),
+    )
+    .unwrap();
     let truetrack_sleep = truetrack.clone();
+    let truetrack_pinned = truetrack.clone();
     let targets: Vec<Target> = vec![
         (
             "(a) truetrack run",
@@ -285,6 +303,18 @@ fn latency() {
                         .arg(root().join("tests/bench/paper_node.py"))
                         .arg(types.join("python"))
                         .arg(URL),
+                )
+            }),
+            "ROVER_WHEEL_CMD",
+            cmd_utime,
+        ),
+        (
+            "(f) truetrack run, pinned",
+            Box::new(move || {
+                spawn(
+                    Command::new(&truetrack_pinned)
+                        .args(["run", "--lcm-url", URL, "--config"])
+                        .arg(&pinned_cfg),
                 )
             }),
             "ROVER_WHEEL_CMD",
@@ -357,10 +387,11 @@ fn latency() {
             )
         };
         println!(
-            "{:<28} {:>5}Hz  over the C echo, median of {ROUNDS} rounds' differences (range), µs: defaults {}, spinning {}, sleeping {}",
+            "{:<28} {:>5}Hz  over the C echo, median of {ROUNDS} rounds' differences (range), µs: defaults {}, pinned {}, spinning {}, sleeping {}",
             "",
             rate,
             over_echo(0),
+            over_echo(5),
             over_echo(1),
             over_echo(2)
         );

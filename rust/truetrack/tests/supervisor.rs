@@ -406,6 +406,21 @@ fn bad_configs_name_the_file_key_and_reason() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("unknown variant `fast`"), "{e}");
+    // Both threads' CPUs are checked against the kernel's CPU set.
+    for key in ["cpu", "io_cpu"] {
+        let e = DaemonConfig::parse(&format!("[rt]\n{key} = 100000\n"), "h.toml")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            format!(
+                "h.toml: invalid `rt.{key}`: 100000 must be below {}",
+                libc::CPU_SETSIZE
+            )
+        );
+    }
+    let c = DaemonConfig::parse("[rt]\ncpu = 1\nio_cpu = 0\n", "i.toml").unwrap();
+    assert_eq!((c.rt.cpu, c.rt.io_cpu), (Some(1), Some(0)));
     // Overrides merge over the profile.
     let c = DaemonConfig::parse(
         "profile = \"paper\"\n[controller.compensation]\nmax_speed_mps = 1.0\n",

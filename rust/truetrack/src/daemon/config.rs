@@ -135,6 +135,9 @@ pub struct Rt {
     pub priority: i32,
     /// CPU to pin the RT thread to (none when absent).
     pub cpu: Option<usize>,
+    /// CPU to pin the I/O thread to (none when absent): with `cpu`, the
+    /// two threads never take each other's core.
+    pub io_cpu: Option<usize>,
     /// Lock all memory (mlockall).
     pub mlockall: bool,
     /// Capacity of each crossbeam queue between the threads, messages.
@@ -160,6 +163,7 @@ impl Default for Rt {
         Self {
             priority: 0,
             cpu: None,
+            io_cpu: None,
             mlockall: false,
             queue_capacity: 1024,
             io_spin_us: 300,
@@ -445,12 +449,14 @@ impl DaemonConfig {
                 s.watchdog_hz
             ));
         }
-        if let Some(cpu) = self.rt.cpu {
-            if cpu >= libc::CPU_SETSIZE as usize {
-                return Err(format!(
-                    "invalid `rt.cpu`: {cpu} must be below {}",
-                    libc::CPU_SETSIZE
-                ));
+        for (key, cpu) in [("rt.cpu", self.rt.cpu), ("rt.io_cpu", self.rt.io_cpu)] {
+            if let Some(cpu) = cpu {
+                if cpu >= libc::CPU_SETSIZE as usize {
+                    return Err(format!(
+                        "invalid `{key}`: {cpu} must be below {}",
+                        libc::CPU_SETSIZE
+                    ));
+                }
             }
         }
         if s.resync_after == 0 {

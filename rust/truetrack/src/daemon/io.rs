@@ -33,7 +33,9 @@ use truetrack_msgs::truetrack::{
 };
 
 use super::config::DaemonConfig;
-use super::os::{apply_rt, arrival_ns, block_stop_signals, monotonic_ns, poll_readable, Wake};
+use super::os::{
+    apply_rt, arrival_ns, block_stop_signals, monotonic_ns, pin_to, poll_readable, Wake,
+};
 use super::rt::{Anticipation, Counters, Inject, Latest, Outgoing, RtLoop};
 use super::supervisor::{Input, Source, Step, Supervisor};
 
@@ -402,6 +404,11 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
     };
     for w in warnings {
         eprintln!("truetrack: warning: {w}");
+    }
+    if let Some(cpu) = cfg.rt.io_cpu {
+        if let Err(e) = pin_to(cpu) {
+            eprintln!("truetrack: warning: cannot pin the I/O thread to CPU {cpu} ({e})");
+        }
     }
     eprintln!("truetrack: rt thread tid {tid}");
 

@@ -172,6 +172,23 @@ pub fn block_stop_signals() {
     }
 }
 
+/// Pin the calling thread to `cpu` (below `CPU_SETSIZE`, which the
+/// config's validation checks).
+pub fn pin_to(cpu: usize) -> io::Result<()> {
+    // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET writes
+    // within it (`cpu` is below CPU_SETSIZE); sched_setaffinity reads it.
+    let rc = unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(cpu, &mut set);
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
+    };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(io::Error::last_os_error())
+    }
+}
+
 /// Apply the real-time settings to the calling thread, once, at start.
 /// Returns one warning per setting that could not be applied.
 pub fn apply_rt(priority: i32, cpu: Option<usize>, lock_memory: bool) -> Vec<String> {
@@ -186,18 +203,8 @@ pub fn apply_rt(priority: i32, cpu: Option<usize>, lock_memory: bool) -> Vec<Str
         }
     }
     if let Some(cpu) = cpu {
-        // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET writes
-        // within it; sched_setaffinity reads it.
-        let rc = unsafe {
-            let mut set: libc::cpu_set_t = std::mem::zeroed();
-            libc::CPU_SET(cpu, &mut set);
-            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
-        };
-        if rc != 0 {
-            warnings.push(format!(
-                "cannot pin the RT thread to CPU {cpu} ({})",
-                io::Error::last_os_error()
-            ));
+        if let Err(e) = pin_to(cpu) {
+            warnings.push(format!("cannot pin the RT thread to CPU {cpu} ({e})"));
         }
     }
     if priority > 0 {
