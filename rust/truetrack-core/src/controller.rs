@@ -281,6 +281,38 @@ impl Controller {
     }
 
     fn validate(&self, s: &Sample) -> Result<f64, StepError> {
+        let l = &self.cfg.limits;
+        // The usual case, in one pass: every field within its (finite)
+        // limit, which NaN and ±∞ never are. Anything else takes the field
+        // by field checks below, which name what is wrong.
+        let within = s.roll.to_degrees().abs() <= l.max_roll_deg
+            && s.pitch.to_degrees().abs() <= l.max_pitch_deg
+            && s.rocker.to_degrees().abs() <= l.max_rocker_deg
+            && s.forward.abs() <= l.max_forward_mps
+            && s.yaw_rate.abs() <= l.max_yaw_rate;
+        if !within {
+            self.reject(s)?;
+        }
+        if self.epoch.is_none() {
+            return Ok(0.0);
+        }
+        let dt_s = (s.utime - self.prev_utime) as f64 * 1e-6;
+        if dt_s <= 0.0 {
+            return Err(StepError::TimeNotIncreasing { dt_s });
+        }
+        if dt_s > l.max_dt_s {
+            return Err(StepError::Gap {
+                dt_s,
+                max_s: l.max_dt_s,
+            });
+        }
+        Ok(dt_s)
+    }
+
+    /// Why a sample's fields are not all within their limits: the first
+    /// that is not finite, else the first out of range.
+    #[cold]
+    fn reject(&self, s: &Sample) -> Result<(), StepError> {
         let fields = [
             ("roll", s.roll),
             ("pitch", s.pitch),
@@ -310,20 +342,7 @@ impl Controller {
                 });
             }
         }
-        if self.epoch.is_none() {
-            return Ok(0.0);
-        }
-        let dt_s = (s.utime - self.prev_utime) as f64 * 1e-6;
-        if dt_s <= 0.0 {
-            return Err(StepError::TimeNotIncreasing { dt_s });
-        }
-        if dt_s > l.max_dt_s {
-            return Err(StepError::Gap {
-                dt_s,
-                max_s: l.max_dt_s,
-            });
-        }
-        Ok(dt_s)
+        Ok(())
     }
 
     /// Run one step. On error nothing inside the controller changes.

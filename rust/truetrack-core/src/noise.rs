@@ -112,7 +112,10 @@ impl<const M: usize> NoiseEstimator<M> {
                 self.var += (z - self.var) / f64::from(self.count + 1);
             } else {
                 let h = t - t1;
-                let beta = if h == self.beta_cache.0 {
+                // The same interval to a part in 10⁹ (sample times in
+                // seconds differ in their last bits at a steady rate): the
+                // same weight, to well below the estimate's own wander.
+                let beta = if (h - self.beta_cache.0).abs() <= 1e-9 * h {
                     self.beta_cache.1
                 } else {
                     let b = 1.0 - (-h / self.tau_s).exp();
