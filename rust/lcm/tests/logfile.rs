@@ -104,6 +104,8 @@ fn every_record_size_reads_the_same() {
                 .map(|i| (b'A' + ((k as usize + i) % 26) as u8) as char)
                 .collect();
             let dlen = match k % 10 {
+                // A few larger than the reader's 1 MiB buffer.
+                _ if k % 400 == 3 => (1 << 20) + rng.below(2 << 20),
                 0 => 0,
                 1 => 65_536 + rng.below(70_000),
                 _ => rng.below(600),
@@ -197,11 +199,30 @@ fn the_native_writer_writes_liblcms_bytes() {
         let mut rng = Rng(99);
         for k in 0..3000i64 {
             let ch = format!("CH_{}", rng.below(50));
-            let data: Vec<u8> = (0..rng.below(300)).map(|_| rng.next() as u8).collect();
+            // Now and then a record larger than the writer's buffer.
+            let n = if k % 700 == 5 {
+                (1 << 20) + rng.below(1 << 21)
+            } else {
+                rng.below(300)
+            };
+            let data: Vec<u8> = (0..n).map(|_| rng.next() as u8).collect();
             la.write(k * 7, &ch, &data).unwrap();
             lb.write(k * 7, &ch, &data).unwrap();
         }
         lb.finish().unwrap();
     }
     assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+    // Dropped without `finish`, a writer still writes what it holds.
+    let c = tmp("w-dropped.lcmlog");
+    {
+        let mut lc = lcm::LogWriter::create(&c).unwrap();
+        lc.write(1, "A", b"xyz").unwrap();
+        assert_eq!(std::fs::metadata(&c).unwrap().len(), 0, "still buffered");
+    }
+    let evs = liblcm(&c);
+    assert_eq!(evs.len(), 1);
+    assert_eq!(
+        (evs[0].channel.as_str(), &evs[0].data[..]),
+        ("A", &b"xyz"[..])
+    );
 }
