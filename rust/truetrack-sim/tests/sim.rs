@@ -326,9 +326,10 @@ fn unknown_attitude_noise_figures() {
     told.derivative.angle_noise_deg = Some(0.1);
     told.derivative.adaptive_span = false;
     let told = ControllerChoice::Custom("told-0.1", told);
-    // Bounds: the measured means (0.396°, 0.432°) plus three standard
-    // errors.
-    for (noise, bound) in [(0.3, 0.47), (0.5, 0.50)] {
+    // Bounds: the measured means (0.396°, 0.433°) plus three standard
+    // errors, plus a hundredth: a change of float order (an ulp in a sine)
+    // moves a 200-seed mean by a few thousandths (0.432° to 0.433° here).
+    for (noise, bound) in [(0.3, 0.48), (0.5, 0.51)] {
         let mut sc = Scenario::builtin("paper-trapezoid-realistic").unwrap();
         sc.realism.imu_noise_deg = noise;
         let what = format!("{noise}° noise");
