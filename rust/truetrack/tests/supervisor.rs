@@ -421,6 +421,9 @@ fn bad_configs_name_the_file_key_and_reason() {
     }
     let c = DaemonConfig::parse("[rt]\ncpu = 1\nio_cpu = 0\n", "i.toml").unwrap();
     assert_eq!((c.rt.cpu, c.rt.io_cpu), (Some(1), Some(0)));
+    // Called directly, an impossible CPU is an error, not a panic.
+    let e = truetrack::daemon::os::pin_to(libc::CPU_SETSIZE as usize).unwrap_err();
+    assert_eq!(e.kind(), std::io::ErrorKind::InvalidInput, "{e}");
     // Overrides merge over the profile.
     let c = DaemonConfig::parse(
         "profile = \"paper\"\n[controller.compensation]\nmax_speed_mps = 1.0\n",

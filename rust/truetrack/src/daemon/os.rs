@@ -172,9 +172,15 @@ pub fn block_stop_signals() {
     }
 }
 
-/// Pin the calling thread to `cpu` (below `CPU_SETSIZE`, which the
-/// config's validation checks).
+/// Pin the calling thread to `cpu` (the config's validation refuses one
+/// beyond `CPU_SETSIZE`; here it is an error too).
 pub fn pin_to(cpu: usize) -> io::Result<()> {
+    if cpu >= libc::CPU_SETSIZE as usize {
+        return Err(io::Error::new(
+            io::ErrorKind::InvalidInput,
+            format!("CPU {cpu} is beyond the kernel's CPU set"),
+        ));
+    }
     // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET writes
     // within it (`cpu` is below CPU_SETSIZE); sched_setaffinity reads it.
     let rc = unsafe {
