@@ -172,10 +172,7 @@ impl LogReader<File> {
     /// Open `path`: mapped if it is a regular file that can be, buffered
     /// if not.
     pub fn open(path: &Path) -> Result<Self, LogError> {
-        let f = File::open(path).map_err(|source| LogError::Io {
-            path: path.display().to_string(),
-            source,
-        })?;
+        let f = Self::file(path)?;
         let map = Mapping::new(&f);
         let mut r = Self::new(f, &path.display().to_string());
         if let Some(m) = map {
@@ -189,11 +186,14 @@ impl LogReader<File> {
 
     /// Open `path` through the buffer, never mapped.
     pub fn open_buffered(path: &Path) -> Result<Self, LogError> {
-        let f = File::open(path).map_err(|source| LogError::Io {
+        Ok(Self::new(Self::file(path)?, &path.display().to_string()))
+    }
+
+    fn file(path: &Path) -> Result<File, LogError> {
+        File::open(path).map_err(|source| LogError::Io {
             path: path.display().to_string(),
             source,
-        })?;
-        Ok(Self::new(f, &path.display().to_string()))
+        })
     }
 
     /// Whether the file is read through a memory mapping.
@@ -379,7 +379,6 @@ impl<R: Read> LogReader<R> {
     /// Read one record: its event number and timestamp, and where its
     /// channel's and data's bytes are in [`LogReader::bytes`] (mapped), or
     /// None when they were copied to `channel` and `data` (buffered).
-    #[allow(clippy::type_complexity)]
     fn read_record(&mut self) -> Result<Option<(i64, i64, Option<Spans>)>, LogError> {
         // The sync word: a window sliding one byte at a time, as liblcm's.
         loop {

@@ -342,12 +342,17 @@ fn unknown_attitude_noise_figures() {
 /// Heading hold on the realistic and field trapezoids, over the 200
 /// evaluation seeds, against the feedforward alone: it must take off at
 /// least three quarters of what the feedforward leaves.
+/// The truetrack profile with heading hold on.
+fn heading_hold() -> ControllerChoice {
+    let mut hold = ControllerConfig::truetrack();
+    hold.heading.enabled = true;
+    ControllerChoice::Custom("truetrack-hold", hold)
+}
+
 #[test]
 fn heading_hold_figures() {
     let n = 200;
-    let mut hold = ControllerConfig::truetrack();
-    hold.heading.enabled = true;
-    let hold = ControllerChoice::Custom("truetrack-hold", hold);
+    let hold = heading_hold();
     for name in ["paper-trapezoid-realistic", "paper-trapezoid-field"] {
         let sc = Scenario::builtin(name).unwrap();
         let (h, f) = ((hold, "with heading hold"), (TT, "feedforward"));
@@ -363,9 +368,7 @@ fn heading_hold_figures() {
 #[test]
 fn heading_hold_on_a_drifting_yaw() {
     let n = 200;
-    let mut hold = ControllerConfig::truetrack();
-    hold.heading.enabled = true;
-    let hold = ControllerChoice::Custom("truetrack-hold", hold);
+    let hold = heading_hold();
     let mut sc = Scenario::builtin("paper-trapezoid-realistic").unwrap();
     sc.realism.imu_yaw_noise_deg = 0.1;
     sc.realism.imu_yaw_drift_dps = 0.01;

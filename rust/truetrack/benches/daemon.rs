@@ -213,81 +213,49 @@ fn latency() {
         &'static str,
         fn(&[u8]) -> Option<i64>,
     );
-    // The same daemon with both threads busy-waiting for each other's
-    // hand-over instead of sleeping (`rt.rt_spin_us`, `rt.io_spin_us`): what
-    // an RT thread on a core of its own can give.
-    // Both raise the step-rate cap (250 Hz by default, for the CAN bus's
-    // sake) above the 1 kHz run's rate.
-    let plain_cfg = tmp.join("plain.toml");
-    std::fs::write(&plain_cfg, "[trigger]\nmax_rate_hz = 5000.0\n").unwrap();
-    let spin_cfg = tmp.join("spin.toml");
-    std::fs::write(
-        &spin_cfg,
-        "[trigger]\nmax_rate_hz = 5000.0\n[rt]\nrt_spin_us = 1000000\nio_spin_us = 2000\n",
-    )
-    .unwrap();
-    // The defaults before the RT thread anticipated the IMU and the I/O
-    // thread waited for the step: two thread wake-ups per hand-over.
-    let sleep_cfg = tmp.join("sleep.toml");
-    std::fs::write(
-        &sleep_cfg,
-        "[trigger]\nmax_rate_hz = 5000.0\n[rt]\nanticipate_us = 0\nio_spin_us = 0\n",
-    )
-    .unwrap();
-    let truetrack_spin = truetrack.clone();
+    // A daemon target: `truetrack run` with the config `toml`, written to
+    // `file`. Every one raises the step-rate cap (250 Hz by default, for
+    // the CAN bus's sake) above the 1 kHz run's rate.
+    let daemon = |name: &'static str, file: &str, toml: String| -> Target {
+        let cfg = tmp.join(file);
+        std::fs::write(&cfg, format!("[trigger]\nmax_rate_hz = 5000.0\n{toml}")).unwrap();
+        let exe = truetrack.clone();
+        let start = move || {
+            spawn(
+                Command::new(&exe)
+                    .args(["run", "--lcm-url", URL, "--config"])
+                    .arg(&cfg),
+            )
+        };
+        (name, Box::new(start), "ROVER_WHEEL_CMD", cmd_utime)
+    };
     // The defaults with each thread pinned to a core of its own (the RT
     // thread to the last, the I/O thread to the one before): the
     // anticipating RT thread then never holds the core the I/O thread
     // needs when the sample comes.
     let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let pinned_cfg = tmp.join("pinned.toml");
-    std::fs::write(
-        &pinned_cfg,
-        format!(
-            "[trigger]\nmax_rate_hz = 5000.0\n[rt]\ncpu = {}\nio_cpu = {}\n",
-            cpus.saturating_sub(1),
-            cpus.saturating_sub(2)
-        ),
-    )
-    .unwrap();
-    let truetrack_sleep = truetrack.clone();
-    let truetrack_pinned = truetrack.clone();
+    let pinned = format!(
+        "[rt]\ncpu = {}\nio_cpu = {}\n",
+        cpus.saturating_sub(1),
+        cpus.saturating_sub(2)
+    );
     let targets: Vec<Target> = vec![
-        (
-            "(a) truetrack run",
-            Box::new(move || {
-                spawn(
-                    Command::new(&truetrack)
-                        .args(["run", "--lcm-url", URL, "--config"])
-                        .arg(&plain_cfg),
-                )
-            }),
-            "ROVER_WHEEL_CMD",
-            cmd_utime,
-        ),
-        (
+        daemon("(a) truetrack run", "plain.toml", String::new()),
+        // Both threads busy-waiting for each other's hand-over instead of
+        // sleeping (`rt.rt_spin_us`, `rt.io_spin_us`): what an RT thread on
+        // a core of its own can give.
+        daemon(
             "(d) truetrack run, spinning",
-            Box::new(move || {
-                spawn(
-                    Command::new(&truetrack_spin)
-                        .args(["run", "--lcm-url", URL, "--config"])
-                        .arg(&spin_cfg),
-                )
-            }),
-            "ROVER_WHEEL_CMD",
-            cmd_utime,
+            "spin.toml",
+            "[rt]\nrt_spin_us = 1000000\nio_spin_us = 2000\n".into(),
         ),
-        (
+        // The defaults before the RT thread anticipated the IMU and the
+        // I/O thread waited for the step: two thread wake-ups per
+        // hand-over.
+        daemon(
             "(e) truetrack run, sleeping",
-            Box::new(move || {
-                spawn(
-                    Command::new(&truetrack_sleep)
-                        .args(["run", "--lcm-url", URL, "--config"])
-                        .arg(&sleep_cfg),
-                )
-            }),
-            "ROVER_WHEEL_CMD",
-            cmd_utime,
+            "sleep.toml",
+            "[rt]\nanticipate_us = 0\nio_spin_us = 0\n".into(),
         ),
         (
             "(b) C echo, liblcm",
@@ -308,19 +276,14 @@ fn latency() {
             "ROVER_WHEEL_CMD",
             cmd_utime,
         ),
-        (
-            "(f) truetrack run, pinned",
-            Box::new(move || {
-                spawn(
-                    Command::new(&truetrack_pinned)
-                        .args(["run", "--lcm-url", URL, "--config"])
-                        .arg(&pinned_cfg),
-                )
-            }),
-            "ROVER_WHEEL_CMD",
-            cmd_utime,
-        ),
+        daemon("(f) truetrack run, pinned", "pinned.toml", pinned),
     ];
+    // Where each target is in `targets`, for the summary line.
+    const DEFAULTS: usize = 0;
+    const SPINNING: usize = 1;
+    const SLEEPING: usize = 2;
+    const ECHO: usize = 3;
+    const PINNED: usize = 5;
     println!("End-to-end latency, IMU publish -> reply receive, udpm on loopback in a network namespace, µs");
     println!(
         "{:<28} {:>7} {:>8} {:>9} {:>9} {:>9} {:>7} {:>7}",
@@ -376,7 +339,7 @@ fn latency() {
         // differences of medians, and their range.
         let over_echo = |i: usize| {
             let mut d: Vec<f64> = (0..ROUNDS as usize)
-                .map(|r| round_medians[i][r] - round_medians[3][r])
+                .map(|r| round_medians[i][r] - round_medians[ECHO][r])
                 .collect();
             d.sort_by(f64::total_cmp);
             format!(
@@ -390,10 +353,10 @@ fn latency() {
             "{:<28} {:>5}Hz  over the C echo, median of {ROUNDS} rounds' differences (range), µs: defaults {}, pinned {}, spinning {}, sleeping {}",
             "",
             rate,
-            over_echo(0),
-            over_echo(5),
-            over_echo(1),
-            over_echo(2)
+            over_echo(DEFAULTS),
+            over_echo(PINNED),
+            over_echo(SPINNING),
+            over_echo(SLEEPING)
         );
     }
 }

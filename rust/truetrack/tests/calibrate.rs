@@ -32,6 +32,17 @@ struct Truth {
     terrain: &'static str,
 }
 
+/// A level rover on flat ground, mounted true, that turns as the
+/// controller assumes and drives straight.
+const LEVEL: Truth = Truth {
+    roll_deg: 0.0,
+    pitch_deg: 0.0,
+    rocker_deg: 0.0,
+    skid_track_m: 0.836,
+    yaw_rate: 0.0,
+    terrain: "flat",
+};
+
 /// Drive the simulated rover with its base speeds and log what its
 /// sensors and drives report, as the daemon's inputs.
 fn write_log(path: &Path, t: &Truth, seed: u64) {
@@ -190,10 +201,7 @@ fn a_straight_drive_gives_no_skid_steer_factor_and_rough_ground_is_flagged() {
         &Truth {
             roll_deg: 0.4,
             pitch_deg: 0.2,
-            rocker_deg: 0.0,
-            skid_track_m: 0.836,
-            yaw_rate: 0.0,
-            terrain: "flat",
+            ..LEVEL
         },
         3,
     );
@@ -206,12 +214,8 @@ fn a_straight_drive_gives_no_skid_steer_factor_and_rough_ground_is_flagged() {
     write_log(
         &log,
         &Truth {
-            roll_deg: 0.0,
-            pitch_deg: 0.0,
-            rocker_deg: 0.0,
-            skid_track_m: 0.836,
-            yaw_rate: 0.0,
             terrain: "paper-trapezoid",
+            ..LEVEL
         },
         4,
     );
