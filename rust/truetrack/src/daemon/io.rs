@@ -32,6 +32,7 @@ use truetrack_msgs::truetrack::{
     DriveCmdT, FfStatusT, GyroT, ImuT, RockerT, WheelCmdT, WheelStateT,
 };
 
+use super::arrival::ArrivalCheck;
 use super::config::DaemonConfig;
 use super::os::{
     apply_rt, arrival_ns, block_stop_signals, monotonic_ns, pin_to, poll_readable, Wake,
@@ -123,14 +124,19 @@ fn subscribe<M: Message + 'static>(
     counters: &Arc<Counters>,
     source: Source,
     make: fn(i64, M) -> Input,
+    sent: fn(&M) -> i64,
+    limit_ns: i64,
 ) -> Result<()> {
     let (wake, counters) = (wake.clone(), counters.clone());
     let name = channel.to_string();
     let mut reported = false;
+    let mut check = ArrivalCheck::new();
     lcm.subscribe::<M, _>(&exact_pattern(channel), queue, move |r, m| {
         let at = arrival_ns(r.recv_utime);
         let input = match m {
-            Ok(m) => make(at, m),
+            // The receive stamp, checked against the sender's clock (a
+            // message read late after a stall is as old as it says).
+            Ok(m) => make(check.arrival(at, sent(&m), limit_ns), m),
             Err(e) => {
                 // A stale types jar or a peer on another version is the
                 // common cause: say so once per channel, with the
@@ -244,6 +250,9 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
     let drive_slot = Latest::default();
     let wheel_slot = Latest::default();
     let c = &cfg.channels;
+    // A message stamped later than its sender's clock allows by more than
+    // this is taken as received when its sender says (`arrival`).
+    let limit_ns = (cfg.safety.stale_s * 1e9) as i64;
     let q = Sink {
         queue: in_tx.clone(),
         overflow: None,
@@ -274,6 +283,8 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
         &counters,
         Source::Imu,
         Input::Imu,
+        |m: &ImuT| m.utime,
+        limit_ns,
     )?;
     // The gyro's rates go on the sensor queue, ahead of the IMU sample
     // they belong to when published first (as every truetrack publisher
@@ -287,6 +298,8 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
         &counters,
         Source::Gyro,
         Input::Gyro,
+        |m: &GyroT| m.utime,
+        limit_ns,
     )?;
     subscribe::<RockerT>(
         &mut lcm,
@@ -297,6 +310,8 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
         &counters,
         Source::Rocker,
         Input::Rocker,
+        |m: &RockerT| m.utime,
+        limit_ns,
     )?;
     subscribe::<DriveCmdT>(
         &mut lcm,
@@ -310,6 +325,8 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
         &counters,
         Source::Drive,
         Input::Drive,
+        |m: &DriveCmdT| m.utime,
+        limit_ns,
     )?;
     subscribe::<WheelStateT>(
         &mut lcm,
@@ -323,6 +340,8 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
         &counters,
         Source::WheelState,
         Input::WheelState,
+        |m: &WheelStateT| m.utime,
+        limit_ns,
     )?;
 
     let (sig_r, sig_w) = std::os::unix::net::UnixStream::pair()?;

@@ -1,5 +1,6 @@
 //! The rover-side daemon (`truetrack run`), its replay, and the sim node.
 
+pub mod arrival;
 pub mod config;
 pub mod io;
 pub mod os;

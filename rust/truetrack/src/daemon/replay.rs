@@ -11,6 +11,7 @@ use anyhow::{Context, Result};
 use lcm::{LogWriter, Message};
 use truetrack_msgs::truetrack::{DriveCmdT, GyroT, ImuT, RockerT, WheelStateT};
 
+use super::arrival::ArrivalCheck;
 use super::config::{DaemonConfig, TriggerMode};
 use super::os::monotonic_ns;
 use super::supervisor::{Input, Source, Step, Supervisor};
@@ -26,10 +27,36 @@ pub struct ReplayStats {
     pub rejected: i64,
 }
 
-fn decode<M: Message>(at: i64, data: &[u8], src: Source, make: fn(i64, M) -> Input) -> Input {
+fn decode<M: Message>(
+    at: i64,
+    data: &[u8],
+    src: Source,
+    make: fn(i64, M) -> Input,
+    sent: fn(&M) -> i64,
+    check: &mut ArrivalCheck,
+    limit_ns: i64,
+) -> Input {
     match M::decode(data) {
-        Ok(m) => make(at, m),
+        Ok(m) => make(check.arrival(at, sent(&m), limit_ns), m),
         Err(_) => Input::Undecodable(at, src),
+    }
+}
+
+/// The receive stamps of each input channel, checked against their
+/// senders' clocks as the live daemon checks them ([`ArrivalCheck`]).
+#[derive(Debug, Clone, Default)]
+pub struct Arrivals {
+    checks: [ArrivalCheck; 5],
+    limit_ns: i64,
+}
+
+impl Arrivals {
+    /// The checks `cfg`'s daemon makes.
+    pub fn new(cfg: &DaemonConfig) -> Self {
+        Self {
+            checks: [ArrivalCheck::new(); 5],
+            limit_ns: (cfg.safety.stale_s * 1e9) as i64,
+        }
     }
 }
 
@@ -37,22 +64,57 @@ fn decode<M: Message>(at: i64, data: &[u8], src: Source, make: fn(i64, M) -> Inp
 /// channel's bytes, as the log holds them).
 pub fn to_input(
     cfg: &DaemonConfig,
+    arrivals: &mut Arrivals,
     channel: &[u8],
     timestamp_us: i64,
     data: &[u8],
 ) -> Option<Input> {
     let at = timestamp_us * 1000;
     let c = &cfg.channels;
+    let (k, l) = (&mut arrivals.checks, arrivals.limit_ns);
     Some(if channel == c.imu.as_bytes() {
-        decode::<ImuT>(at, data, Source::Imu, Input::Imu)
+        decode::<ImuT>(at, data, Source::Imu, Input::Imu, |m| m.utime, &mut k[0], l)
     } else if channel == c.rocker.as_bytes() {
-        decode::<RockerT>(at, data, Source::Rocker, Input::Rocker)
+        decode::<RockerT>(
+            at,
+            data,
+            Source::Rocker,
+            Input::Rocker,
+            |m| m.utime,
+            &mut k[1],
+            l,
+        )
     } else if channel == c.drive.as_bytes() {
-        decode::<DriveCmdT>(at, data, Source::Drive, Input::Drive)
+        decode::<DriveCmdT>(
+            at,
+            data,
+            Source::Drive,
+            Input::Drive,
+            |m| m.utime,
+            &mut k[2],
+            l,
+        )
     } else if channel == c.wheel_state.as_bytes() {
-        decode::<WheelStateT>(at, data, Source::WheelState, Input::WheelState)
+        let make = Input::WheelState;
+        decode::<WheelStateT>(
+            at,
+            data,
+            Source::WheelState,
+            make,
+            |m| m.utime,
+            &mut k[3],
+            l,
+        )
     } else if channel == c.gyro.as_bytes() {
-        decode::<GyroT>(at, data, Source::Gyro, Input::Gyro)
+        decode::<GyroT>(
+            at,
+            data,
+            Source::Gyro,
+            Input::Gyro,
+            |m| m.utime,
+            &mut k[4],
+            l,
+        )
     } else {
         return None;
     })
@@ -99,6 +161,7 @@ pub fn replay(
     let mut first_at: Option<i64> = None;
     let period_ns = (1e9 / cfg.trigger.rate_hz).round() as i64;
     let mut next_tick = 1i64;
+    let mut arrivals = Arrivals::new(cfg);
     // Records borrowed from the (mapped) log: no copy before the output's.
     while let Some(ev) = log.next_record() {
         stats.events += 1;
@@ -106,7 +169,7 @@ pub fn replay(
             continue;
         }
         out.write_bytes(ev.timestamp, ev.channel, ev.data)?;
-        let Some(input) = to_input(cfg, ev.channel, ev.timestamp, ev.data) else {
+        let Some(input) = to_input(cfg, &mut arrivals, ev.channel, ev.timestamp, ev.data) else {
             continue;
         };
         // What the live daemon's own clock would have done before this
@@ -142,6 +205,12 @@ pub fn replay(
                 None if cfg.trigger.mode == TriggerMode::Sensor => break,
                 None => {}
             }
+        }
+        // A sample that waited longer than `stale_s` (its sender's clock
+        // says) is taken without a step, as the RT thread takes it.
+        if sup.is_late(&input, at) {
+            sup.absorb(&input);
+            continue;
         }
         // Only an IMU sample steps (the others are stored): the clock is
         // read for those alone, two reads per step rather than per event.

@@ -1,0 +1,149 @@
+//! Receive stamps checked against the sender's own clock.
+//!
+//! Every age the supervisor judges (a stale sensor, a drive command timed
+//! out) runs from a message's receive stamp. A stamp can be later than the
+//! message's true arrival: when the whole daemon is stopped (SIGSTOP, a
+//! paused VM, a stall in swap), liblcm 1.3.1 can stamp a message that
+//! waited in the socket with the time it read it, so a command sent before
+//! the stall looks as if it had just come. The sender's own stamp (`utime`)
+//! says how far it is from the one before it, whatever the receive stamps
+//! say: a message stamped more than a limit later than the previous
+//! message's arrival plus that interval waited, and takes the arrival its
+//! sender's clock gives it.
+//!
+//! The check only ever makes an arrival earlier, so it can make an input
+//! look older, never fresher: at worst the daemon falls back to base speeds
+//! or stops sooner. It compares each message with the one before it on the
+//! same channel, so a sender's clock that runs at another rate only counts
+//! over one interval, not an accumulated offset. A sender time that does
+//! not move on (a repeated or earlier `utime`: a stuck sensor, a restart, a
+//! zero) says nothing, and the receive stamp stands.
+
+/// The last message's arrival on one channel, for the next one's check.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ArrivalCheck {
+    /// Arrival (ns, the daemon's clock) and sender time (µs, the sender's
+    /// clock) of the last message.
+    last: Option<(i64, i64)>,
+}
+
+impl ArrivalCheck {
+    /// A check with no message yet.
+    pub const fn new() -> Self {
+        Self { last: None }
+    }
+
+    /// The arrival to use (ns) for a message received at `at_ns` whose
+    /// sender stamped it `utime_us`: `at_ns`, or, when that is more than
+    /// `limit_ns` after the previous message's arrival plus the sender's
+    /// interval between the two, that prediction. Never later than `at_ns`.
+    pub fn arrival(&mut self, at_ns: i64, utime_us: i64, limit_ns: i64) -> i64 {
+        let arrival = match self.last {
+            Some((prev_at, prev_utime)) if utime_us > prev_utime => {
+                let expected = prev_at
+                    .saturating_add(utime_us.saturating_sub(prev_utime).saturating_mul(1000));
+                if at_ns.saturating_sub(expected) > limit_ns {
+                    expected
+                } else {
+                    at_ns
+                }
+            }
+            _ => at_ns,
+        };
+        self.last = Some((arrival, utime_us));
+        arrival
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: i64 = 1_000_000;
+    const LIMIT: i64 = 200 * MS;
+
+    /// A channel at 20 Hz, received 0.1 ms after each sample.
+    fn steady(c: &mut ArrivalCheck, n: i64) -> (i64, i64) {
+        let (mut at, mut u) = (0, 0);
+        for k in 0..n {
+            u = 1_000_000 + k * 50_000;
+            at = 5_000 * MS + k * 50 * MS + MS / 10;
+            assert_eq!(c.arrival(at, u, LIMIT), at);
+        }
+        (at, u)
+    }
+
+    #[test]
+    fn a_message_read_late_takes_its_senders_interval() {
+        let mut c = ArrivalCheck::new();
+        let (at, u) = steady(&mut c, 10);
+        // Sent 50 ms after the last, stamped 2 s after it (read after a
+        // stall): its arrival is the last one's plus 50 ms.
+        assert_eq!(c.arrival(at + 2_000 * MS, u + 50_000, LIMIT), at + 50 * MS);
+        // The rest of the backlog, read in the same burst, follows on.
+        assert_eq!(
+            c.arrival(at + 2_000 * MS + 10_000, u + 100_000, LIMIT),
+            at + 100 * MS
+        );
+        // A message sent after the stall, stamped on time, stands.
+        let fresh = at + 2_050 * MS;
+        assert_eq!(c.arrival(fresh, u + 2_050_000, LIMIT), fresh);
+    }
+
+    #[test]
+    fn jitter_within_the_limit_and_early_stamps_stand() {
+        let mut c = ArrivalCheck::new();
+        let (at, u) = steady(&mut c, 5);
+        let late = at + 50 * MS + LIMIT;
+        assert_eq!(c.arrival(late, u + 50_000, LIMIT), late);
+        // Early (a burst of samples published together) is never moved.
+        assert_eq!(c.arrival(late + 1, u + 100_000, LIMIT), late + 1);
+    }
+
+    #[test]
+    fn a_sender_time_that_does_not_move_on_says_nothing() {
+        let mut c = ArrivalCheck::new();
+        let (at, u) = steady(&mut c, 5);
+        // Repeated (a stuck sensor), then an hour back (a restart): the
+        // receive stamps stand, and the next interval runs from them.
+        assert_eq!(c.arrival(at + 2_000 * MS, u, LIMIT), at + 2_000 * MS);
+        let back = u - 3_600_000_000;
+        assert_eq!(c.arrival(at + 2_050 * MS, back, LIMIT), at + 2_050 * MS);
+        assert_eq!(
+            c.arrival(at + 2_100 * MS, back + 50_000, LIMIT),
+            at + 2_100 * MS
+        );
+        // An hour forward predicts an arrival an hour away: the stamp is
+        // earlier, and stands.
+        assert_eq!(
+            c.arrival(at + 2_150 * MS, back + 3_600_100_000, LIMIT),
+            at + 2_150 * MS
+        );
+    }
+
+    #[test]
+    fn a_slow_sender_clock_counts_over_one_interval_only() {
+        // A sender whose clock runs at half the daemon's rate: each
+        // message is 25 ms later than its interval predicts, far inside
+        // the limit, and that never adds up.
+        let mut c = ArrivalCheck::new();
+        for k in 0..1_000 {
+            let at = k * 50 * MS;
+            assert_eq!(c.arrival(at, k * 25_000, LIMIT), at);
+        }
+    }
+
+    #[test]
+    fn extreme_times_saturate_and_are_never_moved_later() {
+        let mut c = ArrivalCheck::new();
+        let times = [i64::MIN, -1, 0, 1, i64::MAX];
+        for &at in &times {
+            for &u in &times {
+                assert!(c.arrival(at, u, LIMIT) <= at);
+            }
+        }
+        let mut c = ArrivalCheck::new();
+        assert_eq!(c.arrival(0, 0, LIMIT), 0);
+        assert_eq!(c.arrival(i64::MAX, 1, LIMIT), 1_000);
+    }
+}
