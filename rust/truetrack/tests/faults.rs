@@ -553,6 +553,62 @@ fn a_paused_daemon_resumes_on_zero_without_a_fresh_drive_command() {
 }
 
 #[test]
+fn a_held_up_io_thread_publishes_no_command_for_a_moment_gone() {
+    if isolate("a_held_up_io_thread_publishes_no_command_for_a_moment_gone") {
+        return;
+    }
+    // After 40 steps the I/O thread sleeps 1 s; the RT thread runs on,
+    // on the watchdog's clock (no input reaches it): base speeds, then
+    // the drive timeout's ramp to zero. Those steps wait in the output
+    // queue until the I/O thread is back.
+    let mut r = Rig::new(&[("TRUETRACK_INJECT_IO_STALL_AFTER", "40")]);
+    r.drive_normally();
+    r.feed(50, |r, _| r.normal());
+    r.check_invariants();
+    let v = r.seen();
+    // The stall: the longest silence on the bus.
+    let g = (1..v.len())
+        .max_by_key(|&k| v[k].t.duration_since(v[k - 1].t))
+        .unwrap();
+    let gap = v[g].t.duration_since(v[g - 1].t).as_secs_f64();
+    assert!(gap > 0.9, "no stall seen: longest gap {gap} s");
+    // A watchdog step's sample time runs on the arrival clock from the
+    // last step, so it says when the step was made.
+    let (t0, u0) = (v[g - 1].t, v[g - 1].utime);
+    let mut worst: f64 = 0.0;
+    for s in &v[g..] {
+        if s.flags & flags::WATCHDOG != 0 && !s.zero() {
+            let made = (s.utime - u0) as f64 * 1e-6;
+            let wait = s.t.duration_since(t0).as_secs_f64() - made;
+            worst = worst.max(wait);
+        }
+    }
+    assert!(
+        worst <= 0.25,
+        "a command to move published {worst:.3} s after it was made: {:?}",
+        &v[g - 1..(g + 12).min(v.len())]
+    );
+    assert!(
+        !v.last().unwrap().zero(),
+        "not driving again after the stall"
+    );
+    let (_, err) = r.finish();
+    let dropped: u64 = err
+        .lines()
+        .find_map(|l| {
+            let head = &l[..l.find(" commands dropped as late")?];
+            head.rsplit(' ').next()?.parse().ok()
+        })
+        .unwrap_or_else(|| panic!("no count of late commands: {err}"));
+    assert!(dropped > 0, "{err}");
+    row(
+        "the I/O thread held up 1 s (test hook), the RT thread running on",
+        "a command to move older than `stale_s` when its turn to be published comes is dropped and counted; zeros and newer steps go out",
+        &format!("{dropped} dropped, longest wait of a command published {}; driving again after", ms(worst)),
+    );
+}
+
+#[test]
 fn an_rt_thread_panic_ends_in_zero_and_a_failed_exit() {
     if isolate("an_rt_thread_panic_ends_in_zero_and_a_failed_exit") {
         return;

@@ -57,6 +57,12 @@ pub struct Publisher {
     /// Publish calls that failed, and when one was last reported.
     pub errors: u64,
     reported: Option<Instant>,
+    /// A command to move older than this when it comes to be published
+    /// is dropped, ns (`safety.stale_s`).
+    max_wait_ns: i64,
+    /// Commands dropped for that, and when that was last reported.
+    pub late: u64,
+    late_reported: Option<Instant>,
 }
 
 impl Publisher {
@@ -68,7 +74,32 @@ impl Publisher {
             buf: [0; 512],
             errors: 0,
             reported: None,
+            max_wait_ns: (cfg.safety.stale_s * 1e9) as i64,
+            late: 0,
+            late_reported: None,
         })
+    }
+
+    /// Publish a step from the RT thread, unless it is a command to move
+    /// that waited longer than `stale_s` since it was made (this thread
+    /// was stalled, or the whole daemon stopped between the two): a
+    /// command for a moment long gone is dropped and counted, never sent
+    /// after the fact, and a newer step follows it. A zero is always sent.
+    pub fn publish_outgoing(&mut self, lcm: &Lcm, o: &Outgoing) {
+        let moving = o.step.cmd.velocity.iter().any(|v| *v != 0.0);
+        if moving && monotonic_ns() - o.made_ns > self.max_wait_ns {
+            self.late += 1;
+            if !matches!(self.late_reported, Some(t) if t.elapsed() <= Duration::from_secs(10)) {
+                self.late_reported = Some(Instant::now());
+                eprintln!(
+                    "truetrack: warning: {} commands dropped: older than `stale_s` when their \
+                     turn to be published came (this thread was held up)",
+                    self.late
+                );
+            }
+            return;
+        }
+        self.publish(lcm, &o.step);
     }
 
     /// Publish the command, then the status. A failure (no route, a full
@@ -451,7 +482,18 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
     let spin_ns = i64::from(cfg.rt.io_spin_us) * 1000;
     let mut last_utime = 0;
     let mut failure: Option<String> = None;
+    #[cfg(feature = "fault-injection")]
+    let mut stall_after_steps: Option<u64> = std::env::var("TRUETRACK_INJECT_IO_STALL_AFTER")
+        .ok()
+        .and_then(|v| v.parse().ok());
     loop {
+        // Test hook: this thread held up for a second, once, while the RT
+        // thread runs on.
+        #[cfg(feature = "fault-injection")]
+        if stall_after_steps.is_some_and(|n| counters.steps.load(Ordering::Relaxed) >= n) {
+            stall_after_steps = None;
+            std::thread::sleep(Duration::from_secs(1));
+        }
         let [lcm_ready, io_ready, sig, hup] = poll_readable(
             [
                 lcm.fileno(),
@@ -510,7 +552,7 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
                 while monotonic_ns() < until {
                     if let Ok(o) = out_rx.try_recv() {
                         last_utime = o.step.cmd.utime;
-                        publisher.publish(&lcm, &o.step);
+                        publisher.publish_outgoing(&lcm, &o);
                         break;
                     }
                     std::hint::spin_loop();
@@ -522,7 +564,7 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
         }
         while let Ok(o) = out_rx.try_recv() {
             last_utime = o.step.cmd.utime;
-            publisher.publish(&lcm, &o.step);
+            publisher.publish_outgoing(&lcm, &o);
         }
         if sig {
             break;
@@ -544,7 +586,7 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
     let joined = rt_thread.join();
     while let Ok(o) = out_rx.try_recv() {
         last_utime = o.step.cmd.utime;
-        publisher.publish(&lcm, &o.step);
+        publisher.publish_outgoing(&lcm, &o);
     }
     // The last command the drives hear is an explicit zero.
     let (last, sup) = match joined {
@@ -558,13 +600,14 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
     let (rejected, merged) = sup.as_ref().map_or((-1, 0), |s| (s.rejected(), s.merged()));
     eprintln!(
         "truetrack: stopped after {} steps, {} inputs rejected, {} IMU samples merged \
-         (above trigger.max_rate_hz), {} met awake (rt.anticipate_us), {} publish failures; \
-         last command zero",
+         (above trigger.max_rate_hz), {} met awake (rt.anticipate_us), {} publish failures, \
+         {} commands dropped as late; last command zero",
         counters.steps.load(Ordering::Relaxed),
         rejected,
         merged,
         counters.anticipated.load(Ordering::Relaxed),
-        publisher.errors
+        publisher.errors,
+        publisher.late
     );
     match failure {
         Some(why) => bail!("{why}; published zero and stopped"),

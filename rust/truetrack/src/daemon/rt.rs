@@ -17,6 +17,8 @@ use super::supervisor::{Input, Step, Supervisor};
 pub struct Outgoing {
     /// The step.
     pub step: Step,
+    /// When the RT thread made it, ns on CLOCK_MONOTONIC.
+    pub made_ns: i64,
 }
 
 /// Shared counters, readable by the I/O thread for its reports.
@@ -247,8 +249,9 @@ impl RtLoop {
         if self.inject.alloc_after_steps.is_some_and(|n| steps >= n) {
             std::hint::black_box(Box::new(steps));
         }
-        step.status.compute_time_us = ((monotonic_ns() - started) as f64 * 1e-3) as f32;
-        match self.tx.try_send(Outgoing { step }) {
+        let made_ns = monotonic_ns();
+        step.status.compute_time_us = ((made_ns - started) as f64 * 1e-3) as f32;
+        match self.tx.try_send(Outgoing { step, made_ns }) {
             Ok(()) => {}
             Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
                 self.counters
