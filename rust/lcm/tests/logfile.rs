@@ -172,6 +172,7 @@ fn damaged_logs_read_the_same_and_say_where() {
     // `calloc(datalen + 1)` overflows, and it reads into the null pointer),
     // so the native reader alone is asked, and must say where.
     let mut b = golden.clone();
+    let channel_len = u32::from_be_bytes(b[20..24].try_into().unwrap()) as usize;
     b[24..28].copy_from_slice(&i32::MAX.to_be_bytes());
     let path = tmp("huge.lcmlog");
     std::fs::write(&path, &b).unwrap();
@@ -182,7 +183,7 @@ fn damaged_logs_read_the_same_and_say_where() {
             .map(|e| e.split(": ").skip(1).collect::<Vec<_>>().join(": ")),
         Some(format!(
             "truncated record at byte 0: the file ends {} bytes short",
-            i32::MAX as usize - (b.len() - 28 - 13)
+            i32::MAX as usize - (b.len() - 28 - channel_len)
         ))
     );
     println!("{cases} damaged logs read the same as liblcm; {errors} ended with an error naming the offset");

@@ -96,8 +96,8 @@ impl DerivativeConfig {
     /// but a longer span also lags and rounds the ramps' edges, so the
     /// best span grows more slowly. Over the tuning seeds (the trapezoid
     /// at 0.1-0.8°, the field trapezoid and rough ground) it grows as the
-    /// square root of `σ √dt`: 0.25 s at 0.1°, 0.43 s at 0.3° and 0.5 s
-    /// (the limit) at 0.5°, at 20 Hz; at no noise, the shortest span.
+    /// square root of `σ √dt`: 0.2 s at 0.1°, 0.35 s at 0.3° and 0.45 s
+    /// at 0.5°, at 20 Hz; at no noise, the shortest span.
     pub fn span_for(&self, noise_rad: f64, dt_s: f64) -> f64 {
         if !self.adaptive_span || self.window_s <= 0.0 {
             return self.window_s;

@@ -499,9 +499,9 @@ fn gyro_figures() {
 /// The field trapezoid: noise three times the defaults' reference,
 /// correlated, filtered, late and drifting, and wheels that slip.
 /// Measured over 200 evaluation seeds: off 8.822°, paper 3.95°, truetrack
-/// 0.505° ± 0.028. The claim here is only that truetrack stays far ahead of
-/// the paper's method and of `off`; the figures are the controller's to
-/// improve.
+/// 0.505° ± 0.028. The claims: truetrack under half of the paper's method
+/// and the paper's under `off` (paired), and truetrack within 0.60° (the
+/// measured mean, three standard errors and a hundredth).
 #[test]
 fn field_trapezoid_figures() {
     let n = 200;
@@ -523,11 +523,12 @@ fn field_trapezoid_figures() {
         paper.spread()
     );
     assert!(below(&paper, 1.0, &off));
+    assert!(at_most(&tt, 0.60), "truetrack {:?}", tt.spread());
 }
 
 /// The deterministic suite (one run each: its ground has no seed) holds
 /// truetrack to a tenth of `off`; rough ground, over 200 evaluation seeds
-/// (measured: off 1.116° ± 0.063, truetrack 0.096° ± 0.007, 8.6 %), to
+/// (measured: off 1.116° ± 0.063, truetrack 0.087° ± 0.006, 7.8 %), to
 /// an eighth of `off` by three standard errors of the paired differences:
 /// 10 % is within the spread of 200 seeds, so it is not claimed.
 #[test]
