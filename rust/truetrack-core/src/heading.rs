@@ -15,7 +15,13 @@
 //! ```
 //!
 //! `ψ̇` is the Euler yaw rate from the gyro when there is one, else the
-//! yaw's own difference. The integral stops growing while the output is
+//! yaw's own difference.
+//!
+//! The gains (kp 6, ki 0.2, kd 0.5) were chosen on the home simulator's
+//! tuning seeds with a factor of two to spare on both: with drives that
+//! follow at once, the derivative term alone is `u ← −kd u` from step to
+//! step, so `kd` = 1 sustains an oscillation (a test); and kp = 12 is
+//! where the field trapezoid's figures start to degrade. The integral stops growing while the output is
 //! at its limit (conditional integration) and is held within what
 //! `max_rate` can use. It is off by default: the feedforward figures are
 //! the headline, since they are what removes the wheels' fighting and
@@ -49,9 +55,9 @@ impl Default for HeadingConfig {
     fn default() -> Self {
         Self {
             enabled: false,
-            kp: 4.0,
+            kp: 6.0,
             ki: 0.2,
-            kd: 0.0,
+            kd: 0.5,
             max_rate: 0.2,
             deadband_deg: 0.0,
         }
@@ -225,6 +231,37 @@ mod tests {
         // Without the integral, the error stays at −disturbance / kp.
         let p_only = closed_loop(HeadingConfig { ki: 0.0, ..on() }, 0.02, 2000);
         assert!((p_only + 0.02).abs() < 1e-3, "{p_only}");
+    }
+
+    /// The default gains settle a disturbance with drives that follow at
+    /// once (the home simulator's ideal drives, the fastest loop the hold
+    /// meets); a derivative gain of 1, twice the default, does not: the
+    /// yaw-rate error then changes sign every step at the same size.
+    #[test]
+    fn the_default_derivative_gain_has_a_factor_of_two_to_spare() {
+        // Without the integral, whose slow mode is not the subject here.
+        let d = HeadingConfig {
+            enabled: true,
+            ki: 0.0,
+            ..HeadingConfig::default()
+        };
+        let settle = |cfg: HeadingConfig| {
+            let mut h = HeadingHold::new(cfg);
+            let (mut yaw, dt) = (0.0, 0.05);
+            let mut rates = [0.0; 2];
+            for k in 0..400 {
+                // A kick: 0.05 rad/s of slip for one step.
+                let disturbance = if k == 10 { 0.05 } else { 0.0 };
+                let c = h.update(0.13, 0.0, Some(yaw), None, dt);
+                yaw = wrap(yaw + (disturbance + c.rate) * dt);
+                rates = [rates[1], c.rate];
+            }
+            (yaw.abs(), rates[0].abs().max(rates[1].abs()))
+        };
+        let (e, r) = settle(d);
+        assert!(e < 1e-9 && r < 1e-9, "default: error {e}, rate {r}");
+        let (_, r) = settle(HeadingConfig { kd: 1.0, ..d });
+        assert!(r > 1e-4, "kd 1: rate {r}");
     }
 
     #[test]

@@ -363,7 +363,7 @@ fn heading_hold_figures() {
 /// Heading hold follows the IMU's yaw, so that yaw's noise and drift are
 /// its limits: with 0.1° of yaw noise and a drift of 0.01°/s (an AHRS
 /// without a magnetometer) it must still beat the feedforward alone on the
-/// realistic trapezoid (measured: 0.138° ± 0.007 against 0.230° ± 0.013).
+/// realistic trapezoid (measured: 0.140° ± 0.007 against 0.230° ± 0.013).
 /// At 0.03°/s of drift it no longer does (0.401° ± 0.008; docs/paper.md).
 #[test]
 fn heading_hold_on_a_drifting_yaw() {
