@@ -176,3 +176,39 @@ fn a_planner_still_sending_after_a_stall_drives_on() {
     assert_eq!(after.len(), 23, "{after:?}");
     assert!(after[3..].iter().all(|c| c.moving()), "{after:?}");
 }
+
+/// A lockstep simulator twelve times slower than real time (50 ms of its
+/// clock every 600 ms, each sample's messages read together): its stamps
+/// fall behind its senders' clocks by 550 ms at every sample, yet nothing
+/// waited anywhere, and no reader was held up. Every sample steps on a
+/// fresh command, and the rover drives: judged against its senders'
+/// intervals alone, every sample after the first would have been late.
+#[test]
+fn a_slow_lockstep_sender_is_never_taken_for_late() {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("replay_stall");
+    std::fs::create_dir_all(&dir).unwrap();
+    let (input, output) = (dir.join("lockstep.lcmlog"), dir.join("lockstep-out.lcmlog"));
+    let mut log = Log {
+        out: LogWriter::create(&input).unwrap(),
+    };
+    let (t0, n) = (10_000_000, 100);
+    for k in 0..n {
+        let (u, at) = (t0 + k * PERIOD, t0 + k * 600_000);
+        log.drive(u, at);
+        log.sensors(u, at + 10);
+    }
+    log.out.finish().unwrap();
+    let mut steps = Vec::new();
+    replay(&DaemonConfig::default(), &input, &output, |s| {
+        if s.status.flags as u32 & flags::WATCHDOG == 0 {
+            steps.push(Cmd {
+                utime: s.cmd.utime,
+                v: s.cmd.velocity,
+                flags: s.status.flags as u32,
+            });
+        }
+    })
+    .unwrap();
+    assert_eq!(steps.len(), n as usize, "{steps:?}");
+    assert!(steps[5..].iter().all(|c| c.moving()), "{steps:?}");
+}

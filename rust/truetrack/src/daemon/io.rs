@@ -32,7 +32,7 @@ use truetrack_msgs::truetrack::{
     DriveCmdT, FfStatusT, GyroT, ImuT, RockerT, WheelCmdT, WheelStateT,
 };
 
-use super::arrival::ArrivalCheck;
+use super::arrival::{ArrivalCheck, HELD_UP_NS, HELD_WINDOW_NS, POLL_MS};
 use super::config::DaemonConfig;
 use super::os::{
     apply_rt, arrival_ns, block_stop_signals, monotonic_ns, pin_to, poll_readable, Wake,
@@ -145,6 +145,14 @@ struct Sink {
     overflow: Option<Latest<Input>>,
 }
 
+/// What a subscription checks its receive stamps with ([`ArrivalCheck`]):
+/// the limit (ns) and whether this thread was held up before reading.
+#[derive(Clone)]
+struct Stamps {
+    limit_ns: i64,
+    held_up: Arc<AtomicBool>,
+}
+
 #[allow(clippy::too_many_arguments)]
 fn subscribe<M: Message + 'static>(
     lcm: &mut Lcm,
@@ -156,7 +164,7 @@ fn subscribe<M: Message + 'static>(
     source: Source,
     make: fn(i64, M) -> Input,
     sent: fn(&M) -> i64,
-    limit_ns: i64,
+    stamps: Stamps,
 ) -> Result<()> {
     let (wake, counters) = (wake.clone(), counters.clone());
     let name = channel.to_string();
@@ -165,9 +173,13 @@ fn subscribe<M: Message + 'static>(
     lcm.subscribe::<M, _>(&exact_pattern(channel), queue, move |r, m| {
         let at = arrival_ns(r.recv_utime);
         let input = match m {
-            // The receive stamp, checked against the sender's clock (a
-            // message read late after a stall is as old as it says).
-            Ok(m) => make(check.arrival(at, sent(&m), limit_ns), m),
+            // The receive stamp, checked against the sender's clock after
+            // a hold-up (a message read late after a stall is as old as
+            // it says).
+            Ok(m) => {
+                let held = stamps.held_up.load(Ordering::Relaxed);
+                make(check.arrival(at, sent(&m), stamps.limit_ns, held), m)
+            }
             Err(e) => {
                 // A stale types jar or a peer on another version is the
                 // common cause: say so once per channel, with the
@@ -281,9 +293,14 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
     let drive_slot = Latest::default();
     let wheel_slot = Latest::default();
     let c = &cfg.channels;
-    // A message stamped later than its sender's clock allows by more than
-    // this is taken as received when its sender says (`arrival`).
-    let limit_ns = (cfg.safety.stale_s * 1e9) as i64;
+    // After a hold-up of this thread, a message stamped later than its
+    // sender's clock allows by more than `stale_s` is taken as received
+    // when its sender says (`arrival`).
+    let stamps = Stamps {
+        limit_ns: (cfg.safety.stale_s * 1e9) as i64,
+        held_up: Arc::new(AtomicBool::new(false)),
+    };
+    let held_up = stamps.held_up.clone();
     let q = Sink {
         queue: in_tx.clone(),
         overflow: None,
@@ -315,7 +332,7 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
         Source::Imu,
         Input::Imu,
         |m: &ImuT| m.utime,
-        limit_ns,
+        stamps.clone(),
     )?;
     // The gyro's rates go on the sensor queue, ahead of the IMU sample
     // they belong to when published first (as every truetrack publisher
@@ -330,7 +347,7 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
         Source::Gyro,
         Input::Gyro,
         |m: &GyroT| m.utime,
-        limit_ns,
+        stamps.clone(),
     )?;
     subscribe::<RockerT>(
         &mut lcm,
@@ -342,7 +359,7 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
         Source::Rocker,
         Input::Rocker,
         |m: &RockerT| m.utime,
-        limit_ns,
+        stamps.clone(),
     )?;
     subscribe::<DriveCmdT>(
         &mut lcm,
@@ -357,7 +374,7 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
         Source::Drive,
         Input::Drive,
         |m: &DriveCmdT| m.utime,
-        limit_ns,
+        stamps.clone(),
     )?;
     subscribe::<WheelStateT>(
         &mut lcm,
@@ -372,7 +389,7 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
         Source::WheelState,
         Input::WheelState,
         |m: &WheelStateT| m.utime,
-        limit_ns,
+        stamps.clone(),
     )?;
 
     let (sig_r, sig_w) = std::os::unix::net::UnixStream::pair()?;
@@ -486,6 +503,19 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
     let mut stall_after_steps: Option<u64> = std::env::var("TRUETRACK_INJECT_IO_STALL_AFTER")
         .ok()
         .and_then(|v| v.parse().ok());
+    // Hold-ups of this thread (stopped, or not scheduled): the last time it
+    // ran, and until when what it reads is checked against the senders'
+    // clocks.
+    let mut ran_ns = monotonic_ns();
+    let mut held_until = i64::MIN;
+    let mut ran = |held_until: &mut i64| {
+        let now = monotonic_ns();
+        if now - ran_ns > HELD_UP_NS {
+            *held_until = now + HELD_WINDOW_NS;
+        }
+        ran_ns = now;
+        held_up.store(now < *held_until, Ordering::Relaxed);
+    };
     loop {
         // Test hook: this thread held up for a second, once, while the RT
         // thread runs on.
@@ -494,6 +524,7 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
             stall_after_steps = None;
             std::thread::sleep(Duration::from_secs(1));
         }
+        ran(&mut held_until);
         let [lcm_ready, io_ready, sig, hup] = poll_readable(
             [
                 lcm.fileno(),
@@ -501,8 +532,10 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
                 sig_r.as_raw_fd(),
                 hup_r.as_raw_fd(),
             ],
-            100,
+            POLL_MS,
         );
+        // Longer in poll than it sleeps: held up inside it.
+        ran(&mut held_until);
         if hup {
             let mut b = [0u8; 16];
             while std::io::Read::read(&mut &hup_r, &mut b).is_ok_and(|n| n > 0) {}
@@ -531,6 +564,7 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
             let mut handled = 0;
             let mut err = None;
             while handled < DISPATCH_BURST {
+                ran(&mut held_until);
                 match lcm.handle_timeout(Duration::ZERO) {
                     Ok(true) => handled += 1,
                     Ok(false) => break,

@@ -11,7 +11,7 @@ use anyhow::{Context, Result};
 use lcm::{LogWriter, Message};
 use truetrack_msgs::truetrack::{DriveCmdT, GyroT, ImuT, RockerT, WheelStateT};
 
-use super::arrival::ArrivalCheck;
+use super::arrival::{ArrivalCheck, HELD_UP_NS};
 use super::config::{DaemonConfig, TriggerMode};
 use super::os::monotonic_ns;
 use super::supervisor::{Input, Source, Step, Supervisor};
@@ -27,18 +27,25 @@ pub struct ReplayStats {
     pub rejected: i64,
 }
 
-fn decode<M: Message>(
+/// A receive stamp and how to check it ([`ArrivalCheck::arrival`]).
+#[derive(Debug, Clone, Copy)]
+struct Stamp {
     at: i64,
+    limit_ns: i64,
+    held_up: bool,
+}
+
+fn decode<M: Message>(
+    st: Stamp,
     data: &[u8],
     src: Source,
     make: fn(i64, M) -> Input,
     sent: fn(&M) -> i64,
     check: &mut ArrivalCheck,
-    limit_ns: i64,
 ) -> Input {
     match M::decode(data) {
-        Ok(m) => make(check.arrival(at, sent(&m), limit_ns), m),
-        Err(_) => Input::Undecodable(at, src),
+        Ok(m) => make(check.arrival(st.at, sent(&m), st.limit_ns, st.held_up), m),
+        Err(_) => Input::Undecodable(st.at, src),
     }
 }
 
@@ -61,63 +68,128 @@ impl Arrivals {
 }
 
 /// Turn one log event into an input, if it is on an input channel (the
-/// channel's bytes, as the log holds them).
+/// channel's bytes, as the log holds them); `held_up`: read after its
+/// reader was held up ([`held_up_spans`]).
 pub fn to_input(
     cfg: &DaemonConfig,
     arrivals: &mut Arrivals,
     channel: &[u8],
     timestamp_us: i64,
     data: &[u8],
+    held_up: bool,
 ) -> Option<Input> {
-    let at = timestamp_us * 1000;
+    let st = Stamp {
+        at: timestamp_us * 1000,
+        limit_ns: arrivals.limit_ns,
+        held_up,
+    };
     let c = &cfg.channels;
-    let (k, l) = (&mut arrivals.checks, arrivals.limit_ns);
+    let k = &mut arrivals.checks;
     Some(if channel == c.imu.as_bytes() {
-        decode::<ImuT>(at, data, Source::Imu, Input::Imu, |m| m.utime, &mut k[0], l)
+        decode::<ImuT>(st, data, Source::Imu, Input::Imu, |m| m.utime, &mut k[0])
     } else if channel == c.rocker.as_bytes() {
         decode::<RockerT>(
-            at,
+            st,
             data,
             Source::Rocker,
             Input::Rocker,
             |m| m.utime,
             &mut k[1],
-            l,
         )
     } else if channel == c.drive.as_bytes() {
         decode::<DriveCmdT>(
-            at,
+            st,
             data,
             Source::Drive,
             Input::Drive,
             |m| m.utime,
             &mut k[2],
-            l,
         )
     } else if channel == c.wheel_state.as_bytes() {
         let make = Input::WheelState;
-        decode::<WheelStateT>(
-            at,
-            data,
-            Source::WheelState,
-            make,
-            |m| m.utime,
-            &mut k[3],
-            l,
-        )
+        decode::<WheelStateT>(st, data, Source::WheelState, make, |m| m.utime, &mut k[3])
     } else if channel == c.gyro.as_bytes() {
-        decode::<GyroT>(
-            at,
-            data,
-            Source::Gyro,
-            Input::Gyro,
-            |m| m.utime,
-            &mut k[4],
-            l,
-        )
+        decode::<GyroT>(st, data, Source::Gyro, Input::Gyro, |m| m.utime, &mut k[4])
     } else {
         return None;
     })
+}
+
+/// Messages read within this of each other (µs) are one burst.
+const BURST_US: i64 = 1_000;
+
+/// Whether `channel` is one of the daemon's inputs.
+fn is_input(cfg: &DaemonConfig, channel: &[u8]) -> bool {
+    let c = &cfg.channels;
+    [&c.imu, &c.rocker, &c.drive, &c.wheel_state, &c.gyro]
+        .iter()
+        .any(|name| name.as_bytes() == channel)
+}
+
+/// The sender's time (µs) of a message on an input channel.
+fn sent_utime(cfg: &DaemonConfig, channel: &[u8], data: &[u8]) -> Option<i64> {
+    let c = &cfg.channels;
+    if channel == c.imu.as_bytes() {
+        ImuT::decode(data).ok().map(|m| m.utime)
+    } else if channel == c.rocker.as_bytes() {
+        RockerT::decode(data).ok().map(|m| m.utime)
+    } else if channel == c.drive.as_bytes() {
+        DriveCmdT::decode(data).ok().map(|m| m.utime)
+    } else if channel == c.wheel_state.as_bytes() {
+        WheelStateT::decode(data).ok().map(|m| m.utime)
+    } else if channel == c.gyro.as_bytes() {
+        GyroT::decode(data).ok().map(|m| m.utime)
+    } else {
+        None
+    }
+}
+
+/// The receive-stamp spans (µs, inclusive) in which a log shows its reader
+/// held up: after nothing on any input channel for longer than
+/// [`HELD_UP_NS`], a burst of messages read within [`BURST_US`] of each
+/// other whose senders' times span more than `stale_s` (a backlog, read at
+/// once). The live daemon sees its own hold-ups; a log shows them only so.
+/// A lockstep simulator slower than real time leaves gaps too, but its
+/// bursts are one sample's messages, of one sender time.
+pub fn held_up_spans(cfg: &DaemonConfig, input: &Path) -> Result<Vec<(i64, i64)>> {
+    let limit_us = (cfg.safety.stale_s * 1e6) as i64;
+    let mut log = crate::logs::events(input)?;
+    let mut spans = Vec::new();
+    // The last input's stamp, and the burst being read: its first and
+    // last stamps and its senders' earliest and latest times.
+    let mut last: Option<i64> = None;
+    let mut burst: Option<(i64, i64, i64, i64)> = None;
+    while let Some(ev) = log.next_record() {
+        let t = ev.timestamp;
+        // Only a burst's messages are decoded: the rest need their stamps.
+        let sent = || sent_utime(cfg, ev.channel, ev.data);
+        if let Some(b) = burst {
+            if t - b.1 <= BURST_US {
+                if let Some(u) = sent() {
+                    burst = Some((b.0.min(t), b.1.max(t), b.2.min(u), b.3.max(u)));
+                    last = Some(t);
+                }
+                continue;
+            }
+            if b.3 - b.2 > limit_us {
+                spans.push((b.0, b.1));
+            }
+            burst = None;
+        }
+        if !is_input(cfg, ev.channel) {
+            continue;
+        }
+        if last.is_some_and(|l| (t - l).saturating_mul(1000) > HELD_UP_NS) {
+            if let Some(u) = sent() {
+                burst = Some((t, t, u, u));
+            }
+        }
+        last = Some(t);
+    }
+    if let Some(b) = burst.filter(|b| b.3 - b.2 > limit_us) {
+        spans.push((b.0, b.1));
+    }
+    Ok(spans)
 }
 
 fn write_step(
@@ -162,6 +234,8 @@ pub fn replay(
     let period_ns = (1e9 / cfg.trigger.rate_hz).round() as i64;
     let mut next_tick = 1i64;
     let mut arrivals = Arrivals::new(cfg);
+    let held = held_up_spans(cfg, input)?;
+    let mut next_held = 0;
     // Records borrowed from the (mapped) log: no copy before the output's.
     while let Some(ev) = log.next_record() {
         stats.events += 1;
@@ -169,7 +243,20 @@ pub fn replay(
             continue;
         }
         out.write_bytes(ev.timestamp, ev.channel, ev.data)?;
-        let Some(input) = to_input(cfg, &mut arrivals, ev.channel, ev.timestamp, ev.data) else {
+        while held.get(next_held).is_some_and(|s| s.1 < ev.timestamp) {
+            next_held += 1;
+        }
+        let held_up = held
+            .get(next_held)
+            .is_some_and(|s| s.0 <= ev.timestamp && ev.timestamp <= s.1);
+        let Some(input) = to_input(
+            cfg,
+            &mut arrivals,
+            ev.channel,
+            ev.timestamp,
+            ev.data,
+            held_up,
+        ) else {
             continue;
         };
         // What the live daemon's own clock would have done before this
