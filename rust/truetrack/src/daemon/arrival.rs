@@ -39,6 +39,37 @@ pub const HELD_UP_NS: i64 = POLL_MS as i64 * 1_000_000 + 50_000_000;
 /// a backlog to be read, and far inside any timeout it could refresh.
 pub const HELD_WINDOW_NS: i64 = 500_000_000;
 
+/// A reader's hold-ups, from the times it finds itself running.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct HoldUps {
+    /// When it last ran, ns.
+    ran_ns: i64,
+    /// Until when what it reads is checked, ns.
+    until_ns: i64,
+}
+
+impl HoldUps {
+    /// A reader running at `now_ns`, not held up.
+    pub const fn new(now_ns: i64) -> Self {
+        Self {
+            ran_ns: now_ns,
+            until_ns: i64::MIN,
+        }
+    }
+
+    /// The reader runs at `now_ns` (before and after each wait, before
+    /// each read): whether what it reads now is to be checked, i.e.
+    /// whether it was held up (no run for over [`HELD_UP_NS`]) in the last
+    /// [`HELD_WINDOW_NS`].
+    pub fn ran(&mut self, now_ns: i64) -> bool {
+        if now_ns.saturating_sub(self.ran_ns) > HELD_UP_NS {
+            self.until_ns = now_ns.saturating_add(HELD_WINDOW_NS);
+        }
+        self.ran_ns = now_ns;
+        now_ns < self.until_ns
+    }
+}
+
 /// The last message's arrival on one channel, for the next one's check.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct ArrivalCheck {
@@ -187,6 +218,29 @@ mod tests {
             c.arrival(next + 600 * MS, 102 * 50_000, LIMIT, false),
             next + 600 * MS
         );
+    }
+
+    #[test]
+    fn a_hold_up_opens_a_window_of_checks() {
+        let mut h = HoldUps::new(0);
+        // Waking from a full poll, and reading, is no hold-up.
+        assert!(!h.ran(100 * MS));
+        assert!(!h.ran(100 * MS + 10));
+        assert!(!h.ran(100 * MS + HELD_UP_NS));
+        // Stopped for 2 s: the next half second is checked, then not
+        // (running every 50 ms since).
+        let t = 2_200 * MS;
+        assert!(h.ran(t));
+        let mut k = 1;
+        while k * 50 * MS < HELD_WINDOW_NS {
+            assert!(h.ran(t + k * 50 * MS), "{k}");
+            k += 1;
+        }
+        assert!(!h.ran(t + k * 50 * MS));
+        // Another hold-up opens a new window.
+        let t = t + k * 50 * MS + HELD_UP_NS + 1;
+        assert!(h.ran(t));
+        assert!(h.ran(t + 50 * MS));
     }
 
     #[test]

@@ -32,7 +32,7 @@ use truetrack_msgs::truetrack::{
     DriveCmdT, FfStatusT, GyroT, ImuT, RockerT, WheelCmdT, WheelStateT,
 };
 
-use super::arrival::{ArrivalCheck, HELD_UP_NS, HELD_WINDOW_NS, POLL_MS};
+use super::arrival::{ArrivalCheck, HoldUps, POLL_MS};
 use super::config::DaemonConfig;
 use super::os::{
     apply_rt, arrival_ns, block_stop_signals, monotonic_ns, pin_to, poll_readable, Wake,
@@ -503,19 +503,10 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
     let mut stall_after_steps: Option<u64> = std::env::var("TRUETRACK_INJECT_IO_STALL_AFTER")
         .ok()
         .and_then(|v| v.parse().ok());
-    // Hold-ups of this thread (stopped, or not scheduled): the last time it
-    // ran, and until when what it reads is checked against the senders'
-    // clocks.
-    let mut ran_ns = monotonic_ns();
-    let mut held_until = i64::MIN;
-    let mut ran = |held_until: &mut i64| {
-        let now = monotonic_ns();
-        if now - ran_ns > HELD_UP_NS {
-            *held_until = now + HELD_WINDOW_NS;
-        }
-        ran_ns = now;
-        held_up.store(now < *held_until, Ordering::Relaxed);
-    };
+    // Hold-ups of this thread (stopped, or not scheduled): after one, what
+    // it reads is checked against the senders' clocks for a while.
+    let mut hold_ups = HoldUps::new(monotonic_ns());
+    let mut ran = || held_up.store(hold_ups.ran(monotonic_ns()), Ordering::Relaxed);
     loop {
         // Test hook: this thread held up for a second, once, while the RT
         // thread runs on.
@@ -524,7 +515,7 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
             stall_after_steps = None;
             std::thread::sleep(Duration::from_secs(1));
         }
-        ran(&mut held_until);
+        ran();
         let [lcm_ready, io_ready, sig, hup] = poll_readable(
             [
                 lcm.fileno(),
@@ -535,7 +526,7 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
             POLL_MS,
         );
         // Longer in poll than it sleeps: held up inside it.
-        ran(&mut held_until);
+        ran();
         if hup {
             let mut b = [0u8; 16];
             while std::io::Read::read(&mut &hup_r, &mut b).is_ok_and(|n| n > 0) {}
@@ -564,7 +555,7 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
             let mut handled = 0;
             let mut err = None;
             while handled < DISPATCH_BURST {
-                ran(&mut held_until);
+                ran();
                 match lcm.handle_timeout(Duration::ZERO) {
                     Ok(true) => handled += 1,
                     Ok(false) => break,
