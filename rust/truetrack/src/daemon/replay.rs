@@ -83,66 +83,36 @@ pub fn to_input(
         limit_ns: arrivals.limit_ns,
         held_up,
     };
-    let c = &cfg.channels;
     let k = &mut arrivals.checks;
-    Some(if channel == c.imu.as_bytes() {
-        decode::<ImuT>(st, data, Source::Imu, Input::Imu, |m| m.utime, &mut k[0])
-    } else if channel == c.rocker.as_bytes() {
-        decode::<RockerT>(
-            st,
-            data,
-            Source::Rocker,
-            Input::Rocker,
-            |m| m.utime,
-            &mut k[1],
-        )
-    } else if channel == c.drive.as_bytes() {
-        decode::<DriveCmdT>(
-            st,
-            data,
-            Source::Drive,
-            Input::Drive,
-            |m| m.utime,
-            &mut k[2],
-        )
-    } else if channel == c.wheel_state.as_bytes() {
-        let make = Input::WheelState;
-        decode::<WheelStateT>(st, data, Source::WheelState, make, |m| m.utime, &mut k[3])
-    } else if channel == c.gyro.as_bytes() {
-        decode::<GyroT>(st, data, Source::Gyro, Input::Gyro, |m| m.utime, &mut k[4])
-    } else {
-        return None;
+    let src = source_of(cfg, channel)?;
+    Some(match src {
+        Source::Imu => decode::<ImuT>(st, data, src, Input::Imu, |m| m.utime, &mut k[0]),
+        Source::Rocker => decode::<RockerT>(st, data, src, Input::Rocker, |m| m.utime, &mut k[1]),
+        Source::Drive => decode::<DriveCmdT>(st, data, src, Input::Drive, |m| m.utime, &mut k[2]),
+        Source::WheelState => {
+            let make = Input::WheelState;
+            decode::<WheelStateT>(st, data, src, make, |m| m.utime, &mut k[3])
+        }
+        Source::Gyro => decode::<GyroT>(st, data, src, Input::Gyro, |m| m.utime, &mut k[4]),
     })
+}
+
+/// Which of the daemon's inputs `channel` (as the log holds it) carries.
+fn source_of(cfg: &DaemonConfig, channel: &[u8]) -> Option<Source> {
+    let c = &cfg.channels;
+    [
+        (&c.imu, Source::Imu),
+        (&c.rocker, Source::Rocker),
+        (&c.drive, Source::Drive),
+        (&c.wheel_state, Source::WheelState),
+        (&c.gyro, Source::Gyro),
+    ]
+    .into_iter()
+    .find_map(|(name, src)| (name.as_bytes() == channel).then_some(src))
 }
 
 /// Messages read within this of each other (µs) are one burst.
 const BURST_US: i64 = 1_000;
-
-/// Whether `channel` is one of the daemon's inputs.
-fn is_input(cfg: &DaemonConfig, channel: &[u8]) -> bool {
-    let c = &cfg.channels;
-    [&c.imu, &c.rocker, &c.drive, &c.wheel_state, &c.gyro]
-        .iter()
-        .any(|name| name.as_bytes() == channel)
-}
-
-/// The sender's time (µs) of a message on an input channel.
-fn sent_utime(cfg: &DaemonConfig, channel: &[u8], data: &[u8]) -> Option<i64> {
-    let c = &cfg.channels;
-    if channel == c.imu.as_bytes() {
-        ImuT::decode(data).ok().map(|m| m.utime)
-    } else if channel == c.rocker.as_bytes() {
-        RockerT::decode(data).ok().map(|m| m.utime)
-    } else if channel == c.drive.as_bytes() {
-        DriveCmdT::decode(data).ok().map(|m| m.utime)
-    } else if channel == c.wheel_state.as_bytes() {
-        WheelStateT::decode(data).ok().map(|m| m.utime)
-    } else if channel == c.gyro.as_bytes() {
-        GyroT::decode(data).ok().map(|m| m.utime)
-    } else {
-        None
-    }
-}
 
 /// The receive-stamp spans (µs, inclusive) in which a log shows its reader
 /// held up: after nothing on any input channel for longer than
@@ -162,7 +132,10 @@ pub fn held_up_spans(cfg: &DaemonConfig, input: &Path) -> Result<Vec<(i64, i64)>
     while let Some(ev) = log.next_record() {
         let t = ev.timestamp;
         // Only a burst's messages are decoded: the rest need their stamps.
-        let sent = || sent_utime(cfg, ev.channel, ev.data);
+        let sent = || {
+            let mut unchecked = Arrivals::new(cfg);
+            to_input(cfg, &mut unchecked, ev.channel, t, ev.data, false)?.sent_us()
+        };
         if let Some(b) = burst {
             if t - b.1 <= BURST_US {
                 if let Some(u) = sent() {
@@ -176,7 +149,7 @@ pub fn held_up_spans(cfg: &DaemonConfig, input: &Path) -> Result<Vec<(i64, i64)>
             }
             burst = None;
         }
-        if !is_input(cfg, ev.channel) {
+        if source_of(cfg, ev.channel).is_none() {
             continue;
         }
         if last.is_some_and(|l| (t - l).saturating_mul(1000) > HELD_UP_NS) {

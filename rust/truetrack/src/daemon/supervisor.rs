@@ -72,6 +72,20 @@ pub enum Input {
     Watchdog(i64),
 }
 
+impl Input {
+    /// The sender's time (µs, its `utime`) of a decoded message.
+    pub fn sent_us(&self) -> Option<i64> {
+        match self {
+            Input::Imu(_, m) => Some(m.utime),
+            Input::Rocker(_, m) => Some(m.utime),
+            Input::Drive(_, m) => Some(m.utime),
+            Input::WheelState(_, m) => Some(m.utime),
+            Input::Gyro(_, m) => Some(m.utime),
+            _ => None,
+        }
+    }
+}
+
 /// What one step publishes.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Step {
