@@ -1,6 +1,7 @@
 //! `truetrack`: one binary for the rover-side controller (the daemon), its
 //! replay and analysis tools, the simulator and the demo.
 
+use std::io::Write as _;
 use truetrack::{calibrate, daemon, demo, doctor, export, plot_log, sim_cmd};
 
 use std::path::PathBuf;
@@ -198,6 +199,15 @@ fn load_config(
     })
 }
 
+/// Output to a reader that stopped reading (`| head`, `| grep -q`) ends
+/// there, quietly and successfully, as any filter's does.
+fn until_closed(written: std::io::Result<()>) -> Result<()> {
+    match written {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        r => Ok(r?),
+    }
+}
+
 fn main() -> Result<()> {
     match Cli::parse().cmd {
         Cmd::Sim(a) => sim_cmd::run(a),
@@ -337,17 +347,16 @@ fn main() -> Result<()> {
         }
         Cmd::Config(a) => {
             let cfg = load_config(a.config.as_ref(), a.profile.as_deref())?;
-            if a.keys {
-                for (k, v) in cfg.keys() {
-                    match v {
-                        Some(v) => println!("{k} = {v}"),
-                        None => println!("{k}  # unset"),
-                    }
-                }
+            let mut out = std::io::stdout().lock();
+            let written = if a.keys {
+                cfg.keys().into_iter().try_for_each(|(k, v)| match v {
+                    Some(v) => writeln!(out, "{k} = {v}"),
+                    None => writeln!(out, "{k}  # unset"),
+                })
             } else {
-                print!("{}", toml::to_string(&cfg.to_table())?);
-            }
-            Ok(())
+                write!(out, "{}", toml::to_string(&cfg.to_table())?)
+            };
+            until_closed(written.and_then(|()| out.flush()))
         }
         Cmd::Export(a) => {
             let (dir, format) = match (a.to.csv, a.to.json, a.to.parquet) {

@@ -196,3 +196,31 @@ fn a_scenario_truth_is_a_rover_other_than_the_controller_assumes() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("truth.arm_m"));
 }
+
+/// `truetrack config --keys | grep -q KEY` (the README's check): a reader
+/// that stops at its match closes the pipe while the keys are still being
+/// written, and the command must end quietly and successfully.
+#[test]
+fn config_keys_into_a_closed_pipe_ends_quietly() {
+    use std::process::Stdio;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_truetrack"))
+        .args(["config", "--keys"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("runs");
+    // Closed before anything is read: every write meets a closed pipe.
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{:?}: {}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        out.stderr.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
