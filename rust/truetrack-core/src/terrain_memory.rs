@@ -34,8 +34,9 @@ struct Fit {
     base: f64,
     sy: f64,
     sk: f64,
-    /// The memory's `epoch` the sums are valid at; `u64::MAX`: none.
-    epoch: u64,
+    /// Whether the sums are those of the cells as they are now: a write
+    /// to a slot in `lo..=hi`, or a clear, ends it.
+    valid: bool,
     slides: u32,
 }
 
@@ -46,7 +47,7 @@ impl Fit {
         base: 0.0,
         sy: 0.0,
         sk: 0.0,
-        epoch: u64::MAX,
+        valid: false,
         slides: 0,
     };
 
@@ -96,10 +97,6 @@ pub struct TerrainMemory {
     /// `12 / (n (n² - 1) cell_m)` for a fit over `n` cells, 1/m (a table,
     /// so that a fit takes no division).
     fit_scale: [f64; CELLS / 2 + 1],
-    /// Counts the writes that set cells (and the clears).
-    epoch: u64,
-    /// The cells the latest write set, `lo..=hi`.
-    last_set: (i64, i64),
     fits: [Fit; TRACKED_FITS],
 }
 
@@ -116,8 +113,6 @@ impl TerrainMemory {
                 let n = n as f64;
                 12.0 / (n * (n * n - 1.0) * cell_m)
             }),
-            epoch: 0,
-            last_set: (0, -1),
             fits: [Fit::NONE; TRACKED_FITS],
         }
     }
@@ -131,8 +126,9 @@ impl TerrainMemory {
     pub fn clear(&mut self) {
         self.id = [i64::MIN; CELLS];
         self.last = None;
-        // Two: no fit survives it, even one a single write behind.
-        self.epoch += 2;
+        for f in self.fits.iter_mut() {
+            f.valid = false;
+        }
     }
 
     /// Ring slot of a cell: `CELLS` is a power of two, so masking the two's
@@ -158,8 +154,11 @@ impl TerrainMemory {
             let last = floor_i64(hi * self.per_m - 0.5);
             if last - first < (CELLS / 4) as i64 {
                 if first <= last {
-                    self.epoch += 1;
-                    self.last_set = (first, last);
+                    // The sums of a fit whose cells share a slot with
+                    // those set here no longer hold.
+                    for f in self.fits.iter_mut() {
+                        f.valid &= !aliases((first, last), f.lo, f.hi);
+                    }
                 }
                 let grad = (value - v0) / dx;
                 for c in first..=last {
@@ -220,9 +219,7 @@ impl TerrainMemory {
             return None;
         }
         let mut f = self.fits[which];
-        let current = f.epoch == self.epoch
-            || (f.epoch.wrapping_add(1) == self.epoch && !self.aliases(self.last_set, f.lo, f.hi));
-        let slide = current
+        let slide = f.valid
             && f.slides < REFIT_EVERY
             && lo <= f.hi
             && hi >= f.lo
@@ -258,7 +255,7 @@ impl TerrainMemory {
                 f.push_back(self.value[Self::slot(c)]);
             }
         }
-        f.epoch = self.epoch;
+        f.valid = true;
         self.fits[which] = f;
         let n = (hi - lo + 1) as usize;
         Some((f.sk - 0.5 * (n - 1) as f64 * f.sy) * self.fit_scale[n])
@@ -279,19 +276,6 @@ impl TerrainMemory {
             let first = CELLS - start;
             known(&self.id[start..], lo) && known(&self.id[..n - first], lo + first as i64)
         }
-    }
-
-    /// Whether cells `set.0..=set.1` share a slot with any of `lo..=hi`.
-    fn aliases(&self, set: (i64, i64), lo: i64, hi: i64) -> bool {
-        let (a, b) = set;
-        if b < a || hi < lo {
-            return false;
-        }
-        if b - a + 1 >= CELLS as i64 || hi - lo + 1 >= CELLS as i64 {
-            return true;
-        }
-        let m = CELLS as i64;
-        (a - lo).rem_euclid(m) <= hi - lo || (lo - a).rem_euclid(m) <= b - a
     }
 
     /// The value recorded at `x_m`, if that cell was written during the
@@ -360,6 +344,19 @@ pub fn seed_plane(ax: &[f64; WHEELS], h: &[f64; WHEELS], track_m: f64) -> [f64; 
     plane
 }
 
+/// Whether cells `set.0..=set.1` (fewer than `CELLS / 4`) share a ring
+/// slot with any of `lo..=hi` (fewer than `CELLS / 2`, or none if
+/// `hi < lo`): the distance from either range's first cell to the other's,
+/// around the ring, falls within the other.
+#[inline]
+fn aliases(set: (i64, i64), lo: i64, hi: i64) -> bool {
+    const MASK: u64 = CELLS as u64 - 1;
+    let (a, b) = set;
+    hi >= lo
+        && ((a.wrapping_sub(lo) as u64 & MASK) <= (hi - lo) as u64
+            || (lo.wrapping_sub(a) as u64 & MASK) <= (b - a) as u64)
+}
+
 /// Whether `ids` are the cells `c0, c0 + 1, ...` (each slot holds the cell
 /// it was last written for).
 #[inline]
@@ -372,13 +369,49 @@ fn known(ids: &[i64], c0: i64) -> bool {
 }
 
 /// `x.floor() as i64` without libm's software `floor` (the baseline x86-64
-/// target has no SSE4.1 rounding instruction). Saturates like `as`.
+/// target has no SSE4.1 rounding instruction) and without `as`'s checks:
+/// adding 1.5 · 2⁵² rounds `x` to the nearest integer, which then sits in
+/// the sum's low mantissa bits; one less where that rounded up. Exact for
+/// |x| < 2⁵⁰ (a cell index: 5.6 · 10¹² m of 5 mm cells); anything larger is
+/// taken as ±2⁵⁰, and NaN gives some index (whose cells are then unknown).
 #[inline]
 fn floor_i64(x: f64) -> i64 {
-    let c = x as i64;
-    if (c as f64) > x {
-        c - 1
-    } else {
-        c
+    const SHIFT: f64 = 6_755_399_441_055_744.0;
+    const LIMIT: f64 = (1u64 << 50) as f64;
+    let x = x.clamp(-LIMIT, LIMIT);
+    let t = x + SHIFT;
+    let r = (t.to_bits() as i64).wrapping_sub(SHIFT.to_bits() as i64);
+    r - i64::from(t - SHIFT > x)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The shifted floor against libm's, over integers, halves, values an
+    /// ulp either side of them, and a deterministic sweep, both signs.
+    #[test]
+    fn floor_matches_libm() {
+        let mut xs = vec![0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 2.5, -2.5, 1e15, -1e15];
+        for k in -2000i64..2000 {
+            let c = k as f64 * 0.5;
+            xs.extend([c, c.next_up(), c.next_down()]);
+        }
+        let mut u = 0x9e37_79b9_7f4a_7c15u64;
+        for _ in 0..200_000 {
+            u ^= u << 13;
+            u ^= u >> 7;
+            u ^= u << 17;
+            let m = (u >> 11) as f64 / (1u64 << 53) as f64;
+            let e = ((u >> 3) % 48) as i32;
+            xs.push((m - 0.5) * 2f64.powi(e));
+        }
+        for x in xs {
+            assert_eq!(floor_i64(x), x.floor() as i64, "{x:e}");
+        }
+        let big = (1u64 << 50) as f64;
+        assert_eq!(floor_i64(1e300), big as i64);
+        assert_eq!(floor_i64(f64::NEG_INFINITY), -big as i64);
+        let _ = floor_i64(f64::NAN);
     }
 }
