@@ -549,6 +549,7 @@ def simulate(args):
     rolled = [0.0] * 4
     moved = [0.0] * 4
     prev = rover.wheel_centres()
+    ground_speed = None
     cmd = [0.0] * 4
     for k in range(steps):
         utime = 1_000_000 + k * int(round(dt * 1e6))
@@ -568,8 +569,9 @@ def simulate(args):
         elif args.controller == "oracle":
             cmd = rover.oracle(v, yaw_rate, dt)
         else:
+            measured = rover.wheel_speeds() if ground_speed is None else ground_speed
             speeds = [s + args.wheel_speed_noise_mps * rng.standard_normal()
-                      if args.wheel_speed_noise_mps > 0 else s for s in rover.wheel_speeds()]
+                      if args.wheel_speed_noise_mps > 0 else s for s in measured]
             cmd = daemon.step(utime, v, yaw_rate, roll_m, pitch_m, yaw_m, rocker_m, speeds,
                               rates_m)
             if daemon.heights is not None and k > 0:
@@ -582,6 +584,15 @@ def simulate(args):
         work += w
         absw += a
         now = rover.wheel_centres()
+        if args.wheel_speeds == "progress":
+            # Each wheel centre's speed along its path over the period just
+            # run, signed along the heading: what a wheel that never slips
+            # would read (a ground-speed sensor), for the next sample.
+            _, _, yaw_now = rover.attitude()
+            head = np.array([math.cos(yaw_now), math.sin(yaw_now), 0.0])
+            ground_speed = [math.copysign(float(np.linalg.norm(now[i] - prev[i])) / dt,
+                                          float(np.dot(now[i] - prev[i], head)))
+                            for i in range(4)]
         for i in range(4):
             moved[i] += float(np.linalg.norm(now[i] - prev[i]))
             rolled[i] += abs(float(rover.data.qvel[rover.wheel_dof[i]])) * rover.radius * dt
@@ -606,6 +617,9 @@ def simulate(args):
         "seed": args.seed,
         # The sensor realism switches of this run (all zero: ideal sensors).
         "realism": {k: getattr(args, k) for k in REALISM},
+        # What ROVER_WHEEL_STATE's speeds were: the joints' surface speeds,
+        # or the wheel centres' progress (no slip in them).
+        "wheel_speeds": args.wheel_speeds,
         "dt_s": args.dt,
         "ground": args.ground,
         "field_dx_m": args.field_dx if args.ground == "hfield" else None,
@@ -698,6 +712,10 @@ def main():
                    help="correlation time of the IMU noise (0: white), s")
     p.add_argument("--imu-bias-walk-deg", type=float, default=0.0,
                    help="random walk of the IMU bias, degrees per sqrt(s)")
+    p.add_argument("--wheel-speeds", choices=["joint", "progress"], default="joint",
+                   help="ROVER_WHEEL_STATE's speeds: the wheel joints' surface speeds, or each "
+                        "wheel centre's progress along its path (what a wheel that never slips "
+                        "would read: a ground-speed sensor)")
     p.add_argument("--wheel-speed-noise-mps", type=float, default=0.0,
                    help="RMS noise on the published wheel speeds, m/s")
     p.add_argument("--gyro", action="store_true",
