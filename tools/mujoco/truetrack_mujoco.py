@@ -17,7 +17,10 @@ Controllers:
            centre over the coming step (no daemon): the floor for any
            estimator that commands speeds
   daemon   lockstep with `truetrack run` over LCM: the node publishes
-           ROVER_DRIVE, ROVER_ROCKER, ROVER_WHEEL_STATE and then ROVER_IMU
+           ROVER_DRIVE, ROVER_ROCKER, ROVER_WHEEL_STATE (the wheel joints'
+           surface speeds; with --wheel-speeds progress each wheel centre's
+           progress along its path, as a wheel that never slips would read
+           it) and then ROVER_IMU
            with the simulated time in `utime`, waits for the ROVER_WHEEL_CMD
            whose `source_utime` is that sample's, and applies it for the next
            control period. Deterministic, and faster than real time.
@@ -584,11 +587,11 @@ def simulate(args):
         work += w
         absw += a
         now = rover.wheel_centres()
+        _, _, yaw_now = rover.attitude()
         if args.wheel_speeds == "progress":
             # Each wheel centre's speed along its path over the period just
             # run, signed along the heading: what a wheel that never slips
             # would read (a ground-speed sensor), for the next sample.
-            _, _, yaw_now = rover.attitude()
             head = np.array([math.cos(yaw_now), math.sin(yaw_now), 0.0])
             ground_speed = [math.copysign(float(np.linalg.norm(now[i] - prev[i])) / dt,
                                           float(np.dot(now[i] - prev[i], head)))
@@ -597,7 +600,6 @@ def simulate(args):
             moved[i] += float(np.linalg.norm(now[i] - prev[i]))
             rolled[i] += abs(float(rover.data.qvel[rover.wheel_dof[i]])) * rover.radius * dt
         prev = now
-        _, _, yaw_now = rover.attitude()
         max_yaw = max(max_yaw, abs(wrap(yaw_now - yaw0 - ref_yaw[k])))
     _, _, yaw_end = rover.attitude()
     x_end = float(rover.data.xpos[rover.chassis][0])
