@@ -587,17 +587,18 @@ def simulate(args):
         work += w
         absw += a
         now = rover.wheel_centres()
+        step = [now[i] - prev[i] for i in range(4)]
+        length = [float(np.linalg.norm(d)) for d in step]
         _, _, yaw_now = rover.attitude()
         if args.wheel_speeds == "progress":
             # Each wheel centre's speed along its path over the period just
             # run, signed along the heading: what a wheel that never slips
             # would read (a ground-speed sensor), for the next sample.
             head = np.array([math.cos(yaw_now), math.sin(yaw_now), 0.0])
-            ground_speed = [math.copysign(float(np.linalg.norm(now[i] - prev[i])) / dt,
-                                          float(np.dot(now[i] - prev[i], head)))
+            ground_speed = [math.copysign(length[i] / dt, float(np.dot(step[i], head)))
                             for i in range(4)]
         for i in range(4):
-            moved[i] += float(np.linalg.norm(now[i] - prev[i]))
+            moved[i] += length[i]
             rolled[i] += abs(float(rover.data.qvel[rover.wheel_dof[i]])) * rover.radius * dt
         prev = now
         max_yaw = max(max_yaw, abs(wrap(yaw_now - yaw0 - ref_yaw[k])))
