@@ -659,6 +659,13 @@ void Bridge::init_node(int i, bool reset_fault) {
 }
 
 void Bridge::start(int reset_mask, int which) {
+  // A drive whose heartbeat is still missing and that is not being
+  // configured now would be enabled unheard, and sent the planner's speed:
+  // the recovery waits for it (its heartbeat's return schedules it).
+  for (int i = 0; i < kWheels; ++i)
+    if (w_[i].lost && !((which >> i) & 1))
+      throw StartupError(who(i) +
+                         ": heartbeat still lost; the others stay stopped until it is back");
   mode_ = Mode::kStarting;
   fault_.clear();
   for (int i = 0; i < kWheels; ++i)

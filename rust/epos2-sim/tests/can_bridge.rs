@@ -994,6 +994,53 @@ fn a_drive_that_lost_its_heartbeat_but_hears_is_stopped_then_recovered() {
     s.wait_running(START_S);
 }
 
+/// Two drives lose their heartbeats and one of them comes back: the
+/// recovery that configures it must not enable the rover while the other
+/// is still unheard (it would be enabled blind and sent the planner's
+/// speed). Only when both are back does the rover drive again.
+#[test]
+#[ignore = "run by can_suite inside tools/canvm"]
+fn a_drive_still_unheard_holds_the_recovery_of_another() {
+    let s = Stack::driving();
+    s.inject("2 heartbeat-stop");
+    s.wait("heartbeat lost on node 2", 5.0, |o| {
+        o.status
+            .as_ref()
+            .is_some_and(|st| st.fault.contains("node 2 (FR): heartbeat lost"))
+    });
+    s.inject("1 heartbeat-stop");
+    s.wait("node 1 unheard too", 5.0, |o| {
+        o.status.as_ref().is_some_and(|st| {
+            st.heartbeat_age[0] > 0.25 && st.state[0] == DriveStatusT::STATE_UNKNOWN
+        })
+    });
+    let back = Instant::now();
+    s.inject("1 heartbeat-start");
+    // Node 1's return starts a recovery, which fails on node 2 ...
+    s.wait("the recovery to fail on node 2", 10.0, |o| {
+        o.status
+            .as_ref()
+            .is_some_and(|st| st.fault.contains("node 2 (FR): heartbeat still lost"))
+    });
+    // ... and is tried again over its backoff, while nothing is told to
+    // move (the planner's commands keep coming).
+    thread::sleep(Duration::from_secs(2));
+    assert!(s.status().unwrap().fault.contains("node 2 (FR)"));
+    for node in 1..=4 {
+        let moving: Vec<_> = s
+            .rpdos(node, back)
+            .into_iter()
+            .filter(|r| r.1 != 0)
+            .collect();
+        assert!(
+            moving.is_empty(),
+            "node {node} was sent {moving:?} while node 2 was unheard"
+        );
+    }
+    s.inject("2 heartbeat-start");
+    s.wait_running(START_S);
+}
+
 #[test]
 #[ignore = "run by can_suite inside tools/canvm"]
 fn a_real_fault_at_start_holds_the_drives_until_a_reset() {
