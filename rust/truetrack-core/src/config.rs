@@ -126,7 +126,7 @@ impl Default for DerivativeConfig {
 /// and what the rocker encoder reads with the rocker level. Each is taken
 /// off every sample before anything else. `truetrack calibrate LOG`
 /// measures them from a drive on level ground.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SensorConfig {
     /// IMU roll on level ground, degrees.
@@ -135,6 +135,24 @@ pub struct SensorConfig {
     pub imu_pitch_offset_deg: f64,
     /// Rocker encoder reading with the rocker level, degrees.
     pub rocker_zero_deg: f64,
+    /// Learn what is left of the rocker's zero error while driving, from a
+    /// twist of the wheel heights that stays the same over more than a
+    /// wheelbase ([`crate::rocker_zero`]), up to 3°.
+    pub learn_rocker_zero: bool,
+    /// The travel over which the learned zero follows, m.
+    pub rocker_zero_learn_m: f64,
+}
+
+impl Default for SensorConfig {
+    fn default() -> Self {
+        Self {
+            imu_roll_offset_deg: 0.0,
+            imu_pitch_offset_deg: 0.0,
+            rocker_zero_deg: 0.0,
+            learn_rocker_zero: true,
+            rocker_zero_learn_m: 1.0,
+        }
+    }
 }
 
 /// Use of the IMU's gyro, when samples come with body rates
@@ -408,7 +426,10 @@ impl ControllerConfig {
                 ..GyroConfig::default()
             },
             heading: HeadingConfig::default(),
-            sensors: SensorConfig::default(),
+            sensors: SensorConfig {
+                learn_rocker_zero: false,
+                ..SensorConfig::default()
+            },
             compensation: CompensationConfig {
                 mode: CompensationMode::Paper,
                 max_slope_deg: 90.0,
@@ -496,6 +517,7 @@ impl ControllerConfig {
                 ));
             }
         }
+        positive("sensors.rocker_zero_learn_m", z.rocker_zero_learn_m, 1000.0)?;
         let h = &self.heading;
         non_negative("heading.kp", h.kp, 100.0)?;
         non_negative("heading.ki", h.ki, 100.0)?;

@@ -20,6 +20,7 @@ use crate::noise::NoiseEstimator;
 use crate::prediction::Prediction;
 use crate::preview::Preview;
 use crate::rate_limit::RateLimit;
+use crate::rocker_zero::RockerZero;
 use crate::slope::{paper_slopes, Progress};
 
 /// Time constant of the attitude noise estimate, s.
@@ -92,6 +93,10 @@ pub struct Output {
     /// since the controller started: its slope-aware odometry, from the
     /// wheels' speeds and their paths' slopes.
     pub odometry_m: [f64; 2],
+    /// What is left of the rocker encoder's zero error, learned while
+    /// driving ([`crate::rocker_zero`]), rad: taken off the rocker angle
+    /// after `sensors.rocker_zero_deg`.
+    pub rocker_zero_learned: f64,
 }
 
 /// Why a sample was rejected. The controller's state is unchanged.
@@ -146,6 +151,8 @@ pub struct Controller {
     rates: Option<[f64; 3]>,
     /// The sensors' zeros, rad: IMU roll, IMU pitch, rocker.
     zeros: [f64; 3],
+    /// What is left of the rocker's zero error, learned.
+    rocker_zero: RockerZero,
     /// Heading hold.
     heading: HeadingHold,
     /// Stage 2, the ground plane.
@@ -200,6 +207,7 @@ impl Controller {
                 cfg.sensors.imu_pitch_offset_deg.to_radians(),
                 cfg.sensors.rocker_zero_deg.to_radians(),
             ],
+            rocker_zero: RockerZero::new(&cfg.geometry, cfg.sensors.rocker_zero_learn_m),
             heading: HeadingHold::new(cfg.heading),
             estimator: Estimator::new(cfg.estimator),
             derivative: Derivative::new(d.window, d.window_s),
@@ -222,6 +230,12 @@ impl Controller {
         &self.cfg
     }
 
+    /// The rocker encoder's zero in use, degrees: the configured one plus
+    /// what was learned while driving ([`crate::rocker_zero`]).
+    pub fn rocker_zero_deg(&self) -> f64 {
+        (self.zeros[2] + self.rocker_zero.learned()).to_degrees()
+    }
+
     /// The last command, m/s.
     pub fn last_command(&self) -> [f64; WHEELS] {
         self.limits.last()
@@ -242,6 +256,7 @@ impl Controller {
         self.prediction.reset();
         self.progress.reset();
         self.anchor.reset();
+        self.rocker_zero.restart();
     }
 
     /// Record `cmd` as the last command, sent at sample time `utime` (µs):
@@ -350,14 +365,15 @@ impl Controller {
         let dt = self.validate(s)?;
         // The sensors' zeros (0 unless calibrated: then exactly the sample).
         let z = self.zeros;
+        let learned = self.rocker_zero.learned();
         let corrected;
-        let s = if z == [0.0; 3] {
+        let s = if z == [0.0; 3] && learned == 0.0 {
             s
         } else {
             corrected = Sample {
                 roll: s.roll - z[0],
                 pitch: s.pitch - z[1],
-                rocker: s.rocker - z[2],
+                rocker: s.rocker - z[2] - learned,
                 ..*s
             };
             &corrected
@@ -378,6 +394,16 @@ impl Controller {
         let (h, ax) = self
             .arm
             .heights_and_x(self.cfg.kinematics, roll, pitch, s.rocker);
+        if self.cfg.sensors.learn_rocker_zero
+            && dt > 0.0
+            && self
+                .rocker_zero
+                .update(&h, roll, pitch, s.rocker, s.forward * dt)
+        {
+            // What was recorded with the old zero climbs by its error every
+            // wheelbase: start the recording afresh.
+            self.preview.clear();
+        }
         let est = self.estimator.update(&h, dt);
         self.drives.update(dt);
         let mut series = [0.0; 12];
@@ -399,6 +425,7 @@ impl Controller {
             rate_noise_rad_s: rate_noise,
             attitude,
             yaw_correction: hold.rate,
+            rocker_zero_learned: self.rocker_zero.learned(),
             heading_error: hold.error,
             ..Output::default()
         };

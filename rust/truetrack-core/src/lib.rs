@@ -8,7 +8,8 @@
 //!
 //! The step runs its stages in order ([`controller`]), each in the module
 //! named after it:
-//! 1. the sensors' zeros, the attitude's noise ([`noise`]) and the gyro's
+//! 1. the sensors' zeros (the rocker's learned while driving:
+//!    [`rocker_zero`]), the attitude's noise ([`noise`]) and the gyro's
 //!    fusion ([`attitude`]); heading hold ([`heading`], off by default);
 //! 2. eqs. 1-4, the kinematic model: [`kinematics`] (eq. 4 is fixed there);
 //! 3. Algorithm 1, the ground plane: [`estimator`];
@@ -39,6 +40,7 @@ pub mod noise;
 pub mod prediction;
 pub mod preview;
 pub mod rate_limit;
+pub mod rocker_zero;
 pub mod slope;
 pub mod terrain_memory;
 pub mod trig;

@@ -91,9 +91,14 @@ proptest! {
         forward in -1.0f64..1.0, n in 20usize..60,
     ) {
         // Without the anchored preview, nothing but wheel motion makes a
-        // slope: constant readings are level ground.
+        // slope: constant readings are level ground. (With the rocker's
+        // zero learned, a constant twist is taken for the encoder's error
+        // after 1.5 wheelbases, and the correction, while it moves, moves
+        // the heights: by 1e-4 m/s of command here, which exact equality
+        // would not allow.)
         let mut unanchored = Profile::Truetrack.config();
         unanchored.preview.anchor = false;
+        unanchored.sensors.learn_rocker_zero = false;
         for cfg in [Profile::Paper.config(), unanchored] {
             let steps: Vec<Step> = (0..n)
                 .map(|_| Step { dt_us: 50_000, roll, pitch, rocker, forward, yaw_rate: 0.0 })

@@ -449,6 +449,36 @@ fn model_mismatch_figures() {
     }
 }
 
+/// A rocker encoder whose zero is off (not calibrated), on a long drive
+/// over level ground, where `off` goes straight: without the learner the
+/// anchored preview's recording climbs by the error every wheelbase,
+/// opposite on the two sides, and the rover turns (0.25° at 0.25°, 0.83°
+/// at 0.5°, 2.5° at −1°, after 26 m); the learner takes the error off and
+/// the drive stays within 0.15° (measured: 0.001°, 0.005° and 0.07°).
+#[test]
+fn a_mis_zeroed_rocker_is_learned_on_a_long_level_drive() {
+    let level = "name = \"level\"\nforward_mps = 0.13\ncontrol_hz = 20\nduration_s = 200.0\n\
+                 [terrain]\nkind = \"flat\"\n";
+    let mut unlearned = ControllerConfig::truetrack();
+    unlearned.sensors.learn_rocker_zero = false;
+    let unlearned = ControllerChoice::Custom("unlearned", unlearned);
+    for (zero_deg, at_least) in [(0.25, 0.2), (0.5, 0.6), (-1.0, 2.0)] {
+        let mut sc = Scenario::from_toml(level, "level").unwrap();
+        sc.truth.rocker_zero_deg = Some(zero_deg);
+        let yaw = |c| {
+            run(&sc, c, RunOptions::default())
+                .unwrap()
+                .metrics
+                .end_yaw_deg
+        };
+        let (without, with, off) = (yaw(unlearned), yaw(TT), yaw(OFF));
+        println!("rocker zero {zero_deg:+}°: end yaw {without:+.3}° unlearned, {with:+.3}° learned, {off:+.3}° off");
+        assert!(off.abs() < 0.01, "{off}");
+        assert!(without.abs() > at_least, "{without}");
+        assert!(with.abs() < 0.15, "{with}");
+    }
+}
+
 /// The controller's odometry is slope-aware: on the paper's trapezoid the
 /// right wheels roll up and down 45° faces, so they roll further than the
 /// rover moves; each side's odometry must follow the distance the rover's

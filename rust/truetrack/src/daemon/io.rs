@@ -623,6 +623,16 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
     };
     publisher.publish(&lcm, &last);
     let (rejected, merged) = sup.as_ref().map_or((-1, 0), |s| (s.rejected(), s.merged()));
+    if let Some(s) = &sup {
+        let zero = s.rocker_zero_deg();
+        if (zero - cfg.controller.sensors.rocker_zero_deg).abs() >= 0.05 {
+            eprintln!(
+                "truetrack: the rocker encoder's zero was learned at {zero:+.2}° (configured \
+                 {:+.2}°); `rocker_zero_deg = {zero:.2}` in [controller.sensors] starts from it",
+                cfg.controller.sensors.rocker_zero_deg
+            );
+        }
+    }
     eprintln!(
         "truetrack: stopped after {} steps, {} inputs rejected, {} IMU samples merged \
          (above trigger.max_rate_hz), {} met awake (rt.anticipate_us), {} publish failures, \

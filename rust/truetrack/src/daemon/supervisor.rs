@@ -177,6 +177,11 @@ impl Supervisor {
         })
     }
 
+    /// The rocker encoder's zero in use, degrees (configured and learned).
+    pub fn rocker_zero_deg(&self) -> f64 {
+        self.ctl.rocker_zero_deg()
+    }
+
     /// IMU samples merged so far (they came faster than `max_rate_hz`, or
     /// too late to step on).
     pub fn merged(&self) -> u64 {
