@@ -33,6 +33,10 @@ pub const STEADY_WHEELBASES: f64 = 1.5;
 /// terrain, or an encoder that needs `truetrack calibrate`.
 pub const MAX_RAD: f64 = 0.052_359_877_559_829_89;
 
+/// The attitudes learned on: `roll² + pitch² + rocker²` below this, rad²
+/// (each about 20° at most).
+pub const MODERATE_RAD2: f64 = 0.36;
+
 /// A change of the learned zero that clears the preview's memory, rad
 /// (0.2°).
 pub const CLEAR_RAD: f64 = 0.003_490_658_503_988_659;
@@ -103,14 +107,17 @@ impl RockerZero {
         rocker: f64,
         travel_m: f64,
     ) -> bool {
-        // ∂twist/∂θ: roll and pitch scale the body's twist by their cosines
-        // (the footprint's own twist is zero).
-        let slope = -self.reach_m * rocker.cos() * roll.cos() * pitch.cos();
-        // (NaN fails every comparison, so it counts as too small here.)
-        let usable = slope.abs() > 0.1 * self.reach_m;
-        if !usable {
+        // Learned on moderate attitudes only (NaN fails the comparison too),
+        // where ∂twist/∂θ = −ℓ cos φ cos θ cos(roll) cos(pitch) (roll and
+        // pitch scale the body's twist by their cosines; the footprint's
+        // own twist is zero) is within 1 % of its second-order form, which
+        // costs no trigonometry.
+        let sq = rocker * rocker + roll * roll + pitch * pitch;
+        let moderate = sq < MODERATE_RAD2;
+        if !moderate {
             return false;
         }
+        let slope = -self.reach_m * (1.0 - 0.5 * sq);
         // The zero error the uncorrected angle implies: what must stay the
         // same (the learning itself moves the corrected twist).
         let total = twist(h) / slope + self.learned;
@@ -147,7 +154,13 @@ mod tests {
     #[test]
     fn attitude_scales_the_twist_and_the_rocker_moves_it() {
         let g = Geometry::ORYX2;
-        for (roll, pitch, rocker) in [(0.0, 0.0, 0.0), (0.2, -0.3, 0.15), (-0.4, 0.1, -0.3)] {
+        for (roll, pitch, rocker) in [
+            (0.0, 0.0, 0.0),
+            (0.2, -0.3, 0.15),
+            (-0.4, 0.1, -0.3),
+            (0.35, -0.2, 0.3),
+            (0.0, 0.55, 0.2),
+        ] {
             let (level, _) = exact_z_x(&g, 0.0, 0.0, rocker);
             let (h, _) = exact_z_x(&g, roll, pitch, rocker);
             let scaled = twist(&level) * roll.cos() * pitch.cos();
@@ -161,6 +174,12 @@ mod tests {
             let slope = (twist(&h2) - twist(&h)) / e;
             let want = -g.arm_m * g.phi_rad().cos() * rocker.cos() * roll.cos() * pitch.cos();
             assert!((slope - want).abs() < 1e-6, "{slope} vs {want}");
+            // The learner's second-order form, where it learns.
+            let sq: f64 = roll * roll + pitch * pitch + rocker * rocker;
+            if sq < MODERATE_RAD2 {
+                let approx = -g.arm_m * g.phi_rad().cos() * (1.0 - 0.5 * sq);
+                assert!((approx / want - 1.0).abs() < 0.01, "{approx} vs {want}");
+            }
         }
     }
 

@@ -454,7 +454,7 @@ fn model_mismatch_figures() {
 /// anchored preview's recording climbs by the error every wheelbase,
 /// opposite on the two sides, and the rover turns (0.25° at 0.25°, 0.83°
 /// at 0.5°, 2.5° at −1°, after 26 m); the learner takes the error off and
-/// the drive stays within 0.15° (measured: 0.001°, 0.005° and 0.07°).
+/// the drive stays within 0.15° (measured: 0.001°, 0.03° and 0.12°).
 #[test]
 fn a_mis_zeroed_rocker_is_learned_on_a_long_level_drive() {
     let level = "name = \"level\"\nforward_mps = 0.13\ncontrol_hz = 20\nduration_s = 200.0\n\
