@@ -31,7 +31,7 @@ pub const STEADY_WHEELBASES: f64 = 1.5;
 
 /// The largest zero error learned, rad (3°): a twist beyond it is
 /// terrain, or an encoder that needs `truetrack calibrate`.
-pub const MAX_RAD: f64 = 0.052_359_877_559_829_89;
+pub const MAX_RAD: f64 = std::f64::consts::PI / 60.0;
 
 /// The attitudes learned on: `roll² + pitch² + rocker²` below this, rad²
 /// (each about 20° at most).
@@ -39,7 +39,7 @@ pub const MODERATE_RAD2: f64 = 0.36;
 
 /// A change of the learned zero that clears the preview's memory, rad
 /// (0.2°).
-pub const CLEAR_RAD: f64 = 0.003_490_658_503_988_659;
+pub const CLEAR_RAD: f64 = std::f64::consts::PI / 900.0;
 
 /// The twist of four wheel heights (FL, FR, RL, RR), m: a quarter of
 /// `FL − FR − RL + RR`.
@@ -62,8 +62,9 @@ pub struct RockerZero {
     learned: f64,
     /// The learned zero when the preview's memory was last cleared.
     cleared: f64,
-    /// The uncorrected twist at the start of the current steady stretch,
-    /// m, and the travel since, m.
+    /// The zero error the uncorrected angle implied at the start of the
+    /// current steady stretch, rad (NaN: none started), and the travel
+    /// since, m.
     start: f64,
     travelled_m: f64,
 }
