@@ -686,8 +686,10 @@ fn sigterm_ends_on_zero_and_sigkill_leaves_it_to_the_bridge() {
     }
     let mut r = Rig::new(&[]);
     r.drive_normally();
-    r.signal("-TERM");
+    // The clock starts before the signal: `kill` returns only after the
+    // daemon may have published its zero already.
     let t = Instant::now();
+    r.signal("-TERM");
     thread::sleep(Duration::from_millis(300));
     let (st, err) = r.finish();
     assert!(st.success(), "{err}");
