@@ -528,11 +528,6 @@ impl Sim {
         v
     }
 
-    #[doc(hidden)]
-    pub fn zz_wheel_x(&self) -> [f64; WHEELS] {
-        self.wheel_x
-    }
-
     /// Heading error from the commanded path (yaw − yaw_rate·t), rad.
     pub fn yaw_error(&self) -> f64 {
         self.yaw - self.scenario.yaw_rate * self.t_us as f64 * 1e-6
