@@ -318,6 +318,13 @@ impl Stack {
 
     /// Recovered: all four enabled with no fault, then wheel states (fresh
     /// ones) at the commanded speed.
+    /// Wait until the published fault names `text`.
+    fn wait_fault(&self, text: &str, secs: f64) {
+        self.wait(&format!("the fault {text:?}"), secs, |o| {
+            o.status.as_ref().is_some_and(|st| st.fault.contains(text))
+        });
+    }
+
     fn wait_running(&self, secs: f64) {
         self.wait("all four enabled and no fault", secs, |o| {
             o.status.as_ref().is_some_and(|s| {
@@ -928,11 +935,7 @@ fn a_power_cycled_drive_is_configured_again() {
     let s = Stack::driving();
     let t = Instant::now();
     s.inject("3 reboot");
-    s.wait("the reboot noticed", 5.0, |o| {
-        o.status
-            .as_ref()
-            .is_some_and(|st| st.fault.contains("node 3 (RL): boot-up message"))
-    });
+    s.wait_fault("node 3 (RL): boot-up message", 5.0);
     // The others were quick-stopped meanwhile.
     s.wait("quick stop of the others", 5.0, |o| {
         o.frames
@@ -955,11 +958,7 @@ fn a_drive_that_lost_its_heartbeat_but_hears_is_stopped_then_recovered() {
     let s = Stack::driving();
     let t = Instant::now();
     s.inject("2 heartbeat-stop");
-    s.wait("heartbeat lost on node 2", 5.0, |o| {
-        o.status
-            .as_ref()
-            .is_some_and(|st| st.fault.contains("node 2 (FR): heartbeat lost"))
-    });
+    s.wait_fault("node 2 (FR): heartbeat lost", 5.0);
     // Quick stop to node 2 itself, then NMT Stop, repeated.
     s.wait("quick stop and NMT stop for node 2", 5.0, |o| {
         let qs = o
@@ -1003,11 +1002,7 @@ fn a_drive_that_lost_its_heartbeat_but_hears_is_stopped_then_recovered() {
 fn a_drive_still_unheard_holds_the_recovery_of_another() {
     let s = Stack::driving();
     s.inject("2 heartbeat-stop");
-    s.wait("heartbeat lost on node 2", 5.0, |o| {
-        o.status
-            .as_ref()
-            .is_some_and(|st| st.fault.contains("node 2 (FR): heartbeat lost"))
-    });
+    s.wait_fault("node 2 (FR): heartbeat lost", 5.0);
     s.inject("1 heartbeat-stop");
     s.wait("node 1 unheard too", 5.0, |o| {
         o.status.as_ref().is_some_and(|st| {
@@ -1017,11 +1012,7 @@ fn a_drive_still_unheard_holds_the_recovery_of_another() {
     let back = Instant::now();
     s.inject("1 heartbeat-start");
     // Node 1's return starts a recovery, which fails on node 2 ...
-    s.wait("the recovery to fail on node 2", 10.0, |o| {
-        o.status
-            .as_ref()
-            .is_some_and(|st| st.fault.contains("node 2 (FR): heartbeat still lost"))
-    });
+    s.wait_fault("node 2 (FR): heartbeat still lost", 10.0);
     // ... and is tried again over its backoff, while nothing is told to
     // move (the planner's commands keep coming).
     thread::sleep(Duration::from_secs(2));
