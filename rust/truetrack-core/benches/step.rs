@@ -1,5 +1,7 @@
 //! One full controller step (kinematics + estimator + compensation) per
-//! profile and estimator.
+//! profile and estimator, on smooth attitudes; and the truetrack profile
+//! on attitudes with 0.1° of noise (`profile/truetrack-noisy`), where its
+//! estimator follows the ground set over time.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use truetrack_core::{Controller, ControllerConfig, EstimatorKind};
@@ -13,6 +15,10 @@ fn bench(c: &mut Criterion) {
             "profile/truetrack".to_string(),
             ControllerConfig::truetrack(),
         ),
+        (
+            "profile/truetrack-noisy".to_string(),
+            ControllerConfig::truetrack(),
+        ),
     ];
     for kind in EstimatorKind::ALL {
         let mut cfg = ControllerConfig::truetrack();
@@ -23,7 +29,11 @@ fn bench(c: &mut Criterion) {
     for (name, cfg) in cases {
         let mut ctl = Controller::new(cfg).unwrap();
         // Inputs are made before timing, so only the step is measured.
-        let inputs = common::attitudes();
+        let inputs = if name.ends_with("-noisy") {
+            common::noisy_attitudes()
+        } else {
+            common::attitudes()
+        };
         let mut k: i64 = 0;
         g.bench_function(name, |b| {
             b.iter(|| {

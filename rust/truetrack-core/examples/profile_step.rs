@@ -3,6 +3,7 @@
 //! `perf record -g target/release/examples/profile_step`, or fewer steps
 //! under an instruction counter:
 //! `valgrind --tool=callgrind target/release/examples/profile_step 100000`.
+//! `profile_step N noisy` steps the attitudes with 0.1° of noise instead.
 
 use truetrack_core::{Controller, ControllerConfig};
 
@@ -11,7 +12,11 @@ mod common;
 
 fn main() {
     let mut ctl = Controller::new(ControllerConfig::truetrack()).unwrap();
-    let inputs = common::attitudes();
+    let inputs = if std::env::args().nth(2).as_deref() == Some("noisy") {
+        common::noisy_attitudes()
+    } else {
+        common::attitudes()
+    };
     let mut acc = 0.0;
     let t = std::time::Instant::now();
     let n: i64 = match std::env::args().nth(1) {

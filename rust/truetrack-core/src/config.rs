@@ -410,6 +410,10 @@ impl ControllerConfig {
             kinematics: KinematicModel::Paper,
             estimator: EstimatorConfig {
                 kind: EstimatorKind::Paper,
+                hypotheses: crate::hypotheses::HypothesesConfig {
+                    enabled: false,
+                    ..Default::default()
+                },
                 ..EstimatorConfig::default()
             },
             derivative: DerivativeConfig {
@@ -468,6 +472,12 @@ impl ControllerConfig {
         let e = &self.estimator;
         non_negative("estimator.hysteresis_m", e.hysteresis_m, 1.0)?;
         non_negative("estimator.agreement_mps", e.agreement_mps, 10.0)?;
+        let h = &e.hypotheses;
+        positive("estimator.hypotheses.excursion_mps", h.excursion_mps, 10.0)?;
+        positive("estimator.hypotheses.model_noise_m", h.model_noise_m, 0.1)?;
+        non_negative("estimator.hypotheses.switch_nats", h.switch_nats, 1000.0)?;
+        non_negative("estimator.hypotheses.min_noise_deg", h.min_noise_deg, 10.0)?;
+        non_negative("estimator.hypotheses.max_noise_deg", h.max_noise_deg, 10.0)?;
         let d = &self.derivative;
         if !(2..=crate::derivative::MAX_WINDOW).contains(&d.window) {
             return Err(ConfigError::invalid(

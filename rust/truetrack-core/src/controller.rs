@@ -209,7 +209,7 @@ impl Controller {
             ],
             rocker_zero: RockerZero::new(&cfg.geometry, cfg.sensors.rocker_zero_learn_m),
             heading: HeadingHold::new(cfg.heading),
-            estimator: Estimator::new(cfg.estimator),
+            estimator: Estimator::for_geometry(cfg.estimator, &cfg.geometry),
             derivative: Derivative::new(d.window, d.window_s),
             height_gain,
             drives: DriveModel::new(cfg.actuator),
@@ -404,7 +404,12 @@ impl Controller {
             // wheelbase: start the recording afresh.
             self.preview.clear();
         }
-        let est = self.estimator.update(&h, dt);
+        let est_noise = if fused {
+            self.fusion.fused_noise(noise, rate_noise, self.period_s)
+        } else {
+            noise
+        };
+        let est = self.estimator.update_with_noise(&h, dt, est_noise);
         self.drives.update(dt);
         let mut series = [0.0; 12];
         series[..WHEELS].copy_from_slice(&est.track);

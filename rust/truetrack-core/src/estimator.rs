@@ -16,6 +16,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::WHEELS;
+use crate::hypotheses::{Hypotheses, HypothesesConfig};
 
 /// Which ground-plane estimator runs. Selectable by name in the config.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -81,6 +82,9 @@ pub struct EstimatorConfig {
     /// Two wheels whose vertical velocities differ by less than this move
     /// with the same ground (`consensus`), m/s.
     pub agreement_mps: f64,
+    /// `consensus` under a noisy attitude: the ground set followed over
+    /// time ([`crate::hypotheses`]).
+    pub hypotheses: HypothesesConfig,
 }
 
 impl Default for EstimatorConfig {
@@ -89,6 +93,7 @@ impl Default for EstimatorConfig {
             kind: EstimatorKind::Consensus,
             hysteresis_m: 0.002,
             agreement_mps: 0.02,
+            hypotheses: HypothesesConfig::default(),
         }
     }
 }
@@ -175,11 +180,19 @@ pub struct Estimator {
     prev_track: [f64; WHEELS],
     hole_mode: bool,
     started: bool,
+    hypotheses: Hypotheses,
 }
 
 impl Estimator {
-    /// A new estimator with no history.
+    /// A new estimator with no history, for ORYX 2.0's geometry.
     pub fn new(cfg: EstimatorConfig) -> Self {
+        Self::for_geometry(cfg, &crate::geometry::Geometry::ORYX2)
+    }
+
+    /// A new estimator with no history, for a rover of this geometry (the
+    /// levers of its height noise).
+    pub fn for_geometry(cfg: EstimatorConfig, g: &crate::geometry::Geometry) -> Self {
+        let pitch_lever = g.arm_m * g.phi_deg.to_radians().cos();
         Self {
             cfg,
             reference: 0,
@@ -188,12 +201,19 @@ impl Estimator {
             prev_track: [0.0; WHEELS],
             hole_mode: false,
             started: false,
+            hypotheses: Hypotheses::new(cfg.hypotheses, g.wheel_y_m(), pitch_lever),
         }
     }
 
     /// Forget all history (after a gap or restart).
     pub fn reset(&mut self) {
-        *self = Self::new(self.cfg);
+        self.reference = 0;
+        self.ground = 0b1111;
+        self.prev_h = [0.0; WHEELS];
+        self.prev_track = [0.0; WHEELS];
+        self.hole_mode = false;
+        self.started = false;
+        self.hypotheses.reset();
     }
 
     /// Which estimator this is.
@@ -202,8 +222,15 @@ impl Estimator {
     }
 
     /// Feed the kinematic heights of one step (m) taken `dt` seconds after
-    /// the previous one.
+    /// the previous one, with a quiet attitude.
     pub fn update(&mut self, h: &[f64; WHEELS], dt: f64) -> Estimate {
+        self.update_with_noise(h, dt, 0.0)
+    }
+
+    /// Feed the kinematic heights of one step (m) taken `dt` seconds after
+    /// the previous one, from an attitude of this noise (rad RMS per
+    /// sample, measured).
+    pub fn update_with_noise(&mut self, h: &[f64; WHEELS], dt: f64, noise_rad: f64) -> Estimate {
         let est = if !self.started {
             self.first(h)
         } else {
@@ -211,7 +238,7 @@ impl Estimator {
                 EstimatorKind::Paper => self.paper(h),
                 EstimatorKind::Lowest => self.switching(h, false),
                 EstimatorKind::Hysteresis => self.switching(h, true),
-                EstimatorKind::Consensus => self.consensus(h, dt),
+                EstimatorKind::Consensus => self.consensus(h, dt, noise_rad),
             }
         };
         self.started = true;
@@ -294,11 +321,21 @@ impl Estimator {
     /// kept (continuity), and failing that the lower pair (a positive
     /// obstacle is the likelier one). Bumps and holes are handled alike,
     /// and a switch of reference never causes a jump.
-    fn consensus(&self, h: &[f64; WHEELS], dt: f64) -> Estimate {
+    ///
+    /// With a noisy attitude no two wheels agree, and the ground set is
+    /// followed over time instead ([`crate::hypotheses`]).
+    fn consensus(&mut self, h: &[f64; WHEELS], dt: f64, noise_rad: f64) -> Estimate {
         let mut d = [0.0; WHEELS];
         for i in 0..WHEELS {
             d[i] = h[i] - self.prev_h[i];
         }
+        if dt > 0.0 && self.hypotheses.active(noise_rad) {
+            let (c, ground) = self.hypotheses.update(&d, noise_rad, dt);
+            return self.ground_step(&d, c, ground);
+        }
+        // The median decides: the hypotheses start afresh when they are
+        // next used.
+        self.hypotheses.reset();
         let mut idx = [0usize, 1, 2, 3];
         // Sort four indices by d: a fixed network, no allocation.
         // Branch-free: on noisy data each comparison is a coin toss.
@@ -341,6 +378,12 @@ impl Estimator {
                 (0.5 * (d[idx[2]] + d[idx[3]]), high)
             }
         };
+        self.ground_step(&d, c, ground)
+    }
+
+    /// The estimate for height changes `d` (m) when the ground moved by `c`
+    /// (m) and the wheels of `ground` are on it.
+    fn ground_step(&self, d: &[f64; WHEELS], c: f64, ground: u8) -> Estimate {
         let mut track = [0.0; WHEELS];
         for i in 0..WHEELS {
             track[i] = self.prev_track[i] + d[i] - c;

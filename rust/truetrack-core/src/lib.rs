@@ -12,7 +12,8 @@
 //!    [`rocker_zero`]), the attitude's noise ([`noise`]) and the gyro's
 //!    fusion ([`attitude`]); heading hold ([`heading`], off by default);
 //! 2. eqs. 1-4, the kinematic model: [`kinematics`] (eq. 4 is fixed there);
-//! 3. Algorithm 1, the ground plane: [`estimator`];
+//! 3. Algorithm 1, the ground plane: [`estimator`] (under a noisy attitude,
+//!    its ground set followed over time: [`hypotheses`]);
 //! 4. rates: [`derivative`] (a least-squares span that follows the noise);
 //! 5. the anchor on recorded ground: [`anchor`];
 //! 6. slopes and each side's progress, from the wheels' own speeds
@@ -35,6 +36,7 @@ pub mod estimator;
 pub mod flags;
 pub mod geometry;
 pub mod heading;
+pub mod hypotheses;
 pub mod kinematics;
 pub mod noise;
 pub mod prediction;

@@ -72,13 +72,22 @@ fn long_run_allocates_nothing() {
     );
     let before = ALLOCS.load(Ordering::SeqCst);
     let mut sum = 0.0;
+    let mut noisy = 0;
     for c in controllers.iter_mut() {
         for k in 0..100_000i64 {
             let x = k as f64 * 0.003;
+            // About 0.1° of attitude noise on alternate stretches: the
+            // consensus estimator then follows its ground set over time.
+            let n = if (k / 3000) % 2 == 1 {
+                let u = |a: f64| ((k as f64 * a).sin() * 43_758.545).fract();
+                [0.003 * u(12.9898), 0.003 * u(78.233)]
+            } else {
+                [0.0; 2]
+            };
             let s = Sample {
                 utime: k * 50_000,
-                roll: 0.1 * x.sin(),
-                pitch: 0.08 * (0.7 * x).cos(),
+                roll: 0.1 * x.sin() + n[0],
+                pitch: 0.08 * (0.7 * x).cos() + n[1],
                 rocker: 0.12 * (1.3 * x).sin(),
                 forward: 0.13,
                 yaw_rate: 0.05 * (0.1 * x).sin(),
@@ -89,7 +98,10 @@ fn long_run_allocates_nothing() {
                 c.set_body_rates([0.01 * x.cos(), -0.02 * x.sin(), 0.05]);
             }
             match c.step(&s) {
-                Ok(o) => sum += o.wheel_velocity[1],
+                Ok(o) => {
+                    sum += o.wheel_velocity[1];
+                    noisy += usize::from(o.angle_noise_rad > 0.05f64.to_radians());
+                }
                 Err(e) => panic!("{e}"),
             }
             if k % 10_000 == 5_000 {
@@ -107,5 +119,9 @@ fn long_run_allocates_nothing() {
     let after = ALLOCS.load(Ordering::SeqCst);
     MEASURED.with(|m| m.set(false));
     assert!(sum.is_finite());
+    assert!(
+        noisy > 100_000,
+        "the noisy stretches were measured as such: {noisy}"
+    );
     assert_eq!(after - before, 0, "allocations in the hot loop");
 }

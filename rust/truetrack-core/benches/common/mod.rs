@@ -1,7 +1,9 @@
 //! The step benchmark's inputs, shared by `benches/step.rs` and the
 //! `profile_step` and `stage_costs` examples, so that their figures are of
 //! the same work: 4096 attitudes along slow sinusoids (±0.1 rad roll, ±0.08
-//! pitch, ±0.12 rocker), stepped at 20 Hz and 0.13 m/s.
+//! pitch, ±0.12 rocker), stepped at 20 Hz and 0.13 m/s; and the same
+//! with 0.1° RMS of white noise on roll and pitch, the realistic IMU,
+//! under which `consensus` follows its ground set over time.
 
 use truetrack_core::Sample;
 
@@ -12,6 +14,29 @@ pub fn attitudes() -> Vec<(f64, f64, f64)> {
             let x = k as f64 * 0.003;
             (0.1 * x.sin(), 0.08 * x.cos(), 0.12 * (1.3 * x).sin())
         })
+        .collect()
+}
+
+/// The attitudes with 0.1° RMS of white noise on roll and pitch (a fixed
+/// generator: the same noise in every run). `stage_costs` steps only the
+/// smooth ones.
+#[allow(dead_code)]
+pub fn noisy_attitudes() -> Vec<(f64, f64, f64)> {
+    let mut state: u64 = 0x9e37_79b9_7f4a_7c15;
+    let mut uniform = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        ((state >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    };
+    let sigma = 0.1f64.to_radians();
+    let mut gauss = move || {
+        let (a, b) = (uniform(), uniform());
+        (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
+    };
+    attitudes()
+        .into_iter()
+        .map(|(r, p, k)| (r + sigma * gauss(), p + sigma * gauss(), k))
         .collect()
 }
 
