@@ -84,7 +84,11 @@ const REBUILD: f64 = 0.1;
 #[serde(deny_unknown_fields, default)]
 pub struct HypothesesConfig {
     /// Follow the hypotheses over time when the attitude is noisy; off,
-    /// `consensus` is the median of each step alone.
+    /// `consensus` is the median of each step alone. Off by default: on
+    /// the home simulator it takes the realistic trapezoid from 0.21° to
+    /// 0.09°, but in the independent MuJoCo simulation it gains nothing on
+    /// the realistic, noisy and gyro trapezoids and loses the field one
+    /// (0.41° → 0.68° at friction 1.0; docs/paper.md).
     pub enabled: bool,
     /// RMS vertical speed of a wheel off the ground plane, m/s: a step's
     /// excursion is this times the interval (on the 45° trapezoid at
@@ -109,7 +113,7 @@ pub struct HypothesesConfig {
 impl Default for HypothesesConfig {
     fn default() -> Self {
         Self {
-            enabled: true,
+            enabled: false,
             excursion_mps: 0.1,
             model_noise_m: 3e-4,
             switch_nats: 10.0,
@@ -179,11 +183,6 @@ impl Hypotheses {
             constant: [0.0; 11],
             score: [0.0; 11],
         }
-    }
-
-    /// The tuning in use.
-    pub fn config(&self) -> &HypothesesConfig {
-        &self.cfg
     }
 
     /// Forget the scores (all hypotheses equal again).
@@ -327,6 +326,15 @@ mod tests {
         }
     }
 
+    const ON: HypothesesConfig = HypothesesConfig {
+        enabled: true,
+        excursion_mps: 0.1,
+        model_noise_m: 3e-4,
+        switch_nats: 10.0,
+        min_noise_deg: 0.04,
+        max_noise_deg: 0.35,
+    };
+
     const ROLL: f64 = 0.4305;
     const PITCH: f64 = 0.3264;
 
@@ -370,7 +378,7 @@ mod tests {
 
     #[test]
     fn all_four_on_the_ground_give_the_noise_free_mean() {
-        let mut h = Hypotheses::new(HypothesesConfig::default(), ROLL, PITCH);
+        let mut h = Hypotheses::new(ON, ROLL, PITCH);
         let sigma = 0.1f64.to_radians();
         let mut a = Attitude::new(7, sigma);
         for k in 0..200 {
@@ -394,7 +402,7 @@ mod tests {
     /// seeds 5, 11 and 99: 2.1-2.3 mm against 8.5-12 mm).
     #[test]
     fn one_rockers_opposite_excursions_are_told_from_noise() {
-        let mut h = Hypotheses::new(HypothesesConfig::default(), ROLL, PITCH);
+        let mut h = Hypotheses::new(ON, ROLL, PITCH);
         let sigma = 0.1f64.to_radians();
         let mut a = Attitude::new(11, sigma);
         let x = 0.005;
@@ -423,7 +431,7 @@ mod tests {
 
     #[test]
     fn one_wheel_off_the_ground_is_found_and_left_out() {
-        let mut h = Hypotheses::new(HypothesesConfig::default(), ROLL, PITCH);
+        let mut h = Hypotheses::new(ON, ROLL, PITCH);
         let sigma = 0.1f64.to_radians();
         let mut a = Attitude::new(3, sigma);
         let mut right = 0;
@@ -443,23 +451,29 @@ mod tests {
 
     #[test]
     fn quiet_or_very_noisy_attitudes_leave_the_decision_to_the_median() {
-        let h = Hypotheses::new(HypothesesConfig::default(), ROLL, PITCH);
+        let h = Hypotheses::new(ON, ROLL, PITCH);
         assert!(!h.active(0.02f64.to_radians()));
         assert!(h.active(0.1f64.to_radians()));
         assert!(!h.active(0.5f64.to_radians()));
         assert!(!h.active(f64::NAN));
         let off = HypothesesConfig {
             enabled: false,
-            ..Default::default()
+            ..ON
         };
         assert!(!Hypotheses::new(off, ROLL, PITCH).active(1.0));
+        // The tests' tuning is the default's, switched on.
+        let default = HypothesesConfig {
+            enabled: true,
+            ..Default::default()
+        };
+        assert_eq!(ON, default);
     }
 
     #[test]
     fn a_mirrored_step_is_decided_as_the_mirror() {
         let sigma = 0.1f64.to_radians();
         let mut a = Attitude::new(5, sigma);
-        let mut h = Hypotheses::new(HypothesesConfig::default(), ROLL, PITCH);
+        let mut h = Hypotheses::new(ON, ROLL, PITCH);
         let mut hm = h.clone();
         for k in 0..300 {
             let x = 0.004 * ((k / 40) % 3) as f64;
@@ -481,7 +495,7 @@ mod tests {
 
     #[test]
     fn the_matrices_are_made_again_only_for_a_real_change() {
-        let mut h = Hypotheses::new(HypothesesConfig::default(), ROLL, PITCH);
+        let mut h = Hypotheses::new(ON, ROLL, PITCH);
         let d = [0.001, 0.0, -0.001, 0.0];
         h.update(&d, 0.002, 0.05);
         assert!(!h.stale(0.00201, 0.0501));

@@ -57,6 +57,10 @@ fn long_run_allocates_nothing() {
         c.estimator.kind = kind;
         configs.push(c);
     }
+    // The ground set followed over time (off by default).
+    let mut c = ControllerConfig::truetrack();
+    c.estimator.hypotheses.enabled = true;
+    configs.push(c);
     let mut controllers: Vec<Controller> = configs
         .into_iter()
         .map(|c| Controller::new(c).unwrap())
@@ -77,7 +81,8 @@ fn long_run_allocates_nothing() {
         for k in 0..100_000i64 {
             let x = k as f64 * 0.003;
             // About 0.1° of attitude noise on alternate stretches: the
-            // consensus estimator then follows its ground set over time.
+            // consensus estimator with its hypotheses on then follows its
+            // ground set over time.
             let n = if (k / 3000) % 2 == 1 {
                 let u = |a: f64| ((k as f64 * a).sin() * 43_758.545).fract();
                 [0.003 * u(12.9898), 0.003 * u(78.233)]

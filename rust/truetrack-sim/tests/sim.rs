@@ -286,11 +286,9 @@ fn paper_trapezoid_figures() {
 }
 
 /// The realistic trapezoid over all 200 evaluation seeds. Measured: off
-/// 8.789°, paper 1.949° ± 0.052, truetrack 0.085° ± 0.005 (± one standard
-/// error; 0.208° ± 0.012 with each step's median as the ground); the
-/// claims (truetrack within 0.11°, the measured mean with three standard
-/// errors and a hundredth, and under a fifteenth of the paper's method)
-/// must hold by three standard errors.
+/// 8.789°, paper 1.949° ± 0.052, truetrack 0.208° ± 0.012 (± one standard
+/// error); the claims (truetrack within 0.25°, under a seventh of the
+/// paper's method) must hold by three standard errors.
 #[test]
 fn realistic_trapezoid_figures() {
     let n = 200;
@@ -306,9 +304,9 @@ fn realistic_trapezoid_figures() {
         tt.se()
     );
     assert!((7.0..=9.0).contains(&off.mean()));
-    assert!(at_most(&tt, 0.11), "truetrack {:?}", tt.spread());
+    assert!(at_most(&tt, 0.25), "truetrack {:?}", tt.spread());
     assert!(
-        below(&tt, 1.0 / 15.0, &paper),
+        below(&tt, 1.0 / 7.0, &paper),
         "truetrack {:?} vs paper {:?}",
         tt.spread(),
         paper.spread()
@@ -320,10 +318,7 @@ fn realistic_trapezoid_figures() {
 /// the noise and lengthens its derivative's span. Against the same
 /// controller held to the old fixed span and a configured 0.1°, over the
 /// 200 evaluation seeds (measured: see the printout and
-/// docs/controller.md), it must stay under 0.6 of it (measured: 0.277°
-/// against 0.604° at 0.3°, 0.363° against 1.864° at 0.5°; the held
-/// controller also gains from the ground set followed over time, which
-/// takes its noise as configured).
+/// docs/controller.md), it must stay under half.
 #[test]
 fn unknown_attitude_noise_figures() {
     let n = 200;
@@ -331,15 +326,15 @@ fn unknown_attitude_noise_figures() {
     told.derivative.angle_noise_deg = Some(0.1);
     told.derivative.adaptive_span = false;
     let told = ControllerChoice::Custom("told-0.1", told);
-    // Bounds: the measured means (0.277° ± 0.014, 0.363° ± 0.021) plus
-    // three standard errors, plus a hundredth: a change of float order (an
-    // ulp in a sine) moves a 200-seed mean by a few thousandths.
-    for (noise, bound) in [(0.3, 0.33), (0.5, 0.44)] {
+    // Bounds: the measured means (0.396°, 0.433°) plus three standard
+    // errors, plus a hundredth: a change of float order (an ulp in a sine)
+    // moves a 200-seed mean by a few thousandths (0.432° to 0.433° here).
+    for (noise, bound) in [(0.3, 0.48), (0.5, 0.51)] {
         let mut sc = Scenario::builtin("paper-trapezoid-realistic").unwrap();
         sc.realism.imu_noise_deg = noise;
         let what = format!("{noise}° noise");
         let f = (told, "told 0.1° with a fixed span");
-        let tt = compare(&what, &sc, (TT, "truetrack"), f, 0.6, n);
+        let tt = compare(&what, &sc, (TT, "truetrack"), f, 0.5, n);
         assert!(at_most(&tt, bound), "{noise}°: {:?}", tt.spread());
     }
 }
@@ -367,11 +362,9 @@ fn heading_hold_figures() {
 
 /// Heading hold follows the IMU's yaw, so that yaw's noise and drift are
 /// its limits: with 0.1° of yaw noise and a drift of 0.01°/s (an AHRS
-/// without a magnetometer) on the realistic trapezoid, the feedforward
-/// alone does better than heading hold (measured: 0.082° ± 0.004 against
-/// 0.140° ± 0.007), and hold is held to its measured figure. Hold is for
-/// an IMU whose yaw does not drift; at 0.03°/s it ends 0.40° off
-/// (docs/paper.md).
+/// without a magnetometer) it must still beat the feedforward alone on the
+/// realistic trapezoid (measured: 0.140° ± 0.007 against 0.230° ± 0.013).
+/// At 0.03°/s of drift it no longer does (0.401° ± 0.008; docs/paper.md).
 #[test]
 fn heading_hold_on_a_drifting_yaw() {
     let n = 200;
@@ -381,35 +374,29 @@ fn heading_hold_on_a_drifting_yaw() {
     sc.realism.imu_yaw_drift_dps = 0.01;
     let what = "yaw noise 0.1°, drift 0.01°/s";
     let (h, f) = ((hold, "with heading hold"), (TT, "feedforward"));
-    compare(what, &sc, f, h, 1.0, n);
-    let held = on_evaluation(&sc, hold, n);
-    // The measured mean plus three standard errors and a hundredth.
-    assert!(at_most(&held, 0.17), "{:?}", held.spread());
+    compare(what, &sc, h, f, 1.0, n);
 }
 
 /// The wheels' lateral position as it is: a rover whose wheels run on a
 /// 0.76 m track inside pivots 0.861 m apart, with the controller told
 /// (`geometry.wheel_lateral_m = 0.38`) or not (ρ/2), over the evaluation
-/// seeds. Told, it must do better on the realistic and gyro trapezoids;
-/// on the field trapezoid, where slip and correlated noise dominate, the
-/// two are within a spread of each other (measured: 0.297° ± 0.015
-/// against 0.305° ± 0.016), and told must not be worse by a tenth.
+/// seeds. Told, it must do better on every noisy trapezoid.
 #[test]
 fn the_wheels_lateral_position_is_its_own_parameter() {
     let n = 200;
     let mut told = ControllerConfig::truetrack();
     told.geometry.wheel_lateral_m = Some(0.38);
     let told = ControllerChoice::Custom("wheels-0.38", told);
-    for (name, k) in [
-        ("paper-trapezoid-realistic", 1.0),
-        ("paper-trapezoid-field", 1.1),
-        ("paper-trapezoid-gyro", 1.0),
+    for name in [
+        "paper-trapezoid-realistic",
+        "paper-trapezoid-field",
+        "paper-trapezoid-gyro",
     ] {
         let mut sc = Scenario::builtin(name).unwrap();
         sc.truth.wheel_track_m = Some(0.76);
         let what = format!("{name}, wheels on 0.76 m");
         let (r, a) = ((told, "told 0.38 m"), (TT, "assumed at ρ/2"));
-        compare(&what, &sc, r, a, k, n);
+        compare(&what, &sc, r, a, 1.0, n);
     }
 }
 
@@ -417,16 +404,14 @@ fn the_wheels_lateral_position_is_its_own_parameter() {
 /// geometry by ρ and ℓ ±3 %, φ ±1°, the wheel radius ±5 mm and the
 /// rocker encoder's zero ±0.5°, all at once, both ways, over the
 /// evaluation seeds. The aim is 0.5° on the realistic trapezoid and 15 %
-/// of `off` on rough ground; measured (see the printout: 0.752° ± 0.010
-/// and 0.611° ± 0.007, 25 % and 22 %), the shorter arm misses it (ℓ − 3 %
-/// alone: 0.76° on the tuning seeds, as the preview then reads the
-/// recorded ground 2 cm from where the trailing wheel is; every other
-/// error alone stays at or below 0.14°). The bounds are the measured
-/// figures with three standard errors to spare: a regression gate, not
-/// the aim.
+/// of `off` on rough ground; measured (see the printout), the shorter arm
+/// misses it (ℓ − 3 % alone: 0.59° and 24 % on the tuning seeds, as the
+/// preview then reads the recorded ground 2 cm from where the trailing
+/// wheel is). The bounds are the measured figures with three standard
+/// errors to spare: a regression gate, not the aim.
 #[test]
 fn model_mismatch_figures() {
-    const BOUND: [f64; 2] = [0.79, 0.35];
+    const BOUND: [f64; 2] = [0.63, 0.35];
     let g = Geometry::ORYX2;
     for sign in [1.0, -1.0] {
         let truth = truetrack_sim::body::Truth {
@@ -544,9 +529,8 @@ fn gyro_figures() {
 /// The field trapezoid: noise three times the defaults' reference,
 /// correlated, filtered, late and drifting, and wheels that slip.
 /// Measured over 200 evaluation seeds: off 8.822°, paper 3.95°, truetrack
-/// 0.359° ± 0.018 (0.505° ± 0.028 with each step's median as the
-/// ground). The claims: truetrack under a sixth of the paper's method and
-/// the paper's under `off` (paired), and truetrack within 0.42° (the
+/// 0.505° ± 0.028. The claims: truetrack under half of the paper's method
+/// and the paper's under `off` (paired), and truetrack within 0.60° (the
 /// measured mean, three standard errors and a hundredth).
 #[test]
 fn field_trapezoid_figures() {
@@ -563,18 +547,18 @@ fn field_trapezoid_figures() {
         tt.se()
     );
     assert!(
-        below(&tt, 1.0 / 6.0, &paper),
+        below(&tt, 0.5, &paper),
         "truetrack {:?} vs paper {:?}",
         tt.spread(),
         paper.spread()
     );
     assert!(below(&paper, 1.0, &off));
-    assert!(at_most(&tt, 0.42), "truetrack {:?}", tt.spread());
+    assert!(at_most(&tt, 0.60), "truetrack {:?}", tt.spread());
 }
 
 /// The deterministic suite (one run each: its ground has no seed) holds
 /// truetrack to a tenth of `off`; rough ground, over 200 evaluation seeds
-/// (measured: off 1.116° ± 0.063, truetrack 0.084° ± 0.006, 7.6 %), to
+/// (measured: off 1.116° ± 0.063, truetrack 0.087° ± 0.006, 7.8 %), to
 /// an eighth of `off` by three standard errors of the paired differences:
 /// 10 % is within the spread of 200 seeds, so it is not claimed.
 #[test]
@@ -855,5 +839,45 @@ fn commands_do_not_alternate_on_steep_ramps() {
         );
         assert!(worst < 0.01, "{deg}°: commands alternate by {worst} m/s");
         assert!(alternations < 15, "{deg}°: {alternations} alternations");
+    }
+}
+
+/// The ground set followed over time (`estimator.hypotheses.enabled`,
+/// off by default) against the default's median of each step, on the home
+/// simulator's noisy trapezoids over the evaluation seeds. Measured:
+/// realistic 0.085° ± 0.005 against 0.208° ± 0.012, field 0.359° ± 0.018
+/// against 0.505° ± 0.028, 0.5° of noise 0.363° ± 0.021 against 0.433°.
+/// It must stay under three quarters of the median's on the realistic
+/// trapezoid (paired, by three standard errors of the differences) and
+/// within 0.11° (the measured mean, three standard errors and a
+/// hundredth), and below the median on the others. It is off by default
+/// because the MuJoCo simulation, which shares none of this one's
+/// contact, does not confirm it (docs/paper.md).
+#[test]
+fn the_ground_set_followed_over_time() {
+    let n = 200;
+    let mut on = ControllerConfig::truetrack();
+    on.estimator.hypotheses.enabled = true;
+    let on = ControllerChoice::Custom("hypotheses", on);
+    let mut noisy = Scenario::builtin("paper-trapezoid-realistic").unwrap();
+    noisy.realism.imu_noise_deg = 0.5;
+    let cases = [
+        (
+            "realistic",
+            Scenario::builtin("paper-trapezoid-realistic").unwrap(),
+            0.75,
+        ),
+        (
+            "field",
+            Scenario::builtin("paper-trapezoid-field").unwrap(),
+            1.0,
+        ),
+        ("0.5° noise", noisy, 1.0),
+    ];
+    for (what, sc, k) in cases {
+        let tt = compare(what, &sc, (on, "followed over time"), (TT, "median"), k, n);
+        if what == "realistic" {
+            assert!(at_most(&tt, 0.11), "{:?}", tt.spread());
+        }
     }
 }
