@@ -404,12 +404,13 @@ impl Controller {
             // wheelbase: start the recording afresh.
             self.preview.clear();
         }
-        let est_noise = if fused {
+        // The noise of the attitude in use: the fused one's when fused.
+        let used_noise = if fused {
             self.fusion.fused_noise(noise, rate_noise, self.period_s)
         } else {
             noise
         };
-        let est = self.estimator.update_with_noise(&h, dt, est_noise);
+        let est = self.estimator.update_with_noise(&h, dt, used_noise);
         self.drives.update(dt);
         let mut series = [0.0; 12];
         series[..WHEELS].copy_from_slice(&est.track);
@@ -444,12 +445,7 @@ impl Controller {
         match self.derivative.slope() {
             None => out.flags |= flags::FIRST_STEP,
             Some(slope) => {
-                let n = if fused {
-                    self.fusion.fused_noise(noise, rate_noise, self.period_s)
-                } else {
-                    noise
-                };
-                let var = self.height_gain * n * n;
+                let var = self.height_gain * used_noise * used_noise;
                 self.compensate(&slope, var, &est.track, &ax, t, dt, &mut out, &mut cmd)
             }
         }
