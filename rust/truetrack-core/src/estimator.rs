@@ -334,7 +334,7 @@ impl Estimator {
             return self.ground_step(&d, c, ground);
         }
         // The median decides: the hypotheses start afresh when they are
-        // next used.
+        // next used (a no-op unless they were used last).
         self.hypotheses.reset();
         let mut idx = [0usize, 1, 2, 3];
         // Sort four indices by d: a fixed network, no allocation.

@@ -140,6 +140,8 @@ pub struct Hypotheses {
     constant: [f64; 11],
     /// Running scores, the best at 0.
     score: [f64; 11],
+    /// The scores are all 0 (nothing to forget).
+    fresh: bool,
 }
 
 /// The larger of two scores (finite: the heights are checked before the
@@ -182,12 +184,16 @@ impl Hypotheses {
             weight: [[0.25; WHEELS]; 11],
             constant: [0.0; 11],
             score: [0.0; 11],
+            fresh: true,
         }
     }
 
     /// Forget the scores (all hypotheses equal again).
     pub fn reset(&mut self) {
-        self.score = [0.0; 11];
+        if !self.fresh {
+            self.score = [0.0; 11];
+            self.fresh = true;
+        }
     }
 
     /// Whether the attitude's noise (rad RMS per sample) is high enough
@@ -294,6 +300,7 @@ impl Hypotheses {
         let arg = score.iter().position(|&s| s == best).unwrap_or(0);
         // The scores are kept shifted so that the best is 0.
         self.score = score.map(|s| s - best);
+        self.fresh = false;
         let ground = |k: usize| {
             let w = &self.weight[k];
             (w[0] * d[0] + w[1] * d[1]) + (w[2] * d[2] + w[3] * d[3])
