@@ -179,6 +179,17 @@ pub struct Controller {
     prev_utime: i64,
 }
 
+/// The bias correction again, with each wheel's own share `k` of the
+/// noise variance `var` ((m/s)²) on its rate (m/s): out of line and cold,
+/// since only the ground set followed over time knows the shares.
+#[cold]
+#[inline(never)]
+fn debias_each(vz: &mut [f64; WHEELS], rate: &[f64], var: f64, k: &[f64; WHEELS]) {
+    for i in 0..WHEELS {
+        vz[i] = debias(rate[i], var * k[i]);
+    }
+}
+
 impl Controller {
     /// Build a controller; the config is validated first.
     pub fn new(cfg: ControllerConfig) -> Result<Self, ConfigError> {
@@ -532,6 +543,12 @@ impl Controller {
             if swing {
                 axr[i] = slope.rate[WHEELS + i];
             }
+        }
+        // Each wheel's own share of the noise, where the estimator knows it
+        // (the ground set followed over time), out of line: the default's
+        // path pays one test for it.
+        if let Some(k) = self.estimator.noise_scale() {
+            debias_each(&mut vz, &slope.rate, var, k);
         }
         // Stage 6a: the anchor corrects the leading wheels' rates.
         if preview.enabled && preview.anchor {

@@ -181,6 +181,8 @@ pub struct Estimator {
     hole_mode: bool,
     started: bool,
     hypotheses: Hypotheses,
+    /// The last step's noise shares, when the hypotheses decided it.
+    noise_scale: Option<[f64; WHEELS]>,
 }
 
 impl Estimator {
@@ -202,6 +204,7 @@ impl Estimator {
             hole_mode: false,
             started: false,
             hypotheses: Hypotheses::new(cfg.hypotheses, g.wheel_y_m(), pitch_lever),
+            noise_scale: None,
         }
     }
 
@@ -214,11 +217,23 @@ impl Estimator {
         self.hole_mode = false;
         self.started = false;
         self.hypotheses.reset();
+        self.noise_scale = None;
     }
 
     /// Which estimator this is.
     pub fn kind(&self) -> EstimatorKind {
         self.cfg.kind
+    }
+
+    /// The attitude noise's variance in each wheel's last `track`, as a
+    /// multiple of the compensation's model of it
+    /// ([`crate::compensation::height_noise_var`], a two-wheel difference),
+    /// when the estimator knows it: the ground set followed over time
+    /// ([`crate::hypotheses`]) takes its ground from a weighted mean of the
+    /// wheels, which cancels some of each wheel's noise or adds to it. None
+    /// otherwise (the model holds).
+    pub fn noise_scale(&self) -> Option<&[f64; WHEELS]> {
+        self.noise_scale.as_ref()
     }
 
     /// Feed the kinematic heights of one step (m) taken `dt` seconds after
@@ -231,6 +246,7 @@ impl Estimator {
     /// the previous one, from an attitude of this noise (rad RMS per
     /// sample, measured).
     pub fn update_with_noise(&mut self, h: &[f64; WHEELS], dt: f64, noise_rad: f64) -> Estimate {
+        self.noise_scale = None;
         let est = if !self.started {
             self.first(h)
         } else {
@@ -330,7 +346,8 @@ impl Estimator {
             d[i] = h[i] - self.prev_h[i];
         }
         if dt > 0.0 && self.hypotheses.active(noise_rad) {
-            let (c, ground) = self.hypotheses.update(&d, noise_rad, dt);
+            let (c, ground, scale) = self.hypotheses.update(&d, noise_rad, dt);
+            self.noise_scale = Some(scale);
             return self.ground_step(&d, c, ground);
         }
         // The median decides: the hypotheses start afresh when they are

@@ -27,7 +27,11 @@
 //! `s_k ← ℓ_k + max(s_k, max_j s_j − K)`. The best one gives the ground
 //! set, and the ground's step is its generalised least-squares estimate
 //! `c = wᵀd`, `w = C⁻¹1 / 1ᵀC⁻¹1` (the plain mean of the four when all are
-//! on the ground: neither noise mode reaches it).
+//! on the ground: neither noise mode reaches it). Each wheel's attitude
+//! noise above that ground, `n_i − wᵀn`, is what the compensation's bias
+//! correction then takes off its rate: with all four on the ground each
+//! keeps its own, half a two-wheel difference's; with one side's pair,
+//! the other side's wheels carry twice the roll lever.
 //!
 //! Outside `min_noise_deg..=max_noise_deg` of measured attitude noise the
 //! median decides: below, the wheels on the ground agree and it is exact;
@@ -71,6 +75,11 @@ const MIRROR: [usize; 11] = {
     m
 };
 
+/// The roll mode's sign on each wheel (left up with positive roll).
+const MODE_ROLL: [f64; WHEELS] = [1.0, -1.0, 1.0, -1.0];
+/// The pitch mode's sign on each wheel (front against rear).
+const MODE_PITCH: [f64; WHEELS] = [1.0, 1.0, -1.0, -1.0];
+
 /// Where each of the ten [`products`] goes under the mirror.
 const MIRROR_PRODUCTS: [usize; 10] = [1, 0, 3, 2, 4, 8, 7, 6, 5, 9];
 
@@ -86,7 +95,7 @@ pub struct HypothesesConfig {
     /// Follow the hypotheses over time when the attitude is noisy; off,
     /// `consensus` is the median of each step alone. Off by default: on
     /// the home simulator it takes the realistic trapezoid from 0.21° to
-    /// 0.09°, but in the independent MuJoCo simulation it gains nothing on
+    /// 0.08°, but in the independent MuJoCo simulation it gains nothing on
     /// the realistic, noisy and gyro trapezoids and loses the field one
     /// (0.41° → 0.68° at friction 1.0; docs/paper.md).
     pub enabled: bool,
@@ -138,6 +147,11 @@ pub struct Hypotheses {
     weight: [[f64; WHEELS]; 11],
     /// `−½ (log det C + log 1ᵀC⁻¹1)` per hypothesis.
     constant: [f64; 11],
+    /// Each wheel's attitude noise in its height above this hypothesis'
+    /// ground (`n_i − wᵀn`, a sample's noise in the two modes), as a
+    /// multiple of a two-wheel difference's (`2 σ² (ρ²/4 + ℓ² cos² φ)`,
+    /// what the compensation's bias correction assumes).
+    spread: [[f64; WHEELS]; 11],
     /// Running scores, the best at 0.
     score: [f64; 11],
     /// The scores are all 0 (nothing to forget).
@@ -183,6 +197,7 @@ impl Hypotheses {
             quad: [[0.0; 10]; 11],
             weight: [[0.25; WHEELS]; 11],
             constant: [0.0; 11],
+            spread: [[1.0; WHEELS]; 11],
             score: [0.0; 11],
             fresh: true,
         }
@@ -276,12 +291,45 @@ impl Hypotheses {
                 self.constant[m] = self.constant[k];
             }
         }
+        // The spreads from the symmetric weights, a set's mirror's copied
+        // (a self-mirrored set's weights are symmetric, so are its spreads).
+        let [y, l] = self.levers;
+        let model = 2.0 * (y * y + l * l);
+        for k in 0..SETS.len() {
+            let m = MIRROR[k];
+            if m < k {
+                let s = self.spread[m];
+                self.spread[k] = [s[1], s[0], s[3], s[2]];
+                continue;
+            }
+            let w = &self.weight[k];
+            // Per radian of each mode: the modes' levers on each wheel,
+            // less the ground's weighted mean of them.
+            let roll_ground = y * ((w[0] - w[1]) + (w[2] - w[3]));
+            let pitch_ground = l * ((w[0] + w[1]) - (w[2] + w[3]));
+            for i in 0..WHEELS {
+                let r = y * MODE_ROLL[i] - roll_ground;
+                let p = l * MODE_PITCH[i] - pitch_ground;
+                self.spread[k][i] = (r * r + p * p) / model;
+            }
+            if m == k {
+                let s = self.spread[k];
+                let (front, rear) = (0.5 * (s[0] + s[1]), 0.5 * (s[2] + s[3]));
+                self.spread[k] = [front, front, rear, rear];
+            }
+        }
     }
 
     /// One step's height changes `d` (m) over `dt` seconds at this angle
-    /// noise (rad RMS per sample): the ground's step (m) and the ground
-    /// set's bits.
-    pub fn update(&mut self, d: &[f64; WHEELS], noise_rad: f64, dt: f64) -> (f64, u8) {
+    /// noise (rad RMS per sample): the ground's step (m), the ground
+    /// set's bits, and each wheel's noise above that ground as a multiple
+    /// of the compensation's model of it.
+    pub fn update(
+        &mut self,
+        d: &[f64; WHEELS],
+        noise_rad: f64,
+        dt: f64,
+    ) -> (f64, u8, [f64; WHEELS]) {
         if self.stale(noise_rad, dt) {
             self.make(noise_rad, dt);
         }
@@ -308,9 +356,11 @@ impl Hypotheses {
         let m = MIRROR[arg];
         if m != arg && self.score[m] == 0.0 {
             // A set and its mirror tie: their mean, which a mirror keeps.
-            return (0.5 * (ground(arg) + ground(m)), SETS[arg] | SETS[m]);
+            let (a, b) = (&self.spread[arg], &self.spread[m]);
+            let spread = std::array::from_fn(|i| 0.5 * (a[i] + b[i]));
+            return (0.5 * (ground(arg) + ground(m)), SETS[arg] | SETS[m], spread);
         }
-        (ground(arg), SETS[arg])
+        (ground(arg), SETS[arg], self.spread[arg])
     }
 }
 
@@ -391,7 +441,7 @@ mod tests {
         for k in 0..200 {
             let c = 0.002 * (k as f64 * 0.1).sin();
             let d = a.step(c, [0.0; 4]);
-            let (got, set) = h.update(&d, sigma, 0.05);
+            let (got, set, _) = h.update(&d, sigma, 0.05);
             if k > 5 {
                 assert_eq!(set, 0b1111, "step {k}");
                 assert!((got - c).abs() < 1e-12, "step {k}: {got} against {c}");
@@ -419,7 +469,7 @@ mod tests {
         for k in 0..n {
             let c = -0.001;
             let d = a.step(c, [0.0, -x, 0.0, x]);
-            let (got, set) = h.update(&d, sigma, 0.05);
+            let (got, set, _) = h.update(&d, sigma, 0.05);
             if k >= 10 {
                 right += usize::from(set == 0b0101);
                 sum += got - c;
@@ -444,7 +494,7 @@ mod tests {
         let mut right = 0;
         for k in 0..100 {
             let d = a.step(0.0005, [0.0, 0.0, 0.004, 0.0]);
-            let (got, set) = h.update(&d, sigma, 0.05);
+            let (got, set, _) = h.update(&d, sigma, 0.05);
             if k >= 5 {
                 right += usize::from(set == 0b1011);
                 if set == 0b1011 {
@@ -485,11 +535,53 @@ mod tests {
         for k in 0..300 {
             let x = 0.004 * ((k / 40) % 3) as f64;
             let d = a.step(0.0003, [x, 0.0, 0.0, -x]);
-            let (c, set) = h.update(&d, sigma, 0.05);
-            let (cm, setm) = hm.update(&[d[1], d[0], d[3], d[2]], sigma, 0.05);
+            let (c, set, s) = h.update(&d, sigma, 0.05);
+            let (cm, setm, sm) = hm.update(&[d[1], d[0], d[3], d[2]], sigma, 0.05);
             assert_eq!(c.to_bits(), cm.to_bits(), "step {k}");
             assert_eq!(mirror_set(set), setm, "step {k}");
+            assert_eq!(
+                [s[1], s[0], s[3], s[2]].map(f64::to_bits),
+                sm.map(f64::to_bits)
+            );
         }
+    }
+
+    /// Each wheel's noise above the ground, against the two-wheel
+    /// difference the bias correction assumes (`2 (y² + l²) σ²`), worked by
+    /// hand: with all four on the ground the ground's step is their mean,
+    /// which neither mode reaches, so each wheel keeps its own noise, half
+    /// the difference's; with the left pair the ground takes the roll
+    /// mode's left lever, so the left wheels keep pitch alone (`l²`) and
+    /// the right ones twice the roll lever and the pitch (`4y² + l²`).
+    #[test]
+    fn each_wheels_noise_above_the_ground_is_the_sets() {
+        let mut h = Hypotheses::new(ON, ROLL, PITCH);
+        let model = 2.0 * (ROLL * ROLL + PITCH * PITCH);
+        // A long interval: a wheel off the ground may have moved far, and
+        // takes (almost) no part in the ground's step.
+        h.make(0.1f64.to_radians(), 1.0);
+        let all = h.spread[0];
+        for s in all {
+            assert!((s - 0.5).abs() < 1e-9, "{all:?}");
+        }
+        let left = SETS.iter().position(|&s| s == 0b0101).unwrap();
+        let s = h.spread[left];
+        // The off-ground wheels' weights are small but not zero (their
+        // excursion's prior is finite), hence the tolerance.
+        let (on, off) = (
+            PITCH * PITCH / model,
+            (4.0 * ROLL * ROLL + PITCH * PITCH) / model,
+        );
+        for (i, want) in [on, off, on, off].into_iter().enumerate() {
+            assert!(
+                (s[i] - want).abs() < 0.02 * want,
+                "wheel {i}: {} against {want}",
+                s[i]
+            );
+        }
+        // The mirror's, mirrored.
+        let right = SETS.iter().position(|&s| s == 0b1010).unwrap();
+        assert_eq!(h.spread[right], [s[1], s[0], s[3], s[2]]);
     }
 
     #[test]

@@ -159,3 +159,38 @@ fn names_round_trip() {
     }
     assert_eq!(EstimatorKind::from_name("median"), None);
 }
+
+/// Which wheels' noise the bias correction takes off: the median's path
+/// leaves the compensation's two-wheel model (no shares), the ground set
+/// followed over time gives each wheel its share above the set it chose,
+/// half the model's with all four on the ground.
+#[test]
+fn the_noise_shares_come_only_from_the_ground_set_followed_over_time() {
+    let mut cfg = EstimatorConfig::default();
+    let mut median = Estimator::new(cfg);
+    cfg.hypotheses.enabled = true;
+    let mut followed = Estimator::new(cfg);
+    let noise = 0.1f64.to_radians();
+    for k in 0..20 {
+        // Level ground rising as one, with a little attitude noise.
+        let n = 0.0004 * if k % 2 == 0 { 1.0 } else { -1.0 };
+        let h = [
+            0.001 * k as f64 + n,
+            0.001 * k as f64 - n,
+            0.001 * k as f64 + n,
+            0.001 * k as f64 - n,
+        ];
+        median.update_with_noise(&h, 0.05, noise);
+        followed.update_with_noise(&h, 0.05, noise);
+        assert_eq!(median.noise_scale(), None, "step {k}");
+        if k > 0 {
+            let s = followed.noise_scale().expect("the hypotheses decided");
+            for share in s {
+                assert!((share - 0.5).abs() < 0.05, "step {k}: {s:?}");
+            }
+        }
+    }
+    // Out of their band (a quiet attitude), the median decides again.
+    followed.update_with_noise(&[0.02; 4], 0.05, 0.0);
+    assert_eq!(followed.noise_scale(), None);
+}

@@ -339,6 +339,41 @@ fn unknown_attitude_noise_figures() {
     }
 }
 
+/// Attitude noise turns the rover only at random at the level the defaults
+/// were tuned at: on the realistic trapezoid (0.1°) the signed end yaw
+/// averages to zero over the evaluation seeds (measured −0.005° ± 0.019,
+/// against a spread of 0.27° from seed to seed; `examples/noise_bias.rs`
+/// prints it, with each wheel's extra distance). Noise adds path to every
+/// wheel through the convexity of `sqrt(vz² + v²)`, and the two sides must
+/// get the same share of it. The bound is the measured mean and three
+/// standard errors (0.062°) with a hundredth to spare, rounded up. At
+/// 0.3° they do not: the
+/// median's mean is +0.12° and the ground set followed over time −0.18°
+/// (docs/paper.md).
+#[test]
+fn attitude_noise_does_not_turn_the_rover_on_average() {
+    let sc = Scenario::builtin("paper-trapezoid-realistic").unwrap();
+    let signed: Vec<f64> = seeds::evaluation(200)
+        .map(|seed| {
+            let o = RunOptions {
+                seed,
+                ..Default::default()
+            };
+            run(&sc, TT, o).unwrap().metrics.end_yaw_deg
+        })
+        .collect();
+    let s = Spread::of(&signed);
+    println!(
+        "realistic, 200 evaluation seeds: signed end yaw {:+.3}° ± {:.3} (spread {:.3}°)",
+        s.mean,
+        s.standard_error(),
+        s.sd
+    );
+    assert!(
+        s.mean.abs() + Z * s.standard_error() <= 0.075,
+        "{s:?}: noise turns the rover one way"
+    );
+}
 /// Heading hold on the realistic and field trapezoids, over the 200
 /// evaluation seeds, against the feedforward alone: it must take off at
 /// least three quarters of what the feedforward leaves.
@@ -845,8 +880,8 @@ fn commands_do_not_alternate_on_steep_ramps() {
 /// The ground set followed over time (`estimator.hypotheses.enabled`,
 /// off by default) against the default's median of each step, on the home
 /// simulator's noisy trapezoids over the evaluation seeds. Measured:
-/// realistic 0.085° ± 0.005 against 0.208° ± 0.012, field 0.359° ± 0.018
-/// against 0.505° ± 0.028, 0.5° of noise 0.363° ± 0.021 against 0.433°.
+/// realistic 0.078° ± 0.005 against 0.208° ± 0.012, field 0.367° ± 0.019
+/// against 0.505° ± 0.028, 0.5° of noise 0.370° ± 0.021 against 0.433°.
 /// It must stay under three quarters of the median's on the realistic
 /// trapezoid (paired, by three standard errors of the differences) and
 /// within 0.11° (the measured mean, three standard errors and a
