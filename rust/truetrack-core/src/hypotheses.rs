@@ -95,9 +95,10 @@ pub struct HypothesesConfig {
     /// Follow the hypotheses over time when the attitude is noisy; off,
     /// `consensus` is the median of each step alone. Off by default: on
     /// the home simulator it takes the realistic trapezoid from 0.21° to
-    /// 0.08°, but in the independent MuJoCo simulation it gains nothing on
-    /// the realistic, noisy and gyro trapezoids and loses the field one
-    /// (0.41° → 0.68° at friction 1.0; docs/paper.md).
+    /// 0.08°, but in the independent MuJoCo simulation it gains little on
+    /// the gyro trapezoid (0.39° → 0.34°), nothing on the realistic and
+    /// noisy ones, and loses the field one (0.41° → 0.68° at friction 1.0),
+    /// where its turn under noise adds to the slip's (docs/paper.md).
     pub enabled: bool,
     /// RMS vertical speed of a wheel off the ground plane, m/s: a step's
     /// excursion is this times the interval (on the 45° trapezoid at
