@@ -229,8 +229,8 @@ impl Hypotheses {
     fn make(&mut self, noise_rad: f64, dt: f64) {
         self.made_for = (noise_rad, dt);
         let step = std::f64::consts::SQRT_2 * noise_rad;
-        let roll = Vector4::new(1.0, -1.0, 1.0, -1.0) * (self.levers[0] * step);
-        let pitch = Vector4::new(1.0, 1.0, -1.0, -1.0) * (self.levers[1] * step);
+        let roll = Vector4::from(MODE_ROLL) * (self.levers[0] * step);
+        let pitch = Vector4::from(MODE_PITCH) * (self.levers[1] * step);
         let e = self.cfg.model_noise_m;
         let noise =
             roll * roll.transpose() + pitch * pitch.transpose() + Matrix4::identity() * (e * e);

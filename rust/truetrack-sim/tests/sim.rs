@@ -35,16 +35,24 @@ impl Runs {
     }
 }
 
+/// The signed end yaw of each of the first `n` evaluation seeds, degrees.
+fn signed_on_evaluation(sc: &Scenario, c: ControllerChoice, n: u64) -> Vec<f64> {
+    seeds::evaluation(n)
+        .map(|seed| {
+            let o = RunOptions {
+                seed,
+                ..Default::default()
+            };
+            run(sc, c, o).unwrap().metrics.end_yaw_deg
+        })
+        .collect()
+}
+
 fn on_evaluation(sc: &Scenario, c: ControllerChoice, n: u64) -> Runs {
     Runs(
-        seeds::evaluation(n)
-            .map(|seed| {
-                let o = RunOptions {
-                    seed,
-                    ..Default::default()
-                };
-                run(sc, c, o).unwrap().metrics.end_yaw_deg.abs()
-            })
+        signed_on_evaluation(sc, c, n)
+            .into_iter()
+            .map(f64::abs)
             .collect(),
     )
 }
@@ -353,16 +361,7 @@ fn unknown_attitude_noise_figures() {
 #[test]
 fn attitude_noise_does_not_turn_the_rover_on_average() {
     let sc = Scenario::builtin("paper-trapezoid-realistic").unwrap();
-    let signed: Vec<f64> = seeds::evaluation(200)
-        .map(|seed| {
-            let o = RunOptions {
-                seed,
-                ..Default::default()
-            };
-            run(&sc, TT, o).unwrap().metrics.end_yaw_deg
-        })
-        .collect();
-    let s = Spread::of(&signed);
+    let s = Spread::of(&signed_on_evaluation(&sc, TT, 200));
     println!(
         "realistic, 200 evaluation seeds: signed end yaw {:+.3}° ± {:.3} (spread {:.3}°)",
         s.mean,
