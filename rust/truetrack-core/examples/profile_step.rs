@@ -3,7 +3,10 @@
 //! `perf record -g target/release/examples/profile_step`, or fewer steps
 //! under an instruction counter:
 //! `valgrind --tool=callgrind target/release/examples/profile_step 100000`.
-//! `profile_step N noisy` steps the attitudes with 0.1° of noise instead.
+//! `profile_step N noisy` steps the attitudes with 0.1° of noise instead,
+//! `profile_step N hypotheses` those with the ground set followed over time
+//! (`estimator.hypotheses.enabled`), and `profile_step N paper` the paper
+//! profile.
 
 use truetrack_core::{Controller, ControllerConfig};
 
@@ -11,8 +14,18 @@ use truetrack_core::{Controller, ControllerConfig};
 mod common;
 
 fn main() {
-    let mut ctl = Controller::new(ControllerConfig::truetrack()).unwrap();
-    let inputs = if std::env::args().nth(2).as_deref() == Some("noisy") {
+    let variant = std::env::args().nth(2);
+    let mut cfg = match variant.as_deref() {
+        Some("paper") => ControllerConfig::paper(),
+        Some("noisy" | "hypotheses") | None => ControllerConfig::truetrack(),
+        Some(other) => panic!("unknown variant `{other}` (noisy, hypotheses or paper)"),
+    };
+    let noisy = matches!(variant.as_deref(), Some("noisy" | "hypotheses"));
+    if variant.as_deref() == Some("hypotheses") {
+        cfg.estimator.hypotheses.enabled = true;
+    }
+    let mut ctl = Controller::new(cfg).unwrap();
+    let inputs = if noisy {
         common::noisy_attitudes()
     } else {
         common::attitudes()

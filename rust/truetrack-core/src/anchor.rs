@@ -48,6 +48,7 @@ impl Anchor {
     /// leading wheel's height is M(x_trail) plus the exact kinematic height
     /// difference of the two wheels.
     #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
     pub fn apply(
         &mut self,
         cfg: &PreviewConfig,

@@ -30,13 +30,32 @@ pub fn eq5(vz: f64, base: f64, tan_max: f64) -> (f64, bool) {
         return (0.0, false);
     }
     let lim = base.abs() * tan_max;
-    let (vz, clamped) = if vz.abs() > lim {
-        (lim.copysign(vz), true)
-    } else {
-        (vz, false)
-    };
+    let clamped = vz.abs() > lim;
+    // Exactly `lim.copysign(vz)` where the clamp acts.
+    let vz = clamp_sym(vz, lim);
     let v = (vz * vz + base * base).sqrt();
     (v.copysign(base), clamped)
+}
+
+/// `x.clamp(-lim, lim)` for `lim ≥ 0` (infinite: no clamp), in plain
+/// comparisons: a min and a max instruction, without `clamp`'s check of
+/// its bounds. NaN stays NaN, as with `clamp`.
+#[inline(always)]
+pub(crate) fn clamp_sym(x: f64, lim: f64) -> f64 {
+    let x = if x > lim { lim } else { x };
+    if x < -lim {
+        -lim
+    } else {
+        x
+    }
+}
+
+/// `a.signum() == b.signum()`, for a `b` that is not NaN: the same sign
+/// bit, and `a` not NaN. Two bit operations, where `signum` takes a
+/// branch or a select for each operand.
+#[inline(always)]
+pub(crate) fn same_sign(a: f64, b: f64) -> bool {
+    (a.to_bits() ^ b.to_bits()) >> 63 == 0 && !a.is_nan()
 }
 
 /// Remove noise bias from a vertical velocity.
@@ -104,4 +123,77 @@ pub fn limit(v: f64, prev: f64, max_speed: f64, max_step: f64) -> (f64, bool) {
         a
     };
     (b, b != v)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Values at the edges: zeros of both signs, infinities, NaN, the
+    /// smallest and largest finite magnitudes, and ordinary ones.
+    fn edges() -> Vec<f64> {
+        let mut v = vec![
+            0.0,
+            -0.0,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            -f64::NAN,
+            f64::MIN_POSITIVE,
+            -f64::MIN_POSITIVE,
+            f64::MAX,
+            f64::MIN,
+            5e-324,
+            -5e-324,
+        ];
+        for k in -40..=40 {
+            let x = k as f64 * 0.137;
+            v.extend([x, x.next_up(), x.next_down()]);
+        }
+        v
+    }
+
+    #[test]
+    fn clamp_sym_is_std_clamp_to_the_bit() {
+        let xs = edges();
+        for &lim in xs.iter().filter(|l| **l >= 0.0) {
+            for &x in &xs {
+                let (got, want) = (clamp_sym(x, lim), x.clamp(-lim, lim));
+                assert!(
+                    got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan()),
+                    "clamp_sym({x:e}, {lim:e}) = {got:e}, clamp gives {want:e}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn same_sign_is_signum_equality() {
+        let xs = edges();
+        for &b in xs.iter().filter(|b| !b.is_nan()) {
+            for &a in &xs {
+                assert_eq!(
+                    same_sign(a, b),
+                    a.signum() == b.signum(),
+                    "same_sign({a:e}, {b:e})"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn eq5_clamps_to_the_slope_limit_with_the_sign_of_vz() {
+        let tan_max = 1.0;
+        for (vz, base, want, clamped) in [
+            (0.3, 0.2, (0.2f64 * 0.2 + 0.2 * 0.2).sqrt(), true),
+            (-0.3, 0.2, (0.2f64 * 0.2 + 0.2 * 0.2).sqrt(), true),
+            (0.1, -0.2, -(0.1f64 * 0.1 + 0.2 * 0.2).sqrt(), false),
+            (0.5, 0.0, 0.0, false),
+        ] {
+            let (v, c) = eq5(vz, base, tan_max);
+            assert_eq!((v, c), (want, clamped), "eq5({vz}, {base})");
+        }
+        let (v, c) = eq5(f64::NAN, 0.2, tan_max);
+        assert!(v.is_nan() && !c, "NaN passes unclamped, as before");
+    }
 }

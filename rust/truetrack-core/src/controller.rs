@@ -5,7 +5,7 @@ use thiserror::Error;
 
 use crate::anchor::Anchor;
 use crate::attitude::AttitudeFilter;
-use crate::compensation::{base_speeds, debias, eq5, height_noise_var};
+use crate::compensation::{base_speeds, debias, eq5, height_noise_var, same_sign};
 use crate::config::{
     CompensationMode, ConfigError, ControllerConfig, REFERENCE_NOISE_DEG, REFERENCE_PERIOD_S,
 };
@@ -177,6 +177,20 @@ pub struct Controller {
     limits: RateLimit,
     epoch: Option<i64>,
     prev_utime: i64,
+}
+
+/// What the compensation stages give the step's output: each wheel's
+/// vertical velocity and path slope, each side's odometry, and the flags
+/// they raised (all zero on a first step, which has no rate yet).
+#[derive(Debug, Clone, Copy, Default)]
+struct Compensated {
+    /// m/s, FL, FR, RL, RR.
+    vertical_velocity: [f64; WHEELS],
+    /// dz/dx, FL, FR, RL, RR.
+    slope: [f64; WHEELS],
+    /// Each side's distance travelled, m.
+    odometry_m: [f64; 2],
+    flags: u32,
 }
 
 /// The bias correction again, with each wheel's own share `k` of the
@@ -429,43 +443,50 @@ impl Controller {
         series[2 * WHEELS..].copy_from_slice(&self.drives.speeds());
         self.derivative.push(t, &series);
         let base = base_speeds(&self.cfg.geometry, s.forward, s.yaw_rate + hold.rate);
-        let mut out = Output {
+        let mut flags = 0;
+        if fused {
+            flags |= flags::GYRO;
+        }
+        if hold.active {
+            flags |= flags::HEADING;
+        }
+        let mut cmd = base;
+        let mut comp = Compensated::default();
+        match self.derivative.slope() {
+            None => flags |= flags::FIRST_STEP,
+            Some(slope) => {
+                let var = self.height_gain * used_noise * used_noise;
+                comp = self.compensate(&slope, var, &est.track, &ax, &base, t, dt, &mut cmd);
+                flags |= comp.flags;
+            }
+        }
+        if self.apply_limits(&mut cmd, s.utime) {
+            flags |= flags::LIMITED;
+        }
+        self.prev_utime = s.utime;
+        // Built in one expression at the end, so that it is written where
+        // the caller receives it, with no copy of the whole.
+        Ok(Output {
+            wheel_velocity: cmd,
             base_velocity: base,
             kinematic_height: h,
             pseudo_height: est.display,
+            vertical_velocity: comp.vertical_velocity,
+            slope: comp.slope,
             reference: est.reference,
             ground_set: est.ground_set,
             estimator: self.estimator.kind(),
+            flags,
             dt_s: dt,
             angle_noise_rad: noise,
             window_s: self.derivative.span(),
             rate_noise_rad_s: rate_noise,
             attitude,
             yaw_correction: hold.rate,
-            rocker_zero_learned: self.rocker_zero.learned(),
             heading_error: hold.error,
-            ..Output::default()
-        };
-        if fused {
-            out.flags |= flags::GYRO;
-        }
-        if hold.active {
-            out.flags |= flags::HEADING;
-        }
-        let mut cmd = base;
-        match self.derivative.slope() {
-            None => out.flags |= flags::FIRST_STEP,
-            Some(slope) => {
-                let var = self.height_gain * used_noise * used_noise;
-                self.compensate(&slope, var, &est.track, &ax, t, dt, &mut out, &mut cmd)
-            }
-        }
-        if self.apply_limits(&mut cmd, s.utime) {
-            out.flags |= flags::LIMITED;
-        }
-        out.wheel_velocity = cmd;
-        self.prev_utime = s.utime;
-        Ok(out)
+            odometry_m: comp.odometry_m,
+            rocker_zero_learned: self.rocker_zero.learned(),
+        })
     }
 
     /// This step's roll and pitch (fused with the gyro's rates when they
@@ -520,11 +541,11 @@ impl Controller {
         height_var: f64,
         track: &[f64; WHEELS],
         ax: &[f64; WHEELS],
+        base: &[f64; WHEELS],
         t: f64,
         dt: f64,
-        out: &mut Output,
         cmd: &mut [f64; WHEELS],
-    ) {
+    ) -> Compensated {
         // The parts of the config this uses (not all of it: a step copies
         // no more than it needs).
         let (prediction, preview) = (self.cfg.prediction, self.cfg.preview);
@@ -535,7 +556,7 @@ impl Controller {
         };
         let paper_mode = self.cfg.compensation.mode == CompensationMode::Paper;
         let swing = self.cfg.compensation.rocker_swing && !paper_mode;
-        let base = out.base_velocity;
+        let mut flags = 0;
         let mut vz = [0.0; WHEELS];
         let mut axr = [0.0; WHEELS];
         for i in 0..WHEELS {
@@ -560,17 +581,16 @@ impl Controller {
                 dt,
                 ax,
                 &axr,
-                &base,
+                base,
                 &mut vz,
             );
         }
-        out.vertical_velocity = vz;
         // Stage 4: the slope of each wheel's path, dz/dx, from its vertical
         // velocity and its ground speed along x; and each side's pivot
         // speed.
         let mut s = [0.0; WHEELS];
         let pivot = if paper_mode {
-            paper_slopes(&vz, &base, &mut s)
+            paper_slopes(&vz, base, &mut s)
         } else {
             let w = self.drives.speeds();
             self.progress
@@ -585,7 +605,7 @@ impl Controller {
             let any = self.preview.apply(
                 &self.cfg,
                 self.tan_max,
-                &base,
+                base,
                 pivot,
                 ax,
                 &axr,
@@ -595,7 +615,7 @@ impl Controller {
                 &mut previewed,
             );
             if any {
-                out.flags |= flags::PREVIEW;
+                flags |= flags::PREVIEW;
             }
         }
         // Stage 7: compensation.
@@ -604,7 +624,7 @@ impl Controller {
             // to move at the base speed: the rocker swings it fore and aft.
             let b = if swing && base[i] != 0.0 {
                 let b = base[i] + axr[i];
-                if b.signum() == base[i].signum() {
+                if same_sign(b, base[i]) {
                     b
                 } else {
                     0.0
@@ -620,15 +640,20 @@ impl Controller {
             let (v, clamped) = eq5(vz_used, b, self.tan_max);
             cmd[i] = if base[i] == 0.0 { 0.0 } else { v };
             if clamped {
-                out.flags |= flags::SLOPE_CLAMPED;
+                flags |= flags::SLOPE_CLAMPED;
             }
         }
-        out.slope = used;
-        out.odometry_m = self.preview.odometry_m();
+        Compensated {
+            vertical_velocity: vz,
+            slope: used,
+            odometry_m: self.preview.odometry_m(),
+            flags,
+        }
     }
 
     /// Stage 8: the speed and rate limits; records the command. Returns
     /// whether a limit acted.
+    #[inline(always)]
     fn apply_limits(&mut self, cmd: &mut [f64; WHEELS], utime: i64) -> bool {
         let hit = self
             .limits

@@ -123,6 +123,7 @@ impl<const N: usize> Derivative<N> {
     }
 
     /// Add a sample at time `t` (s).
+    #[inline(always)]
     pub fn push(&mut self, t: f64, y: &[f64; N]) {
         // Drop what falls out of the window: beyond the count, or older than
         // the span (a small tolerance keeps a steady rate's sample count

@@ -46,6 +46,7 @@ impl DriveModel {
     }
 
     /// Advance by one step of `dt` seconds.
+    #[inline(always)]
     pub fn update(&mut self, dt: f64) {
         if let Some(m) = self.measured.take() {
             self.speed = m;

@@ -245,6 +245,7 @@ impl Estimator {
     /// Feed the kinematic heights of one step (m) taken `dt` seconds after
     /// the previous one, from an attitude of this noise (rad RMS per
     /// sample, measured).
+    #[inline(always)]
     pub fn update_with_noise(&mut self, h: &[f64; WHEELS], dt: f64, noise_rad: f64) -> Estimate {
         self.noise_scale = None;
         let est = if !self.started {
@@ -340,6 +341,7 @@ impl Estimator {
     ///
     /// With a noisy attitude no two wheels agree, and the ground set is
     /// followed over time instead ([`crate::hypotheses`]).
+    #[inline(always)]
     fn consensus(&mut self, h: &[f64; WHEELS], dt: f64, noise_rad: f64) -> Estimate {
         let mut d = [0.0; WHEELS];
         for i in 0..WHEELS {
@@ -400,6 +402,7 @@ impl Estimator {
 
     /// The estimate for height changes `d` (m) when the ground moved by `c`
     /// (m) and the wheels of `ground` are on it.
+    #[inline(always)]
     fn ground_step(&self, d: &[f64; WHEELS], c: f64, ground: u8) -> Estimate {
         let mut track = [0.0; WHEELS];
         for i in 0..WHEELS {

@@ -133,6 +133,7 @@ impl HeadingHold {
     /// rate (rad/s), the measured heading `yaw` (rad) and, if known, its
     /// rate (rad/s). Returns no correction when off, without a heading,
     /// or at standstill.
+    #[inline(always)]
     pub fn update(
         &mut self,
         forward: f64,

@@ -23,6 +23,11 @@
 //!    [`preview`] (its memory: [`terrain_memory`]);
 //! 9. eq. 5, the compensation: [`compensation`];
 //! 10. the speed and rate limits: [`rate_limit`].
+//!
+//! Each stage's entry point is `#[inline(always)]`: the modules keep the
+//! stages apart in the source, and the step runs as one function, its
+//! arrays in registers from one stage to the next (220 instructions a
+//! step fewer than as calls; docs/benchmarks.md).
 #![warn(missing_docs)]
 
 pub mod anchor;

@@ -81,6 +81,7 @@ impl<const M: usize> NoiseEstimator<M> {
     }
 
     /// Add a sample at time `t` (s, increasing) and return the estimate.
+    #[inline(always)]
     pub fn update(&mut self, t: f64, x: [f64; M]) -> f64 {
         if self.held < 2 {
             self.t[self.held] = t;

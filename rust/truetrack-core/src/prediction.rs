@@ -76,6 +76,7 @@ impl Prediction {
 
     /// The slopes `s` (dz/dx) at time `t` (s), extrapolated by `cfg`; `s`
     /// itself when off or before there is a history.
+    #[inline(always)]
     pub fn apply(&mut self, cfg: &PredictionConfig, t: f64, s: [f64; WHEELS]) -> [f64; WHEELS] {
         let mut used = s;
         if !cfg.enabled {

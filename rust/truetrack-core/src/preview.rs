@@ -12,6 +12,7 @@
 
 pub use crate::terrain_memory::{seed_plane, TerrainMemory, CELLS, SEED_OBSTACLE_M, TRACKED_FITS};
 
+use crate::compensation::clamp_sym;
 use crate::config::{ControllerConfig, PreviewConfig};
 use crate::geometry::WHEELS;
 
@@ -73,6 +74,7 @@ impl Preview {
     /// heights (m), `dt` the step (s). Returns whether any wheel was
     /// previewed.
     #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
     pub fn apply(
         &mut self,
         cfg: &ControllerConfig,
@@ -127,7 +129,7 @@ impl Preview {
             let x_mid = self.odometry_m[side] + ax[trail] + v * (preview.lead_s + 0.5 * dt);
             let half = (0.5 * preview.baseline_m).max((0.5 * v * dt).abs());
             if let Some(sx) = self.memory[side].slope(1, x_mid, half) {
-                used[trail] = sx.clamp(-tan_max, tan_max);
+                used[trail] = clamp_sym(sx, tan_max);
                 previewed[trail] = true;
                 any = true;
             }

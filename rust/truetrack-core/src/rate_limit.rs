@@ -43,6 +43,7 @@ impl RateLimit {
     /// since the last command (at the very first command that time is
     /// unknown and taken as zero, so a rate-limited controller starts from
     /// standstill), and record it. Returns whether a limit acted.
+    #[inline(always)]
     pub fn apply(&mut self, cmd: &mut [f64; WHEELS], utime: i64, max_speed: f64) -> bool {
         let step = if self.max_rate.is_infinite() {
             f64::INFINITY

@@ -6,6 +6,7 @@
 //! only over several steps, since an under-compensated wheel climbs slower
 //! and so measures a smaller `vz`.
 
+use crate::compensation::clamp_sym;
 use crate::geometry::WHEELS;
 
 /// Path slope `vz / g` per wheel, clamped to `±tan_max`, and 0 where the
@@ -16,7 +17,7 @@ fn path_slopes(vz: &[f64; WHEELS], g: &[f64; WHEELS], tan_max: f64) -> [f64; WHE
     let mut q = [0.0; WHEELS];
     for i in 0..WHEELS {
         let moving = g[i].abs() > 1e-6;
-        let s = (vz[i] / select(moving, g[i], 1.0)).clamp(-tan_max, tan_max);
+        let s = clamp_sym(vz[i] / select(moving, g[i], 1.0), tan_max);
         q[i] = select(moving, s, 0.0);
     }
     q
@@ -102,6 +103,7 @@ impl Progress {
     /// step, and on a 55° one by ±0.1 m/s. Returns the pivot's speed now
     /// (from the newest speeds), for the odometry; the window's pivot speed
     /// is kept for the anchor.
+    #[inline(always)]
     pub fn pivot_speeds(
         &mut self,
         vz: &[f64; WHEELS],

@@ -212,6 +212,7 @@ impl TerrainMemory {
     /// left it, not for the whole window. The sums are recomputed every 256
     /// slides; `tests/terrain_fit.rs` finds the slope within 5e-13 of a
     /// fit from scratch.
+    #[inline(always)]
     pub fn slope(&mut self, which: usize, x_m: f64, half_m: f64) -> Option<f64> {
         let lo = floor_i64((x_m - half_m) * self.per_m - 0.5) + 1;
         let hi = floor_i64((x_m + half_m) * self.per_m - 0.5);
