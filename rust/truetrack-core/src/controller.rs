@@ -157,9 +157,9 @@ pub struct Controller {
     heading: HeadingHold,
     /// Stage 2, the ground plane.
     estimator: Estimator,
-    /// Stage 3, rates: tracked heights (0..4), along-track offsets (4..8)
-    /// and wheel speeds (8..12).
-    derivative: Derivative<12>,
+    /// Stage 3, rates: tracked heights (0..4) and along-track offsets
+    /// (4..8), with their rates; the wheel speeds (8..12), only averaged.
+    derivative: Derivative<12, 8>,
     /// A height's noise variance per rad² of attitude noise variance (0
     /// without the bias correction).
     height_gain: f64,

@@ -21,7 +21,10 @@ pub const MAX_WINDOW: usize = 64;
 /// and subtracts, so their rounding error walks; a recomputation resets it.
 const RESUM_EVERY: u32 = 256;
 
-/// Least-squares derivative over the last `window` samples.
+/// Least-squares derivative over the last `window` samples, of `N`
+/// series: the first `R` with their rates and means, the rest (series
+/// only averaged, such as the wheels' speeds) with their means alone, a
+/// rate of 0.
 ///
 /// The samples sit in a ring, and the fit's sums (of the times, their
 /// squares, the values and their products with the times) are kept
@@ -31,7 +34,7 @@ const RESUM_EVERY: u32 = 256;
 /// at every push), so that neither an hour's clock nor a large height costs
 /// precision.
 #[derive(Debug, Clone)]
-pub struct Derivative<const N: usize> {
+pub struct Derivative<const N: usize, const R: usize = N> {
     window: usize,
     /// Time span, s; 0: the last `window` samples, whatever their span.
     span_s: f64,
@@ -69,7 +72,7 @@ pub struct Slope<const N: usize> {
     pub mean: [f64; N],
 }
 
-impl<const N: usize> Derivative<N> {
+impl<const N: usize, const R: usize> Derivative<N, R> {
     /// A window of `window` samples, clamped to `2..=MAX_WINDOW`, and, if
     /// `span_s > 0`, of no more than the last `span_s` seconds (always at
     /// least two samples).
@@ -148,7 +151,9 @@ impl<const N: usize> Derivative<N> {
                 for i in 0..N {
                     let v = self.y[k][i] - self.y_ref[i];
                     self.sy[i] -= v;
-                    self.sty[i] -= tau * v;
+                    if i < R {
+                        self.sty[i] -= tau * v;
+                    }
                 }
                 self.head = (self.head + 1) % MAX_WINDOW;
                 self.len -= 1;
@@ -179,7 +184,9 @@ impl<const N: usize> Derivative<N> {
         for i in 0..N {
             let e = y[i] - self.y_ref[i];
             // Σ (τ - d)(v - e) = Σ τ v - e Σ τ - d Σ v + n d e
-            self.sty[i] += n * d * e - e * st - d * self.sy[i];
+            if i < R {
+                self.sty[i] += n * d * e - e * st - d * self.sy[i];
+            }
             self.sy[i] -= n * e;
         }
         self.t_ref = t;
@@ -204,7 +211,9 @@ impl<const N: usize> Derivative<N> {
             for i in 0..N {
                 let v = self.y[k][i] - self.y_ref[i];
                 self.sy[i] += v;
-                self.sty[i] += tau * v;
+                if i < R {
+                    self.sty[i] += tau * v;
+                }
             }
         }
         self.pushes = 0;
@@ -224,7 +233,9 @@ impl<const N: usize> Derivative<N> {
             let mut rate = [0.0; N];
             let mut mean = [0.0; N];
             for i in 0..N {
-                rate[i] = (y1[i] - y0[i]) / dt;
+                if i < R {
+                    rate[i] = (y1[i] - y0[i]) / dt;
+                }
                 mean[i] = 0.5 * (y0[i] + y1[i]);
             }
             return Some(Slope {
@@ -241,7 +252,9 @@ impl<const N: usize> Derivative<N> {
         let mut rate = [0.0; N];
         let mut mean = [0.0; N];
         for i in 0..N {
-            rate[i] = (self.sty[i] - tm * self.sy[i]) * inv_sxx;
+            if i < R {
+                rate[i] = (self.sty[i] - tm * self.sy[i]) * inv_sxx;
+            }
             mean[i] = self.y_ref[i] + self.sy[i] * inv;
         }
         Some(Slope {
@@ -250,5 +263,46 @@ impl<const N: usize> Derivative<N> {
             lag_s: -tm,
             mean,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Series without rates change nothing for those with them: the same
+    /// rates and means bit for bit as with every series' rate, through
+    /// windows that slide, change span and are summed afresh, on a
+    /// jittered clock; their own means are the same too, their rates 0.
+    #[test]
+    fn averaged_series_leave_the_rates_and_means_unchanged() {
+        for window in [2, 5, 40] {
+            let mut all = Derivative::<3>::new(window, 0.2);
+            let mut part = Derivative::<3, 2>::new(window, 0.2);
+            let mut u = 0x2545_f491_4f6c_dd1du64;
+            let mut t = 100.0;
+            for k in 0..2000 {
+                u ^= u << 13;
+                u ^= u >> 7;
+                u ^= u << 17;
+                let jitter = (u >> 11) as f64 / (1u64 << 53) as f64;
+                t += 0.005 * (1.0 + 0.1 * (jitter - 0.5));
+                let x = k as f64 * 0.01;
+                let y = [x.sin(), 3.0 * x.cos() + 1e3, 0.1 * x + jitter];
+                if k == 700 {
+                    all.set_span(0.05);
+                    part.set_span(0.05);
+                }
+                all.push(t, &y);
+                part.push(t, &y);
+                let (a, p) = (all.slope(), part.slope());
+                assert_eq!(a.is_some(), p.is_some());
+                let (Some(a), Some(p)) = (a, p) else { continue };
+                assert_eq!(a.rate[..2], p.rate[..2], "window {window}, step {k}");
+                assert_eq!(a.mean, p.mean, "window {window}, step {k}");
+                assert_eq!((a.sxx, a.lag_s), (p.sxx, p.lag_s));
+                assert_eq!(p.rate[2], 0.0);
+            }
+        }
     }
 }
