@@ -105,23 +105,14 @@ pub fn limit(v: f64, prev: f64, max_speed: f64, max_step: f64) -> (f64, bool) {
         };
         return (held, true);
     }
-    // All finite (or an infinite step): plain comparisons, which compile
-    // to single min/max instructions.
+    // All finite (or an infinite step): plain comparisons, one at a time,
+    // which compile to single min and max instructions (`lo ≤ hi`, so the
+    // order of the two does not matter).
     let (lo, hi) = (prev - max_step, prev + max_step);
-    let a = if v < lo {
-        lo
-    } else if v > hi {
-        hi
-    } else {
-        v
-    };
-    let b = if a < -max_speed {
-        -max_speed
-    } else if a > max_speed {
-        max_speed
-    } else {
-        a
-    };
+    let a = if v < lo { lo } else { v };
+    let a = if a > hi { hi } else { a };
+    let b = if a < -max_speed { -max_speed } else { a };
+    let b = if b > max_speed { max_speed } else { b };
     (b, b != v)
 }
 
@@ -177,6 +168,33 @@ mod tests {
                     a.signum() == b.signum(),
                     "same_sign({a:e}, {b:e})"
                 );
+            }
+        }
+    }
+
+    /// The limit's comparisons, one at a time, are the two clamps (the
+    /// rate's window, then the speed's) to the bit, zeros' signs included.
+    #[test]
+    fn limit_is_the_rate_clamp_then_the_speed_clamp() {
+        let xs: Vec<f64> = edges().into_iter().filter(|x| x.is_finite()).collect();
+        let bounds: Vec<f64> = edges().into_iter().filter(|b| *b >= 0.0).collect();
+        for &v in &xs {
+            for &prev in xs.iter().step_by(7) {
+                for &max_speed in bounds.iter().step_by(5) {
+                    for &max_step in bounds.iter().step_by(5) {
+                        let (lo, hi) = (prev - max_step, prev + max_step);
+                        if lo.is_nan() || hi.is_nan() || lo > hi {
+                            continue;
+                        }
+                        let want = v.clamp(lo, hi).clamp(-max_speed, max_speed);
+                        let (got, hit) = limit(v, prev, max_speed, max_step);
+                        assert_eq!(
+                            (got.to_bits(), hit),
+                            (want.to_bits(), want != v),
+                            "limit({v:e}, {prev:e}, {max_speed:e}, {max_step:e})"
+                        );
+                    }
+                }
             }
         }
     }

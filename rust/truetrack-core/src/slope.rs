@@ -10,10 +10,22 @@ use crate::compensation::clamp_sym;
 use crate::geometry::WHEELS;
 
 /// Path slope `vz / g` per wheel, clamped to `±tan_max`, and 0 where the
-/// wheel barely moves along x (|g| ≤ 1 µm/s). Branch-free, so the four
-/// wheels go through the divisions side by side.
+/// wheel barely moves along x (|g| ≤ 1 µm/s). When every wheel moves, the
+/// usual case, the same arithmetic as [`path_slopes_each`] without its
+/// selects.
 #[inline(always)]
 fn path_slopes(vz: &[f64; WHEELS], g: &[f64; WHEELS], tan_max: f64) -> [f64; WHEELS] {
+    // `&`, not `&&`: one test of all four, no branch per wheel.
+    if (g[0].abs() > 1e-6) & (g[1].abs() > 1e-6) & (g[2].abs() > 1e-6) & (g[3].abs() > 1e-6) {
+        return std::array::from_fn(|i| clamp_sym(vz[i] / g[i], tan_max));
+    }
+    path_slopes_each(vz, g, tan_max)
+}
+
+/// [`path_slopes`] for any wheels, moving or not. Branch-free, so the four
+/// wheels go through the divisions side by side.
+#[inline(always)]
+fn path_slopes_each(vz: &[f64; WHEELS], g: &[f64; WHEELS], tan_max: f64) -> [f64; WHEELS] {
     let mut q = [0.0; WHEELS];
     for i in 0..WHEELS {
         let moving = g[i].abs() > 1e-6;
@@ -36,9 +48,33 @@ fn select(c: bool, a: f64, b: f64) -> f64 {
 /// where the slope is within `±tan_max`, `cos_max` (`1 / sqrt(1 +
 /// tan_max²)`) where it is clamped, and 1 where the wheel barely moves.
 /// A wheel of surface speed `w` then moves along x at `w` times this.
-/// Branch-free: the four wheels' roots and divisions side by side.
+/// When every wheel moves within the clamp, the usual case, the same
+/// arithmetic as [`path_cos_each`] without its selects.
 #[inline(always)]
 fn path_cos(vz: &[f64; WHEELS], g: &[f64; WHEELS], tan_max: f64, cos_max: f64) -> [f64; WHEELS] {
+    let mut plain = true;
+    for i in 0..WHEELS {
+        let ga = g[i].abs();
+        // As in `path_cos_each`: NaN counts as not clamped.
+        let clamped = vz[i].abs() > tan_max * ga;
+        // `&`, not `&&`: one test of all four, no branch per wheel.
+        plain &= (ga > 1e-6) & !clamped;
+    }
+    if plain {
+        return std::array::from_fn(|i| g[i].abs() / (g[i] * g[i] + vz[i] * vz[i]).sqrt());
+    }
+    path_cos_each(vz, g, tan_max, cos_max)
+}
+
+/// [`path_cos`] for any wheels, moving or not, clamped or not.
+/// Branch-free: the four wheels' roots and divisions side by side.
+#[inline(always)]
+fn path_cos_each(
+    vz: &[f64; WHEELS],
+    g: &[f64; WHEELS],
+    tan_max: f64,
+    cos_max: f64,
+) -> [f64; WHEELS] {
     let mut c = [0.0; WHEELS];
     for i in 0..WHEELS {
         let ga = g[i].abs();
@@ -154,4 +190,53 @@ pub fn paper_slopes(vz: &[f64; WHEELS], base: &[f64; WHEELS], s: &mut [f64; WHEE
         };
     }
     [base[0], base[1]]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The usual case's shortcuts give what the general paths give, to the
+    /// bit, over wheels that move, stand, climb within the clamp and past
+    /// it, in both directions.
+    #[test]
+    fn the_shortcuts_are_the_general_paths() {
+        let tan_max: f64 = 1.0;
+        let cos_max = 1.0 / (1.0 + tan_max * tan_max).sqrt();
+        let mut u = 0x853c_49e6_748f_ea9bu64;
+        let mut next = || {
+            u ^= u << 13;
+            u ^= u >> 7;
+            u ^= u << 17;
+            (u >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let (mut plain, mut mixed) = (0, 0);
+        for k in 0..20_000 {
+            let g: [f64; WHEELS] = std::array::from_fn(|_| match k % 5 {
+                0 => 1e-7 * next(),
+                _ => 0.4 * next(),
+            });
+            let vz: [f64; WHEELS] = std::array::from_fn(|_| 0.3 * next());
+            let all_within =
+                (0..WHEELS).all(|i| g[i].abs() > 1e-6 && vz[i].abs() <= tan_max * g[i].abs());
+            if all_within {
+                plain += 1;
+            } else {
+                mixed += 1;
+            }
+            let bits = |a: [f64; WHEELS]| a.map(f64::to_bits);
+            assert_eq!(
+                bits(path_slopes(&vz, &g, tan_max)),
+                bits(path_slopes_each(&vz, &g, tan_max)),
+                "slopes at {vz:?} / {g:?}"
+            );
+            assert_eq!(
+                bits(path_cos(&vz, &g, tan_max, cos_max)),
+                bits(path_cos_each(&vz, &g, tan_max, cos_max)),
+                "cosines at {vz:?} / {g:?}"
+            );
+        }
+        // Both paths were taken, many times.
+        assert!(plain > 1000 && mixed > 1000, "{plain} plain, {mixed} mixed");
+    }
 }

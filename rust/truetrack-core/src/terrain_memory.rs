@@ -34,11 +34,15 @@ struct Fit {
     base: f64,
     sy: f64,
     sk: f64,
-    /// Whether the sums are those of the cells as they are now: a write
-    /// to a slot in `lo..=hi`, or a clear, ends it.
-    valid: bool,
+    /// Slides since the sums were last computed from scratch; [`STALE`]
+    /// once they are not those of the cells as they are now (a write to a
+    /// slot in `lo..=hi`, or a clear). From `REFIT_EVERY` on, the next
+    /// call refits.
     slides: u32,
 }
+
+/// [`Fit::slides`] of sums that no longer hold.
+const STALE: u32 = u32::MAX;
 
 impl Fit {
     const NONE: Fit = Fit {
@@ -47,8 +51,7 @@ impl Fit {
         base: 0.0,
         sy: 0.0,
         sk: 0.0,
-        valid: false,
-        slides: 0,
+        slides: STALE,
     };
 
     #[inline]
@@ -127,7 +130,7 @@ impl TerrainMemory {
         self.id = [i64::MIN; CELLS];
         self.last = None;
         for f in self.fits.iter_mut() {
-            f.valid = false;
+            f.slides = STALE;
         }
     }
 
@@ -157,7 +160,9 @@ impl TerrainMemory {
                     // The sums of a fit whose cells share a slot with
                     // those set here no longer hold.
                     for f in self.fits.iter_mut() {
-                        f.valid &= !aliases((first, last), f.lo, f.hi);
+                        if aliases((first, last), f.lo, f.hi) {
+                            f.slides = STALE;
+                        }
                     }
                 }
                 let grad = (value - v0) / dx;
@@ -220,8 +225,7 @@ impl TerrainMemory {
             return None;
         }
         let mut f = self.fits[which];
-        let slide = f.valid
-            && f.slides < REFIT_EVERY
+        let slide = f.slides < REFIT_EVERY
             && lo <= f.hi
             && hi >= f.lo
             // Cells that enter must be known; those that stay are.
@@ -250,13 +254,14 @@ impl TerrainMemory {
                 lo,
                 hi: lo - 1,
                 base: self.value[Self::slot(lo)],
-                ..Fit::NONE
+                sy: 0.0,
+                sk: 0.0,
+                slides: 0,
             };
             for c in lo..=hi {
                 f.push_back(self.value[Self::slot(c)]);
             }
         }
-        f.valid = true;
         self.fits[which] = f;
         let n = (hi - lo + 1) as usize;
         Some((f.sk - 0.5 * (n - 1) as f64 * f.sy) * self.fit_scale[n])

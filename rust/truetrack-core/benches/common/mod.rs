@@ -3,7 +3,8 @@
 //! the same work: 4096 attitudes along slow sinusoids (±0.1 rad roll, ±0.08
 //! pitch, ±0.12 rocker), stepped at 20 Hz and 0.13 m/s; and the same
 //! with 0.1° RMS of white noise on roll and pitch, the realistic IMU,
-//! under which `consensus` follows its ground set over time.
+//! under which no two wheels' motions agree (and `consensus` follows its
+//! ground set over time where `estimator.hypotheses.enabled` is set).
 
 use truetrack_core::Sample;
 
