@@ -443,25 +443,25 @@ impl Controller {
         series[2 * WHEELS..].copy_from_slice(&self.drives.speeds());
         self.derivative.push(t, &series);
         let base = base_speeds(&self.cfg.geometry, s.forward, s.yaw_rate + hold.rate);
-        let mut flags = 0;
+        let mut raised = 0;
         if fused {
-            flags |= flags::GYRO;
+            raised |= flags::GYRO;
         }
         if hold.active {
-            flags |= flags::HEADING;
+            raised |= flags::HEADING;
         }
         let mut cmd = base;
         let mut comp = Compensated::default();
         match self.derivative.slope() {
-            None => flags |= flags::FIRST_STEP,
+            None => raised |= flags::FIRST_STEP,
             Some(slope) => {
                 let var = self.height_gain * used_noise * used_noise;
                 comp = self.compensate(&slope, var, &est.track, &ax, &base, t, dt, &mut cmd);
-                flags |= comp.flags;
+                raised |= comp.flags;
             }
         }
         if self.apply_limits(&mut cmd, s.utime) {
-            flags |= flags::LIMITED;
+            raised |= flags::LIMITED;
         }
         self.prev_utime = s.utime;
         // Built in one expression at the end, so that it is written where
@@ -476,7 +476,7 @@ impl Controller {
             reference: est.reference,
             ground_set: est.ground_set,
             estimator: self.estimator.kind(),
-            flags,
+            flags: raised,
             dt_s: dt,
             angle_noise_rad: noise,
             window_s: self.derivative.span(),
@@ -556,7 +556,7 @@ impl Controller {
         };
         let paper_mode = self.cfg.compensation.mode == CompensationMode::Paper;
         let swing = self.cfg.compensation.rocker_swing && !paper_mode;
-        let mut flags = 0;
+        let mut raised = 0;
         let mut vz = [0.0; WHEELS];
         let mut axr = [0.0; WHEELS];
         for i in 0..WHEELS {
@@ -615,7 +615,7 @@ impl Controller {
                 &mut previewed,
             );
             if any {
-                flags |= flags::PREVIEW;
+                raised |= flags::PREVIEW;
             }
         }
         // Stage 7: compensation.
@@ -640,14 +640,14 @@ impl Controller {
             let (v, clamped) = eq5(vz_used, b, self.tan_max);
             cmd[i] = if base[i] == 0.0 { 0.0 } else { v };
             if clamped {
-                flags |= flags::SLOPE_CLAMPED;
+                raised |= flags::SLOPE_CLAMPED;
             }
         }
         Compensated {
             vertical_velocity: vz,
             slope: used,
             odometry_m: self.preview.odometry_m(),
-            flags,
+            flags: raised,
         }
     }
 
