@@ -561,9 +561,9 @@ impl Controller {
         let mut axr = [0.0; WHEELS];
         for i in 0..WHEELS {
             vz[i] = debias(slope.rate[i], var);
-            if swing {
-                axr[i] = slope.rate[WHEELS + i];
-            }
+        }
+        if swing {
+            axr.copy_from_slice(&slope.rate[WHEELS..2 * WHEELS]);
         }
         // Each wheel's own share of the noise, where the estimator knows it
         // (the ground set followed over time), out of line: the default's
@@ -619,6 +619,7 @@ impl Controller {
             }
         }
         // Stage 7: compensation.
+        let mut any_clamped = false;
         for i in 0..WHEELS {
             // The speed this wheel's centre must move along x for its pivot
             // to move at the base speed: the rocker swings it fore and aft.
@@ -639,9 +640,10 @@ impl Controller {
             };
             let (v, clamped) = eq5(vz_used, b, self.tan_max);
             cmd[i] = if base[i] == 0.0 { 0.0 } else { v };
-            if clamped {
-                raised |= flags::SLOPE_CLAMPED;
-            }
+            any_clamped |= clamped;
+        }
+        if any_clamped {
+            raised |= flags::SLOPE_CLAMPED;
         }
         Compensated {
             vertical_velocity: vz,
