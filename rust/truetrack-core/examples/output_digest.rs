@@ -1,12 +1,12 @@
 //! A digest of every output field of the step benchmark's inputs, per
-//! variant (`truetrack` on smooth and on noisy attitudes, with the ground
-//! set followed over time, and `paper`): two builds that print the same
-//! digests computed the same bits, step for step. For checking that a
-//! change made for speed changed nothing else:
+//! variant (`common::VARIANTS`: `truetrack` on smooth and on noisy
+//! attitudes, with the ground set followed over time, and `paper`): two
+//! builds that print the same digests computed the same bits, step for
+//! step. For checking that a change made for speed changed nothing else:
 //! `cargo run --release -p truetrack-core --example output_digest [STEPS]`
 //! on each build (300,000 steps unless told).
 
-use truetrack_core::{Controller, ControllerConfig, Output};
+use truetrack_core::{Controller, Output};
 
 #[path = "../benches/common/mod.rs"]
 mod common;
@@ -61,16 +61,8 @@ fn main() {
         Some(a) => a.parse().expect("a number of steps"),
         None => 300_000,
     };
-    for variant in ["truetrack", "truetrack-noisy", "hypotheses", "paper"] {
-        let mut cfg = match variant {
-            "paper" => ControllerConfig::paper(),
-            _ => ControllerConfig::truetrack(),
-        };
-        cfg.estimator.hypotheses.enabled = variant == "hypotheses";
-        let inputs = match variant {
-            "truetrack-noisy" | "hypotheses" => common::noisy_attitudes(),
-            _ => common::attitudes(),
-        };
+    for variant in common::VARIANTS {
+        let (cfg, inputs) = common::variant(variant).expect("a known variant");
         let mut ctl = Controller::new(cfg).expect("the profile is valid");
         let mut d = Digest(0xcbf2_9ce4_8422_2325);
         for k in 1..=steps {

@@ -8,28 +8,18 @@
 //! (`estimator.hypotheses.enabled`), and `profile_step N paper` the paper
 //! profile.
 
-use truetrack_core::{Controller, ControllerConfig};
+use truetrack_core::Controller;
 
 #[path = "../benches/common/mod.rs"]
 mod common;
 
 fn main() {
-    let variant = std::env::args().nth(2);
-    let mut cfg = match variant.as_deref() {
-        Some("paper") => ControllerConfig::paper(),
-        Some("noisy" | "hypotheses") | None => ControllerConfig::truetrack(),
-        Some(other) => panic!("unknown variant `{other}` (noisy, hypotheses or paper)"),
-    };
-    let noisy = matches!(variant.as_deref(), Some("noisy" | "hypotheses"));
-    if variant.as_deref() == Some("hypotheses") {
-        cfg.estimator.hypotheses.enabled = true;
-    }
+    let name = std::env::args()
+        .nth(2)
+        .unwrap_or_else(|| "truetrack".into());
+    let (cfg, inputs) = common::variant(&name)
+        .unwrap_or_else(|| panic!("unknown variant `{name}` (one of {:?})", common::VARIANTS));
     let mut ctl = Controller::new(cfg).unwrap();
-    let inputs = if noisy {
-        common::noisy_attitudes()
-    } else {
-        common::attitudes()
-    };
     let mut acc = 0.0;
     let t = std::time::Instant::now();
     let n: i64 = match std::env::args().nth(1) {

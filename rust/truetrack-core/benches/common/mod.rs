@@ -6,10 +6,13 @@
 //! under which no two wheels' motions agree (and `consensus` follows its
 //! ground set over time where `estimator.hypotheses.enabled` is set).
 
-use truetrack_core::Sample;
+use truetrack_core::{ControllerConfig, Sample};
 
-/// The attitudes (roll, pitch, rocker), rad, made before timing.
-pub fn attitudes() -> Vec<(f64, f64, f64)> {
+/// Attitudes (roll, pitch, rocker), rad.
+pub type Attitudes = Vec<(f64, f64, f64)>;
+
+/// The attitudes, made before timing.
+pub fn attitudes() -> Attitudes {
     (0..4096)
         .map(|k| {
             let x = k as f64 * 0.003;
@@ -22,7 +25,7 @@ pub fn attitudes() -> Vec<(f64, f64, f64)> {
 /// generator: the same noise in every run). `stage_costs` steps only the
 /// smooth ones.
 #[allow(dead_code)]
-pub fn noisy_attitudes() -> Vec<(f64, f64, f64)> {
+pub fn noisy_attitudes() -> Attitudes {
     let mut state: u64 = 0x9e37_79b9_7f4a_7c15;
     let mut uniform = move || {
         state ^= state << 13;
@@ -54,4 +57,29 @@ pub fn sample(attitudes: &[(f64, f64, f64)], k: i64) -> Sample {
         yaw_rate: 0.0,
         yaw: None,
     }
+}
+
+/// The variants `profile_step` and `output_digest` step, by name: the
+/// truetrack profile on the smooth attitudes (`truetrack`) and on the noisy
+/// ones (`noisy`), on the noisy ones with the ground set followed over
+/// time (`hypotheses`: `estimator.hypotheses.enabled`), and the paper
+/// profile (`paper`).
+#[allow(dead_code)]
+pub const VARIANTS: [&str; 4] = ["truetrack", "noisy", "hypotheses", "paper"];
+
+/// The config and the attitudes of a variant of [`VARIANTS`], or None for
+/// any other name.
+#[allow(dead_code)]
+pub fn variant(name: &str) -> Option<(ControllerConfig, Attitudes)> {
+    let mut cfg = match name {
+        "paper" => ControllerConfig::paper(),
+        "truetrack" | "noisy" | "hypotheses" => ControllerConfig::truetrack(),
+        _ => return None,
+    };
+    cfg.estimator.hypotheses.enabled = name == "hypotheses";
+    let inputs = match name {
+        "noisy" | "hypotheses" => noisy_attitudes(),
+        _ => attitudes(),
+    };
+    Some((cfg, inputs))
 }
