@@ -17,13 +17,15 @@
 //! `ψ̇` is the Euler yaw rate from the gyro when there is one, else the
 //! yaw's own difference.
 //!
-//! The gains (kp 6, ki 0.2, kd 0.5) were chosen on the home simulator's
+//! The gains (kp 7, ki 0.2, kd 0.5) were chosen on the home simulator's
 //! tuning seeds with a factor of two to spare on both: with drives that
 //! follow at once, the derivative term alone is `u ← −kd u` from step to
-//! step, so `kd` = 1 sustains an oscillation (a test); and kp = 12 is
-//! where the field trapezoid's figures start to degrade. The integral stops growing while the output is
-//! at its limit (conditional integration) and is held within what
-//! `max_rate` can use. It is off by default: the feedforward figures are
+//! step, so `kd` = 1 sustains an oscillation (a test); and the field
+//! trapezoid, the slowest loop (the IMU's latency and low-pass, the
+//! drives' lag, a period's delay), rings from kp 10-11 and is no better
+//! than the feedforward alone from kp 15 (a test holds twice the default
+//! to it). The integral stops growing while the output is at its limit
+//! (conditional integration) and is held within what `max_rate` can use. It is off by default: the feedforward figures are
 //! the headline, since they are what removes the wheels' fighting and
 //! slip; heading hold steers out what is left.
 //!
@@ -55,7 +57,7 @@ impl Default for HeadingConfig {
     fn default() -> Self {
         Self {
             enabled: false,
-            kp: 6.0,
+            kp: 7.0,
             ki: 0.2,
             kd: 0.5,
             max_rate: 0.2,

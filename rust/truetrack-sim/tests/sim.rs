@@ -373,9 +373,6 @@ fn attitude_noise_does_not_turn_the_rover_on_average() {
         "{s:?}: noise turns the rover one way"
     );
 }
-/// Heading hold on the realistic and field trapezoids, over the 200
-/// evaluation seeds, against the feedforward alone: it must take off at
-/// least three quarters of what the feedforward leaves.
 /// The truetrack profile with heading hold on.
 fn heading_hold() -> ControllerChoice {
     let mut hold = ControllerConfig::truetrack();
@@ -383,6 +380,9 @@ fn heading_hold() -> ControllerChoice {
     ControllerChoice::Custom("truetrack-hold", hold)
 }
 
+/// Heading hold on the realistic and field trapezoids, over the 200
+/// evaluation seeds, against the feedforward alone: it must take off at
+/// least three quarters of what the feedforward leaves.
 #[test]
 fn heading_hold_figures() {
     let n = 200;
@@ -394,10 +394,37 @@ fn heading_hold_figures() {
     }
 }
 
+/// The hold's gain has a factor of two to spare: at twice the default
+/// `kp` the field trapezoid, the slowest loop the hold meets (the IMU's
+/// latency and low-pass, the drives' lag and the period's delay), must
+/// still end below four fifths of the feedforward alone, at both
+/// frictions (measured at kp 14: 0.32° ± 0.01 against 0.51° ± 0.03, and
+/// 0.32° against 0.51° at 0.8). A little further the loop rings and the
+/// hold no longer helps (kp 16 at friction 0.8: 0.53° against 0.51°), so
+/// a default of 8 fails this.
+#[test]
+fn heading_hold_has_a_factor_of_two_in_its_gain() {
+    let n = 200;
+    let mut twice = ControllerConfig::truetrack();
+    twice.heading.enabled = true;
+    twice.heading.kp *= 2.0;
+    let twice = ControllerChoice::Custom("truetrack-hold-2kp", twice);
+    let field = Scenario::builtin("paper-trapezoid-field").unwrap();
+    let mut slippery = field.clone();
+    slippery.realism.friction = 0.8;
+    for (what, sc) in [
+        ("paper-trapezoid-field", field),
+        ("paper-trapezoid-field, friction 0.8", slippery),
+    ] {
+        let (h, f) = ((twice, "hold at twice kp"), (TT, "feedforward"));
+        compare(what, &sc, h, f, 0.8, n);
+    }
+}
+
 /// Heading hold follows the IMU's yaw, so that yaw's noise and drift are
 /// its limits: with 0.1° of yaw noise and a drift of 0.01°/s (an AHRS
 /// without a magnetometer) it must still beat the feedforward alone on the
-/// realistic trapezoid (measured: 0.140° ± 0.007 against 0.230° ± 0.013).
+/// realistic trapezoid (measured: 0.141° ± 0.007 against 0.230° ± 0.013).
 /// At 0.03°/s of drift it no longer does (0.401° ± 0.008; docs/paper.md).
 #[test]
 fn heading_hold_on_a_drifting_yaw() {
