@@ -469,10 +469,15 @@ fn the_wheels_lateral_position_is_its_own_parameter() {
 /// misses it (ℓ − 3 % alone: 0.59° and 24 % on the tuning seeds, as the
 /// preview then reads the recorded ground 2 cm from where the trailing
 /// wheel is). The bounds are the measured figures with three standard
-/// errors to spare: a regression gate, not the aim.
+/// errors to spare: a regression gate, not the aim. Heading hold, which
+/// sees what the wrong geometry does to the heading, meets the aim with
+/// room: it must end within 0.02° on the trapezoid and within 3 % of
+/// `off` on rough ground (measured 0.007° both ways, and 1.0 % and
+/// 1.6 %).
 #[test]
 fn model_mismatch_figures() {
     const BOUND: [f64; 2] = [0.63, 0.35];
+    let hold = heading_hold();
     let g = Geometry::ORYX2;
     for sign in [1.0, -1.0] {
         let truth = truetrack_sim::body::Truth {
@@ -491,14 +496,29 @@ fn model_mismatch_figures() {
         let tt = on_evaluation(&realistic, TT, n);
         let rough_tt = on_evaluation(&rough, TT, n);
         let rough_off = on_evaluation(&rough, OFF, n);
+        let held = on_evaluation(&realistic, hold, n);
+        let rough_held = on_evaluation(&rough, hold, n);
         println!(
-            "mismatch {sign:+}: realistic {:.3}° ± {:.3}, rough {:.3}° ± {:.3} against off {:.3}° ({:.1} %)",
+            "mismatch {sign:+}: realistic {:.3}° ± {:.3}, rough {:.3}° ± {:.3} against off {:.3}° ({:.1} %); \
+             with heading hold {:.3}° ± {:.3} and {:.3}° ± {:.3} ({:.1} %)",
             tt.mean(),
             tt.se(),
             rough_tt.mean(),
             rough_tt.se(),
             rough_off.mean(),
-            100.0 * rough_tt.mean() / rough_off.mean()
+            100.0 * rough_tt.mean() / rough_off.mean(),
+            held.mean(),
+            held.se(),
+            rough_held.mean(),
+            rough_held.se(),
+            100.0 * rough_held.mean() / rough_off.mean()
+        );
+        assert!(at_most(&held, 0.02), "{sign}: hold {:?}", held.spread());
+        assert!(
+            below(&rough_held, 0.03, &rough_off),
+            "{sign}: hold {:?} vs {:?}",
+            rough_held.spread(),
+            rough_off.spread()
         );
         assert!(at_most(&tt, BOUND[0]), "{sign}: {:?}", tt.spread());
         assert!(
