@@ -2,7 +2,9 @@
 //! variant (`common::VARIANTS`: `truetrack` on smooth and on noisy
 //! attitudes, with the ground set followed over time, and `paper`): two
 //! builds that print the same digests computed the same bits, step for
-//! step. For checking that a change made for speed changed nothing else:
+//! step. Each variant runs in each copy of the step this CPU has
+//! (`truetrack_core::instruction_set`), which must print the same digest
+//! too. For checking that a change made for speed changed nothing else:
 //! `cargo run --release -p truetrack-core --example output_digest [STEPS]`
 //! on each build (300,000 steps unless told).
 
@@ -63,14 +65,17 @@ fn main() {
     };
     for variant in common::VARIANTS {
         let (cfg, inputs) = common::variant(variant).expect("a known variant");
-        let mut ctl = Controller::new(cfg).expect("the profile is valid");
-        let mut d = Digest(0xcbf2_9ce4_8422_2325);
-        for k in 1..=steps {
-            let out = ctl
-                .step(&common::sample(&inputs, k))
-                .expect("the inputs are valid");
-            d.output(&out);
+        for isa in common::instruction_sets() {
+            let mut ctl = Controller::new(cfg).expect("the profile is valid");
+            assert!(ctl.set_instruction_set(isa));
+            let mut d = Digest(0xcbf2_9ce4_8422_2325);
+            for k in 1..=steps {
+                let out = ctl
+                    .step(&common::sample(&inputs, k))
+                    .expect("the inputs are valid");
+                d.output(&out);
+            }
+            println!("{variant:16} {:8} {steps} steps  {:016x}", isa.name(), d.0);
         }
-        println!("{variant:16} {steps} steps  {:016x}", d.0);
     }
 }

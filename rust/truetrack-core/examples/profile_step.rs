@@ -6,9 +6,11 @@
 //! `profile_step N noisy` steps the attitudes with 0.1° of noise instead,
 //! `profile_step N hypotheses` those with the ground set followed over time
 //! (`estimator.hypotheses.enabled`), and `profile_step N paper` the paper
-//! profile.
+//! profile. A third argument, `baseline` or `avx`, runs that copy of the
+//! step (`truetrack_core::instruction_set`; the fastest this CPU has
+//! unless told).
 
-use truetrack_core::Controller;
+use truetrack_core::{Controller, InstructionSet};
 
 #[path = "../benches/common/mod.rs"]
 mod common;
@@ -20,6 +22,18 @@ fn main() {
     let (cfg, inputs) = common::variant(&name)
         .unwrap_or_else(|| panic!("unknown variant `{name}` (one of {:?})", common::VARIANTS));
     let mut ctl = Controller::new(cfg).unwrap();
+    if let Some(isa) = std::env::args().nth(3) {
+        let isa = match isa.as_str() {
+            "baseline" => InstructionSet::Baseline,
+            "avx" => InstructionSet::Avx,
+            other => panic!("unknown instruction set `{other}` (baseline or avx)"),
+        };
+        assert!(
+            ctl.set_instruction_set(isa),
+            "this CPU has no {}",
+            isa.name()
+        );
+    }
     let mut acc = 0.0;
     let t = std::time::Instant::now();
     let n: i64 = match std::env::args().nth(1) {

@@ -15,6 +15,7 @@ use crate::estimator::{Estimator, EstimatorKind};
 use crate::flags;
 use crate::geometry::WHEELS;
 use crate::heading::{HeadingConfig, HeadingHold};
+use crate::instruction_set::InstructionSet;
 use crate::kinematics::Arm;
 use crate::noise::NoiseEstimator;
 use crate::prediction::Prediction;
@@ -177,6 +178,8 @@ pub struct Controller {
     limits: RateLimit,
     epoch: Option<i64>,
     prev_utime: i64,
+    /// The copy of the step that runs.
+    isa: InstructionSet,
 }
 
 /// What the compensation stages give the step's output: each wheel's
@@ -246,6 +249,7 @@ impl Controller {
             limits: RateLimit::new(c.max_accel_mps2),
             epoch: None,
             prev_utime: 0,
+            isa: InstructionSet::detect(),
             cfg,
         })
     }
@@ -320,6 +324,7 @@ impl Controller {
         Ok(())
     }
 
+    #[inline(always)]
     fn validate(&self, s: &Sample) -> Result<f64, StepError> {
         let l = &self.cfg.limits;
         // The usual case, in one pass: every field within its (finite)
@@ -385,8 +390,50 @@ impl Controller {
         Ok(())
     }
 
+    /// The copy of the step that runs ([`crate::instruction_set`]): the
+    /// fastest this CPU has, unless set.
+    pub fn instruction_set(&self) -> InstructionSet {
+        self.isa
+    }
+
+    /// Run the step's copy for `isa` from now on (a benchmark or a test
+    /// comparing the two). One this CPU does not have is refused, and
+    /// nothing changes.
+    pub fn set_instruction_set(&mut self, isa: InstructionSet) -> bool {
+        if isa.available() {
+            self.isa = isa;
+        }
+        self.isa == isa
+    }
+
     /// Run one step. On error nothing inside the controller changes.
     pub fn step(&mut self, s: &Sample) -> Result<Output, StepError> {
+        #[cfg(target_arch = "x86_64")]
+        if self.isa == InstructionSet::Avx {
+            // SAFETY: `isa` is `Avx` only where the CPU was found to have
+            // AVX (`new` and `set_instruction_set` check it).
+            return unsafe { self.step_avx(s) };
+        }
+        self.step_baseline(s)
+    }
+
+    /// The step compiled for the baseline.
+    #[inline(never)]
+    fn step_baseline(&mut self, s: &Sample) -> Result<Output, StepError> {
+        self.step_in_place(s)
+    }
+
+    /// The step compiled with AVX.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    unsafe fn step_avx(&mut self, s: &Sample) -> Result<Output, StepError> {
+        self.step_in_place(s)
+    }
+
+    /// The step's body, compiled into each caller: into `step_avx` with
+    /// AVX, into `step` for the baseline.
+    #[inline(always)]
+    fn step_in_place(&mut self, s: &Sample) -> Result<Output, StepError> {
         let dt = self.validate(s)?;
         // The sensors' zeros (0 unless calibrated: then exactly the sample).
         let z = self.zeros;
@@ -493,6 +540,7 @@ impl Controller {
     /// came), the attitude's noise (measured or configured) and the gyro's
     /// (rad RMS per sample, rad/s), and the gyro's rates if used; sets
     /// the derivative's span for them.
+    #[inline(always)]
     fn attitude(&mut self, t: f64, s: &Sample, dt: f64) -> ([f64; 2], f64, f64, Option<[f64; 3]>) {
         let d = &self.cfg.derivative;
         let noise = match d.angle_noise_deg {
@@ -535,6 +583,7 @@ impl Controller {
     }
 
     #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
     fn compensate(
         &mut self,
         slope: &crate::derivative::Slope<12>,

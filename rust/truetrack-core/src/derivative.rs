@@ -220,6 +220,7 @@ impl<const N: usize, const R: usize> Derivative<N, R> {
     }
 
     /// The slope, once two samples are in.
+    #[inline(always)]
     pub fn slope(&self) -> Option<Slope<N>> {
         let n = self.len;
         if n < 2 {

@@ -69,7 +69,7 @@ impl KinematicModel {
 
     /// Heights and along-track offsets (level-frame x of each wheel centre
     /// relative to frame zero), m, in one pass.
-    #[inline]
+    #[inline(always)]
     pub fn heights_and_x(
         self,
         g: &Geometry,
@@ -311,7 +311,7 @@ impl Arm {
 
     /// Wheel heights and along-track x (m) under `model`; see
     /// [`KinematicModel::heights_and_x`].
-    #[inline]
+    #[inline(always)]
     pub fn heights_and_x(
         &self,
         model: KinematicModel,

@@ -27,7 +27,10 @@
 //! Each stage's entry point is `#[inline(always)]`: the modules keep the
 //! stages apart in the source, and the step runs as one function, its
 //! arrays in registers from one stage to the next (220 instructions a
-//! step fewer than as calls; docs/benchmarks.md).
+//! step fewer than as calls; docs/benchmarks.md). It is compiled twice,
+//! for the x86-64 baseline and with AVX, and runs the AVX copy where the
+//! CPU has it, to the same bits ([`instruction_set`]: 13 % fewer
+//! instructions).
 #![warn(missing_docs)]
 
 pub mod anchor;
@@ -42,6 +45,7 @@ pub mod flags;
 pub mod geometry;
 pub mod heading;
 pub mod hypotheses;
+pub mod instruction_set;
 pub mod kinematics;
 pub mod noise;
 pub mod prediction;
@@ -56,4 +60,5 @@ pub use config::{CompensationMode, ConfigError, ControllerConfig, Profile};
 pub use controller::{Controller, Output, Sample, StepError};
 pub use estimator::{EstimatorConfig, EstimatorKind};
 pub use geometry::{Geometry, Wheel, WHEELS};
+pub use instruction_set::InstructionSet;
 pub use kinematics::KinematicModel;

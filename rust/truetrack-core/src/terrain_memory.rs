@@ -146,6 +146,7 @@ impl TerrainMemory {
     /// segment from the previous point written, so a wheel moving more than
     /// a cell per step leaves no holes (a segment longer than a quarter of
     /// the memory restarts it instead).
+    #[inline(always)]
     pub fn write(&mut self, x_m: f64, value: f64) {
         if let Some((x0, v0)) = self.last {
             let dx = x_m - x0;

@@ -10,7 +10,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use truetrack_core::{Controller, ControllerConfig, EstimatorKind, Sample};
+use truetrack_core::{Controller, ControllerConfig, EstimatorKind, InstructionSet, Sample};
 
 struct Counting;
 
@@ -61,10 +61,16 @@ fn long_run_allocates_nothing() {
     let mut c = ControllerConfig::truetrack();
     c.estimator.hypotheses.enabled = true;
     configs.push(c);
-    let mut controllers: Vec<Controller> = configs
-        .into_iter()
-        .map(|c| Controller::new(c).unwrap())
-        .collect();
+    // Each in both copies of the step (the baseline and, where this CPU
+    // has it, AVX: `truetrack_core::instruction_set`).
+    let mut controllers: Vec<Controller> = Vec::new();
+    for c in configs {
+        let detected = Controller::new(c).unwrap();
+        let mut baseline = detected.clone();
+        assert!(baseline.set_instruction_set(InstructionSet::Baseline));
+        controllers.push(detected);
+        controllers.push(baseline);
+    }
     // The counter is live: one allocation on this thread must show.
     MEASURED.with(|m| m.set(true));
     let probe = ALLOCS.load(Ordering::SeqCst);

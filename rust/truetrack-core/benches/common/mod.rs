@@ -6,7 +6,7 @@
 //! under which no two wheels' motions agree (and `consensus` follows its
 //! ground set over time where `estimator.hypotheses.enabled` is set).
 
-use truetrack_core::{ControllerConfig, Sample};
+use truetrack_core::{ControllerConfig, InstructionSet, Sample};
 
 /// Attitudes (roll, pitch, rocker), rad.
 pub type Attitudes = Vec<(f64, f64, f64)>;
@@ -82,4 +82,14 @@ pub fn variant(name: &str) -> Option<(ControllerConfig, Attitudes)> {
         _ => attitudes(),
     };
     Some((cfg, inputs))
+}
+
+/// The instruction sets this CPU runs the step in, the baseline first
+/// (`truetrack_core::instruction_set`).
+#[allow(dead_code)]
+pub fn instruction_sets() -> Vec<InstructionSet> {
+    [InstructionSet::Baseline, InstructionSet::Avx]
+        .into_iter()
+        .filter(|i| i.available())
+        .collect()
 }

@@ -481,8 +481,9 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
 
     let mut publisher = Publisher::new(&cfg)?;
     eprintln!(
-        "truetrack: running, {} profile, {:?} trigger, on {}: in {} {} {} {}, out {} {}",
+        "truetrack: running, {} profile (its step in {}), {:?} trigger, on {}: in {} {} {} {}, out {} {}",
         cfg.profile.name(),
+        truetrack_core::InstructionSet::detect().name(),
         cfg.trigger.mode,
         {
             let (url, from) = cfg.url_in_use();
