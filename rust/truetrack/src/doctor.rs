@@ -325,6 +325,21 @@ fn realtime(cfg: &DaemonConfig) -> Vec<Finding> {
             ));
         }
     }
+    // Not a fault either way: which of the step's two copies this CPU runs
+    // (truetrack_core::instruction_set), for a timing that differs.
+    out.push(Finding::ok(
+        "controller step",
+        match truetrack_core::InstructionSet::detect() {
+            truetrack_core::InstructionSet::Avx => {
+                "runs its AVX copy (this CPU has AVX)".to_string()
+            }
+            truetrack_core::InstructionSet::Baseline => {
+                "runs its baseline copy: this CPU has no AVX (about 13 % more \
+                 instructions a step; docs/benchmarks.md)"
+                    .to_string()
+            }
+        },
+    ));
     if let Some(cpu) = rt.cpu {
         let n = std::thread::available_parallelism().map_or(1, usize::from);
         if cpu >= n {
