@@ -424,6 +424,10 @@ impl Controller {
     }
 
     /// The step compiled with AVX.
+    ///
+    /// # Safety
+    ///
+    /// The CPU must have AVX ([`InstructionSet::available`]).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx")]
     unsafe fn step_avx(&mut self, s: &Sample) -> Result<Output, StepError> {
@@ -431,7 +435,7 @@ impl Controller {
     }
 
     /// The step's body, compiled into each caller: into `step_avx` with
-    /// AVX, into `step` for the baseline.
+    /// AVX, into `step_baseline` without.
     #[inline(always)]
     fn step_in_place(&mut self, s: &Sample) -> Result<Output, StepError> {
         let dt = self.validate(s)?;
