@@ -23,11 +23,8 @@ fn main() {
         .unwrap_or_else(|| panic!("unknown variant `{name}` (one of {:?})", common::VARIANTS));
     let mut ctl = Controller::new(cfg).unwrap();
     if let Some(isa) = std::env::args().nth(3) {
-        let isa = match isa.as_str() {
-            "baseline" => InstructionSet::Baseline,
-            "avx" => InstructionSet::Avx,
-            other => panic!("unknown instruction set `{other}` (baseline or avx)"),
-        };
+        let isa = InstructionSet::from_name(&isa)
+            .unwrap_or_else(|| panic!("unknown instruction set `{isa}` (baseline or avx)"));
         assert!(
             ctl.set_instruction_set(isa),
             "this CPU has no {}",

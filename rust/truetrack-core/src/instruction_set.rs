@@ -44,6 +44,15 @@ impl InstructionSet {
         }
     }
 
+    /// Parse `baseline` or `avx`.
+    pub fn from_name(s: &str) -> Option<Self> {
+        match s {
+            "baseline" => Some(Self::Baseline),
+            "avx" => Some(Self::Avx),
+            _ => None,
+        }
+    }
+
     /// Its name, as reported.
     pub fn name(self) -> &'static str {
         match self {
@@ -63,9 +72,9 @@ mod tests {
         let d = InstructionSet::detect();
         assert!(d.available());
         assert_eq!(d == InstructionSet::Avx, InstructionSet::Avx.available());
-        assert_eq!(
-            [InstructionSet::Baseline.name(), InstructionSet::Avx.name()],
-            ["baseline", "avx"]
-        );
+        for i in [InstructionSet::Baseline, InstructionSet::Avx] {
+            assert_eq!(InstructionSet::from_name(i.name()), Some(i));
+        }
+        assert_eq!(InstructionSet::from_name("sse2"), None);
     }
 }
