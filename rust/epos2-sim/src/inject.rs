@@ -61,6 +61,31 @@ fn number(s: &str) -> Result<u32, InjectError> {
     r.map_err(|_| InjectError::Number(s.into()))
 }
 
+/// Every whole line the control FIFO holds now, each given to `f`
+/// without its newline; stops at `WouldBlock` (a non-blocking FIFO with
+/// nothing more) or at the end of input. A writer may deliver a line in
+/// pieces (`writeln!` writes the text and its newline apart), so a line
+/// whose newline has not come yet stays in `pending` for the next call
+/// instead of being dropped. Any other error is returned.
+pub fn read_lines<R: std::io::BufRead>(
+    r: &mut R,
+    pending: &mut String,
+    mut f: impl FnMut(&str),
+) -> std::io::Result<()> {
+    loop {
+        match r.read_line(pending) {
+            Ok(_) if pending.ends_with('\n') => {
+                f(pending.trim_end_matches(['\n', '\r']));
+                pending.clear();
+            }
+            // The end of input, or a line without its newline yet.
+            Ok(_) => return Ok(()),
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => return Ok(()),
+            Err(e) => return Err(e),
+        }
+    }
+}
+
 /// Parse `NODE KIND [ARG...]` (words separated by spaces or colons).
 pub fn parse(line: &str) -> Result<Injection, InjectError> {
     let w: Vec<&str> = line.split([' ', ':']).filter(|s| !s.is_empty()).collect();
@@ -118,6 +143,50 @@ pub fn parse_timed(s: &str) -> Result<(f64, Injection), InjectError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A reader that hands out its pieces one `read` at a time, with
+    /// `WouldBlock` between them, as a non-blocking FIFO does while its
+    /// writer is between two writes.
+    struct Pieces(Vec<Option<&'static str>>);
+
+    impl std::io::Read for Pieces {
+        fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+            if self.0.is_empty() {
+                return Err(std::io::ErrorKind::WouldBlock.into());
+            }
+            match self.0.remove(0) {
+                None => Err(std::io::ErrorKind::WouldBlock.into()),
+                Some(p) => {
+                    buf[..p.len()].copy_from_slice(p.as_bytes());
+                    Ok(p.len())
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_line_written_in_pieces_is_read_whole() {
+        // `writeln!` on a FIFO: the text, then its newline, with the
+        // reader polling in between; then two lines in one write.
+        let mut r = std::io::BufReader::new(Pieces(vec![
+            Some("2 heartbeat-start"),
+            None,
+            Some("\n"),
+            Some("1 fault 0x2310\n3 reboot\n"),
+            None,
+        ]));
+        let mut pending = String::new();
+        let mut got = Vec::new();
+        read_lines(&mut r, &mut pending, |l| got.push(l.to_string())).unwrap();
+        assert!(got.is_empty(), "{got:?}");
+        assert_eq!(pending, "2 heartbeat-start");
+        read_lines(&mut r, &mut pending, |l| got.push(l.to_string())).unwrap();
+        assert_eq!(got, ["2 heartbeat-start", "1 fault 0x2310", "3 reboot"]);
+        assert!(pending.is_empty());
+        for l in &got {
+            parse(l).unwrap();
+        }
+    }
 
     #[test]
     fn parses_lines_and_timed_specs() {

@@ -3,7 +3,7 @@
 //! control FIFO.
 
 use std::fs::File;
-use std::io::{BufRead, BufReader, ErrorKind};
+use std::io::{BufReader, ErrorKind};
 use std::os::unix::fs::OpenOptionsExt;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -142,18 +142,11 @@ fn main() -> Result<()> {
             due.push(timed.remove(0).1);
         }
         if let Some(c) = control.as_mut() {
-            loop {
-                line.clear();
-                match c.read_line(&mut line) {
-                    Ok(0) => break,
-                    Ok(_) => match inject::parse(line.trim()) {
-                        Ok(i) => due.push(i),
-                        Err(e) => eprintln!("epos2-sim: control: {e}"),
-                    },
-                    Err(e) if e.kind() == ErrorKind::WouldBlock => break,
-                    Err(e) => bail!("control FIFO: {e}"),
-                }
-            }
+            inject::read_lines(c, &mut line, |l| match inject::parse(l.trim()) {
+                Ok(i) => due.push(i),
+                Err(e) => eprintln!("epos2-sim: control: {e}"),
+            })
+            .context("control FIFO")?;
         }
         for i in due {
             eprintln!(
