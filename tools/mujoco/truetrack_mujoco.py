@@ -6,7 +6,8 @@ The model is built here, from `config/rover-oryx2.toml` (a geometry file
 of its own, not the controller's): a chassis on a free joint, two rockers
 on hinges whose angles a joint equality keeps opposite (the averaging
 differential), four cylinder wheels at their true lateral positions on
-hinges with velocity servos and torque limits (the drives' velocity loop),
+hinges with velocity servos and torque limits (the drives' velocity loop:
+its P term, or with --drive-loop pi its P and I),
 and the ground as a height field. Contact, friction, pose and slip are
 MuJoCo's; the only thing taken from the project is the terrain profile, as
 data (`truetrack sim --scenario NAME --export-terrain FILE`).
@@ -112,6 +113,7 @@ def mjcf(rv, friction, timestep, ground):
     m = r["chassis_mass_kg"]
     ixx, iyy, izz = (m / 12 * (b * b + c * c) for b, c in ((cy, cz), (cx, cz), (cx, cy)))
     mw, mr = r["wheel_mass_kg"], r["rocker_mass_kg"]
+    tmax = d["max_torque_nm"]
     iw_axle = 0.5 * mw * rad * rad
     iw_cross = mw * (3 * rad * rad + 4 * half_w * half_w) / 12
     asset, ground_geoms = ground
@@ -120,7 +122,8 @@ def mjcf(rv, friction, timestep, ground):
         name = f"{'f' if fore > 0 else 'r'}{side}"
         return f"""
         <body name="wheel_{name}" pos="{fore * wx:.5f} {y:.5f} {wz:.5f}">
-          <joint name="wheel_{name}" type="hinge" axis="0 1 0" damping="0.01"/>
+          <joint name="wheel_{name}" type="hinge" axis="0 1 0" damping="0.01"
+                 actuatorfrcrange="-{tmax} {tmax}"/>
           <inertial pos="0 0 0" mass="{mw}" diaginertia="{iw_cross:.6f} {iw_axle:.6f} {iw_cross:.6f}"/>
           <geom name="wheel_{name}" type="cylinder" size="{rad} {half_w}" euler="90 0 0"
                 friction="{friction} 0.005 0.0001" condim="3"/>
@@ -156,6 +159,8 @@ def mjcf(rv, friction, timestep, ground):
   <actuator>
     {"".join(f'<velocity name="{w}" joint="wheel_{w}" kv="{d["servo_gain_nm_per_rad_s"]}" '
              f'forcerange="-{d["max_torque_nm"]} {d["max_torque_nm"]}"/>' for w in WHEELS)}
+    {"".join(f'<motor name="{w}_integral" joint="wheel_{w}" '
+             f'ctrlrange="-{d["max_torque_nm"]} {d["max_torque_nm"]}"/>' for w in WHEELS)}
   </actuator>
 </mujoco>"""
 
@@ -217,7 +222,8 @@ def centre_path(xs, ground, radius):
 
 
 class Rover:
-    def __init__(self, rv, terrain, friction, timestep, dx_field=0.01, ground="boxes"):
+    def __init__(self, rv, terrain, friction, timestep, dx_field=0.01, ground="boxes",
+                 drive_loop="p", integral_time_s=None):
         self.rv = rv
         header, xs, left, right = terrain
         self.header = header
@@ -256,12 +262,39 @@ class Rover:
         self.wheel_dof = [m.jnt_dofadr[m.joint(f"wheel_{w}").id] for w in WHEELS]
         self.rocker_q = m.jnt_qposadr[m.joint("rocker_r").id]
         self.t = 0.0
+        # The drives' speed regulator: the velocity servos are its P term;
+        # with "pi" (the EPOS2's, whose object 0x60F9 holds a P and an I
+        # gain) the motors carry its I term, each wheel's error integrated
+        # at kv / Ti, clamped to the torque limit and held while the
+        # joint's torque is at that limit (anti-windup); "p" leaves the
+        # servos alone, and a loaded wheel then runs below its command by
+        # its torque over kv.
+        d = rv["drive"]
+        self.drive_loop = drive_loop
+        self.integral_time_s = integral_time_s or d["servo_integral_time_s"]
+        self.ki = d["servo_gain_nm_per_rad_s"] / self.integral_time_s
+        self.tmax = d["max_torque_nm"]
+        self.integral = [0.0] * 4
+
+    def step(self, w_cmd):
+        """One physics step holding wheel joint speeds `w_cmd` (rad/s)."""
+        data = self.data
+        if self.drive_loop == "pi":
+            h = self.model.opt.timestep
+            for i, dof in enumerate(self.wheel_dof):
+                e = w_cmd[i] - float(data.qvel[dof])
+                tau = float(data.qfrc_actuator[dof])
+                if abs(tau) < self.tmax or (tau > 0) != (e > 0):
+                    v = self.integral[i] + self.ki * e * h
+                    self.integral[i] = min(self.tmax, max(-self.tmax, v))
+                data.ctrl[4 + i] = self.integral[i]
+        mujoco.mj_step(self.model, data)
 
     def settle(self, seconds=1.0):
         self.data.ctrl[:] = 0.0
         n = int(seconds / self.model.opt.timestep)
         for _ in range(n):
-            mujoco.mj_step(self.model, self.data)
+            self.step((0.0, 0.0, 0.0, 0.0))
 
     def attitude(self):
         """ZYX Euler angles of the chassis, REP-103 signs (roll: left side
@@ -323,14 +356,15 @@ class Rover:
         the tractive work of the period, J (motoring, and absolute). An
         `imu` that needs the attitude between samples observes it every
         millisecond of physics."""
-        self.data.ctrl[:] = [c / self.radius for c in command]
+        w_cmd = [c / self.radius for c in command]
+        self.data.ctrl[:4] = w_cmd
         n = int(round(dt / self.model.opt.timestep))
         h = self.model.opt.timestep
         every = max(1, int(round(0.001 / h))) if imu is not None and imu.continuous else 0
         work = absw = 0.0
         for k in range(n):
-            mujoco.mj_step(self.model, self.data)
-            p = self.data.actuator_force * np.array([self.data.qvel[d] for d in self.wheel_dof])
+            self.step(w_cmd)
+            p = np.array([self.data.qfrc_actuator[d] * self.data.qvel[d] for d in self.wheel_dof])
             work += float(np.sum(np.maximum(p, 0.0))) * h
             absw += float(np.sum(np.abs(p))) * h
             if every and (k + 1) % every == 0:
@@ -502,7 +536,8 @@ def flat_reference(rv, terrain, friction, args, steps, dt):
     to it."""
     header, xs, _, _ = terrain
     level = (header, xs, np.zeros_like(xs), np.zeros_like(xs))
-    rover = Rover(rv, level, friction, args.dt, args.field_dx, args.ground)
+    rover = Rover(rv, level, friction, args.dt, args.field_dx, args.ground, args.drive_loop,
+                  args.integral_time_s)
     rover.settle(1.0)
     x0, y0 = (float(c) for c in rover.data.xpos[rover.chassis][:2])
     _, _, yaw0 = rover.attitude()
@@ -522,7 +557,8 @@ def simulate(args):
     rv = load_rover(args.rover or os.path.join(repo, "config", "rover-oryx2.toml"))
     friction = args.friction if args.friction is not None else rv["contact"]["friction"]
     terrain = load_terrain(args.terrain, args.speed, args.duration)
-    rover = Rover(rv, terrain, friction, args.dt, args.field_dx, args.ground)
+    rover = Rover(rv, terrain, friction, args.dt, args.field_dx, args.ground, args.drive_loop,
+                  args.integral_time_s)
     h = rover.header
     v, yaw_rate, hz = h["forward_mps"], h["yaw_rate"], h["control_hz"]
     dt = 1.0 / hz
@@ -623,6 +659,8 @@ def simulate(args):
         # What ROVER_WHEEL_STATE's speeds were: the joints' surface speeds,
         # or the wheel centres' progress (no slip in them).
         "wheel_speeds": args.wheel_speeds,
+        "drive_loop": args.drive_loop,
+        "integral_time_s": rover.integral_time_s if args.drive_loop == "pi" else None,
         "dt_s": args.dt,
         "ground": args.ground,
         "field_dx_m": args.field_dx if args.ground == "hfield" else None,
@@ -684,6 +722,27 @@ def self_test(rv):
                   f"{'ok' if good else 'FAIL'}", file=sys.stderr)
             if not good:
                 failures.append(f"{name}: {what}")
+    # The drives' loop: climbing a 15° ramp at 0.1 m/s, each wheel's
+    # surface speed against its command over the second second. The P
+    # term alone gives way under the climb's torque; with the I term (an
+    # integral time of 0.05 s, short enough to have settled by then) the
+    # error is integrated out.
+    slope = np.clip(xs * math.tan(math.radians(15.0)), 0.0, None)
+    for loop, ok in (("p", lambda e: e > 0.02), ("pi", lambda e: e < 0.002)):
+        rover = Rover(rv, (header, xs, slope, slope), 1.0, 0.00025, drive_loop=loop,
+                      integral_time_s=0.05)
+        rover.settle(0.5)
+        errs = []
+        for k in range(40):
+            rover.run([0.1] * 4, 0.05)
+            if k >= 20:
+                errs.append(np.mean([abs(s - 0.1) for s in rover.wheel_speeds()]) / 0.1)
+        e = float(np.mean(errs))
+        good = ok(e)
+        print(f"self-test: drive loop {loop} on a 15° climb at 0.1 m/s: mean speed error "
+              f"{100 * e:.2f} %: {'ok' if good else 'FAIL'}", file=sys.stderr)
+        if not good:
+            failures.append(f"drive loop {loop}: speed error {100 * e:.2f} %")
     return failures
 
 
@@ -735,6 +794,12 @@ def main():
     p.add_argument("--speed", type=float, help="v_d, m/s (default: the terrain file's)")
     p.add_argument("--duration", type=float, help="run length, s (default: the terrain file's)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--drive-loop", choices=["p", "pi"], default="p",
+                   help="the drives' speed regulator: the servos' P alone (default), or P and "
+                        "I, as the EPOS2's")
+    p.add_argument("--integral-time-s", type=float,
+                   help="the speed regulator's integral time with --drive-loop pi, s "
+                        "(default: the rover file's)")
     args = p.parse_args()
     if args.self_test:
         repo = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
