@@ -271,7 +271,11 @@ class Rover:
         # its torque over kv.
         d = rv["drive"]
         self.drive_loop = drive_loop
-        self.integral_time_s = integral_time_s or d["servo_integral_time_s"]
+        self.integral_time_s = (d["servo_integral_time_s"] if integral_time_s is None
+                                else integral_time_s)
+        if not self.integral_time_s > 0.0:
+            raise ValueError(f"the speed regulator's integral time must be above 0 s, not "
+                             f"{self.integral_time_s}")
         self.ki = d["servo_gain_nm_per_rad_s"] / self.integral_time_s
         self.tmax = d["max_torque_nm"]
         self.integral = [0.0] * 4
@@ -801,6 +805,10 @@ def main():
                    help="the speed regulator's integral time with --drive-loop pi, s "
                         "(default: the rover file's)")
     args = p.parse_args()
+    if args.integral_time_s is not None and args.drive_loop != "pi":
+        p.error("--integral-time-s is the I term's: it needs --drive-loop pi")
+    if args.integral_time_s is not None and not args.integral_time_s > 0.0:
+        p.error(f"--integral-time-s must be above 0 s, not {args.integral_time_s}")
     if args.self_test:
         repo = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
         rv = load_rover(args.rover or os.path.join(repo, "config", "rover-oryx2.toml"))
