@@ -495,30 +495,70 @@ pub struct Record<'a> {
     pub data: &'a [u8],
 }
 
+/// Buffers of a [`LogWriter`]: one filling, the others with its writer
+/// thread or waiting to be filled again.
+const BUFFERS: usize = 3;
+
 /// An event log opened for writing, natively: the records liblcm's
 /// `lcm_eventlog_write_event` writes, byte for byte, numbered from 0,
-/// through one large buffer. Flushed on [`LogWriter::finish`] (or drop,
-/// where an error can only be lost).
+/// through large buffers that a thread of its own writes to the file, so
+/// that the kernel's copy of each buffer overlaps the filling of the next.
+/// A failure to write is reported by a later `write` or by
+/// [`LogWriter::finish`] (on drop, where an error can only be lost,
+/// everything is still written if it can be).
 pub struct LogWriter {
-    file: File,
-    /// Records not yet written; written when they pass [`BUFFER`] bytes.
+    /// Records not yet handed to the writer thread; handed over when
+    /// they pass [`BUFFER`] bytes.
     buf: Vec<u8>,
     path: String,
     next: i64,
+    /// Full buffers to the writer thread (None once closed).
+    full: Option<std::sync::mpsc::SyncSender<Vec<u8>>>,
+    /// Written buffers back from it, emptied.
+    empty: std::sync::mpsc::Receiver<Vec<u8>>,
+    /// The writer thread: what it ended with.
+    thread: Option<std::thread::JoinHandle<io::Result<()>>>,
+    /// A write has failed (and was reported): `finish` reports it again.
+    failed: bool,
 }
 
 impl LogWriter {
-    /// Create (or truncate) `path`.
+    /// Create (or truncate) `path`, and start its writer thread.
     pub fn create(path: &Path) -> Result<Self, LogError> {
-        let f = File::create(path).map_err(|source| LogError::Io {
+        let io_err = |source| LogError::Io {
             path: path.display().to_string(),
             source,
-        })?;
+        };
+        let mut file = File::create(path).map_err(io_err)?;
+        let (full, full_rx) = std::sync::mpsc::sync_channel::<Vec<u8>>(BUFFERS);
+        let (empty_tx, empty) = std::sync::mpsc::sync_channel(BUFFERS);
+        for _ in 1..BUFFERS {
+            // Capacity for all of them: this never blocks.
+            let _ = empty_tx.send(Vec::with_capacity(2 * BUFFER));
+        }
+        let thread = std::thread::Builder::new()
+            .name("lcm-log-writer".into())
+            .spawn(move || -> io::Result<()> {
+                use std::io::Write;
+                // Until the writer closes (or a write fails: then the
+                // channels close, and the writer asks for this result).
+                for mut b in full_rx {
+                    file.write_all(&b)?;
+                    b.clear();
+                    // The channel holds every buffer: this never blocks.
+                    let _ = empty_tx.send(b);
+                }
+                Ok(())
+            })
+            .map_err(io_err)?;
         Ok(Self {
-            file: f,
             buf: Vec::with_capacity(2 * BUFFER),
             path: path.display().to_string(),
             next: 0,
+            full: Some(full),
+            empty,
+            thread: Some(thread),
+            failed: false,
         })
     }
 
@@ -527,6 +567,18 @@ impl LogWriter {
             path: self.path.clone(),
             source,
         }
+    }
+
+    /// The writer thread's end: its error, or one saying it stopped.
+    fn stopped(&mut self) -> LogError {
+        self.full = None;
+        self.failed = true;
+        let e = match self.thread.take().map(std::thread::JoinHandle::join) {
+            Some(Ok(Err(e))) => e,
+            Some(Err(_)) => io::Error::other("the log's writer thread panicked"),
+            Some(Ok(Ok(()))) | None => io::Error::other("the log's writer thread stopped"),
+        };
+        self.io(e)
     }
 
     /// Append an event, numbered after the last.
@@ -566,16 +618,49 @@ impl LogWriter {
         Ok(())
     }
 
+    /// Hand the buffer to the writer thread and take an empty one,
+    /// waiting for one while all the others are being written.
     fn flush(&mut self) -> Result<(), LogError> {
-        use std::io::Write;
-        let r = self.file.write_all(&self.buf);
-        self.buf.clear();
-        r.map_err(|e| self.io(e))
+        let Ok(fresh) = self.empty.recv() else {
+            return Err(self.stopped());
+        };
+        let full = std::mem::replace(&mut self.buf, fresh);
+        match self.full.as_ref().map(|tx| tx.send(full)) {
+            Some(Ok(())) => Ok(()),
+            _ => Err(self.stopped()),
+        }
     }
 
-    /// Flush and close, reporting a failure to write.
+    /// Hand over what is left, close, and wait for the writer thread.
+    fn close(&mut self) -> Result<(), LogError> {
+        if self.thread.is_none() {
+            return match self.failed {
+                true => Err(self.io(io::Error::other("an earlier write to the log failed"))),
+                false => Ok(()),
+            };
+        }
+        if !self.buf.is_empty() {
+            let rest = std::mem::take(&mut self.buf);
+            if self
+                .full
+                .as_ref()
+                .map(|tx| tx.send(rest))
+                .is_none_or(|r| r.is_err())
+            {
+                return Err(self.stopped());
+            }
+        }
+        self.full = None;
+        match self.thread.take().map(std::thread::JoinHandle::join) {
+            Some(Ok(Ok(()))) | None => Ok(()),
+            Some(Ok(Err(e))) => Err(self.io(e)),
+            Some(Err(_)) => Err(self.io(io::Error::other("the log's writer thread panicked"))),
+        }
+    }
+
+    /// Write what is left and close, reporting any failure to write.
     pub fn finish(mut self) -> Result<(), LogError> {
-        self.flush()
+        self.close()
     }
 }
 
@@ -583,9 +668,7 @@ impl Drop for LogWriter {
     fn drop(&mut self) {
         // What `finish` was not called for (an error elsewhere): written
         // if it can be; a failure here has nobody to tell.
-        if !self.buf.is_empty() {
-            self.flush().ok();
-        }
+        self.close().ok();
     }
 }
 
@@ -631,6 +714,61 @@ mod tests {
             }
         }
         (evs, err, r.skipped_bytes())
+    }
+
+    #[test]
+    fn a_failed_write_is_reported_with_its_path() {
+        // /dev/full takes the open and refuses every write (ENOSPC): the
+        // writer thread's error comes back through a later write or
+        // finish, and a writer dropped without finish neither hangs nor
+        // panics.
+        let full = Path::new("/dev/full");
+        if !full.exists() {
+            return;
+        }
+        let data = [7u8; 1000];
+        let mut w = LogWriter::create(full).unwrap();
+        let mut failed = None;
+        for k in 0..5000 {
+            if let Err(e) = w.write(k, "CH", &data) {
+                failed = Some(e);
+                break;
+            }
+        }
+        let e = match failed {
+            Some(e) => {
+                // And finish, after a failed write, says so again.
+                assert!(w.finish().is_err());
+                e
+            }
+            None => w.finish().unwrap_err(),
+        };
+        let text = e.to_string();
+        assert!(text.contains("/dev/full"), "{text}");
+        assert!(
+            matches!(e, LogError::Io { ref source, .. }
+            if source.raw_os_error() == Some(28)),
+            "{text}"
+        );
+        let mut w = LogWriter::create(full).unwrap();
+        for k in 0..3000 {
+            let _ = w.write(k, "CH", &data);
+        }
+        drop(w);
+        // A writer that fails nothing writes every byte, across buffers.
+        let dir = std::env::temp_dir().join(format!("lcm-writer-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("log");
+        let mut w = LogWriter::create(&p).unwrap();
+        let mut expected = Vec::new();
+        for k in 0..5000i64 {
+            let d = [(k % 251) as u8; 700];
+            w.write(k * 10, "CHANNEL", &d).unwrap();
+            record(&mut expected, k, k * 10, "CHANNEL", &d);
+        }
+        w.finish().unwrap();
+        assert_eq!(std::fs::read(&p).unwrap(), expected);
+        std::fs::remove_dir_all(&dir).ok();
     }
 
     #[test]
