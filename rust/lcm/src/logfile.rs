@@ -30,7 +30,7 @@ pub const SYNC: u32 = 0xEDA1_DA01;
 /// Bytes of a record's header after the sync word.
 const HEADER: usize = 8 + 8 + 4 + 4;
 
-/// The read buffer, bytes.
+/// The reader's buffer and each of the writer's, bytes.
 const BUFFER: usize = 1 << 20;
 
 /// Why a log could not be read on.
