@@ -200,6 +200,21 @@ impl LogReader<File> {
     pub fn is_mapped(&self) -> bool {
         self.map.is_some()
     }
+
+    /// Go to byte `offset` of a mapped log (a [`LogReader::offset`] of a
+    /// reader of the same file, before or after this one's), to read on
+    /// from there as from the start: `false`, and nothing moved, when the
+    /// log is not mapped or `offset` is past its end.
+    pub fn seek_mapped(&mut self, offset: u64) -> bool {
+        match (&self.map, usize::try_from(offset)) {
+            (Some(m), Ok(o)) if o <= m.len => {
+                self.pos = o;
+                self.done = false;
+                true
+            }
+            _ => false,
+        }
+    }
 }
 
 impl<R: Read> LogReader<R> {
@@ -768,6 +783,56 @@ mod tests {
         }
         w.finish().unwrap();
         assert_eq!(std::fs::read(&p).unwrap(), expected);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn a_mapped_log_is_read_again_from_an_offset() {
+        // Each record's offset, and garbage before the first (which is
+        // skipped; between records it would be damage): a reader sent back
+        // (or ahead) to an offset reads on as from there, after its end
+        // too; a buffered reader is not moved.
+        let mut b = Vec::new();
+        let mut offsets = Vec::new();
+        for k in 0..6i64 {
+            if k == 0 {
+                b.extend_from_slice(b"junk");
+            }
+            offsets.push(b.len() as u64);
+            record(&mut b, k, 100 + k, "CH", &[k as u8; 5]);
+        }
+        let dir = std::env::temp_dir().join(format!("lcm-seek-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("log");
+        std::fs::write(&p, &b).unwrap();
+        let mut r = LogReader::open(&p).unwrap();
+        assert!(r.is_mapped());
+        let mut starts = Vec::new();
+        loop {
+            let at = r.offset();
+            let Some(ev) = r.next_record().unwrap() else {
+                break;
+            };
+            starts.push((at, ev.eventnum));
+        }
+        for &(at, num) in starts.iter().rev() {
+            assert!(r.seek_mapped(at));
+            let rest: Vec<i64> =
+                std::iter::from_fn(|| r.next_record().unwrap().map(|e| e.eventnum)).collect();
+            assert_eq!(rest, (num..6).collect::<Vec<_>>(), "from offset {at}");
+        }
+        // The offset before the garbage finds the record after it, and a
+        // record's own offset that record.
+        assert!(r.seek_mapped(0));
+        assert_eq!(r.next_record().unwrap().unwrap().eventnum, 0);
+        assert!(r.seek_mapped(offsets[3]));
+        assert_eq!(r.next_record().unwrap().unwrap().eventnum, 3);
+        assert!(r.seek_mapped(b.len() as u64));
+        assert!(r.next_record().unwrap().is_none());
+        assert!(!r.seek_mapped(b.len() as u64 + 1));
+        let mut buffered = LogReader::open_buffered(&p).unwrap();
+        assert!(!buffered.seek_mapped(0));
+        assert_eq!(buffered.next_record().unwrap().unwrap().eventnum, 0);
         std::fs::remove_dir_all(&dir).ok();
     }
 

@@ -116,11 +116,13 @@ const BURST_US: i64 = 1_000;
 
 /// The receive-stamp spans (µs, inclusive) in which a log shows its reader
 /// held up: after nothing on any input channel for longer than
-/// [`HELD_UP_NS`], a burst of messages read within [`BURST_US`] of each
+/// [`HELD_UP_NS`], a burst of messages read within `BURST_US` (1 ms) of each
 /// other whose senders' times span more than `stale_s` (a backlog, read at
 /// once). The live daemon sees its own hold-ups; a log shows them only so.
 /// A lockstep simulator slower than real time leaves gaps too, but its
-/// bursts are one sample's messages, of one sender time.
+/// bursts are one sample's messages, of one sender time. Replay finds the
+/// same spans on its way through the log (`HoldUps`); this pass over the
+/// whole log is what a log that cannot be mapped gets, and their reference.
 pub fn held_up_spans(cfg: &DaemonConfig, input: &Path) -> Result<Vec<(i64, i64)>> {
     let limit_us = (cfg.safety.stale_s * 1e6) as i64;
     let mut log = crate::logs::events(input)?;
@@ -132,10 +134,7 @@ pub fn held_up_spans(cfg: &DaemonConfig, input: &Path) -> Result<Vec<(i64, i64)>
     while let Some(ev) = log.next_record() {
         let t = ev.timestamp;
         // Only a burst's messages are decoded: the rest need their stamps.
-        let sent = || {
-            let mut unchecked = Arrivals::new(cfg);
-            to_input(cfg, &mut unchecked, ev.channel, t, ev.data, false)?.sent_us()
-        };
+        let sent = || sent_us(cfg, ev.channel, t, ev.data);
         if let Some(b) = burst {
             if t - b.1 <= BURST_US {
                 if let Some(u) = sent() {
@@ -163,6 +162,120 @@ pub fn held_up_spans(cfg: &DaemonConfig, input: &Path) -> Result<Vec<(i64, i64)>
         spans.push((b.0, b.1));
     }
     Ok(spans)
+}
+
+/// An input's sender time (µs), if it is an input that has one.
+fn sent_us(cfg: &DaemonConfig, channel: &[u8], t: i64, data: &[u8]) -> Option<i64> {
+    let mut unchecked = Arrivals::new(cfg);
+    to_input(cfg, &mut unchecked, channel, t, data, false)?.sent_us()
+}
+
+/// The spans of [`held_up_spans`], found as the replay reaches them rather
+/// than in a pass of their own: the replay's records are watched for a
+/// gap, and only a burst after one is read ahead, from a second reader of
+/// the same mapping, to its end. The same spans as the pass over the whole
+/// log wherever the log's stamps do not run backwards (a span found later
+/// can only matter for a record before it whose stamp is later than the
+/// span's first: a log whose clock was set back). A log that is not
+/// mapped (a pipe) gets the pass.
+struct HoldUps<'c> {
+    cfg: &'c DaemonConfig,
+    limit_us: i64,
+    /// The spans found so far (or all of them, found by the pass).
+    spans: Vec<(i64, i64)>,
+    /// The first span not yet behind the replay.
+    next: usize,
+    /// The log again, for reading a burst ahead; None: the spans came
+    /// from the pass.
+    ahead: Option<lcm::LogReader>,
+    /// The last input's stamp (µs), as the pass keeps it.
+    last: Option<i64>,
+    /// Records that start before this offset were read ahead, as a burst.
+    burst_end: u64,
+}
+
+impl<'c> HoldUps<'c> {
+    fn new(cfg: &'c DaemonConfig, input: &Path) -> Result<Self> {
+        let ahead =
+            lcm::LogReader::open(input).with_context(|| format!("reading {}", input.display()))?;
+        let (spans, ahead) = match ahead.is_mapped() {
+            true => (Vec::new(), Some(ahead)),
+            false => (held_up_spans(cfg, input)?, None),
+        };
+        Ok(Self {
+            cfg,
+            limit_us: (cfg.safety.stale_s * 1e6) as i64,
+            spans,
+            next: 0,
+            ahead,
+            last: None,
+            burst_end: 0,
+        })
+    }
+
+    /// The record that starts at `offset` (the replay's next, in order):
+    /// whether it was read after its reader was held up.
+    fn see(&mut self, offset: u64, channel: &[u8], t: i64, data: &[u8]) -> bool {
+        self.find(offset, channel, t, data);
+        while self.spans.get(self.next).is_some_and(|s| s.1 < t) {
+            self.next += 1;
+        }
+        self.spans
+            .get(self.next)
+            .is_some_and(|s| s.0 <= t && t <= s.1)
+    }
+
+    /// [`held_up_spans`]'s step for one record, the burst after a gap read
+    /// ahead whole.
+    fn find(&mut self, offset: u64, channel: &[u8], t: i64, data: &[u8]) {
+        let cfg = self.cfg;
+        let Some(ahead) = self.ahead.as_mut() else {
+            return;
+        };
+        if offset < self.burst_end || source_of(cfg, channel).is_none() {
+            return;
+        }
+        let gap = self
+            .last
+            .is_some_and(|l| (t - l).saturating_mul(1000) > HELD_UP_NS);
+        let start = if gap {
+            sent_us(cfg, channel, t, data)
+        } else {
+            None
+        };
+        self.last = Some(t);
+        let Some(u) = start else {
+            return;
+        };
+        // The burst, from its first record (this one) to the first record
+        // read more than BURST_US after its latest stamp.
+        // Should the record not read again where the replay's own reader
+        // just read it, the burst is that record alone.
+        let (mut b, mut last, mut end) = ((t, t, u, u), t, 0);
+        if ahead.seek_mapped(offset) && matches!(ahead.next_record(), Ok(Some(_))) {
+            end = u64::MAX;
+            loop {
+                let at = ahead.offset();
+                // Damage ends the burst, as it ends the replay.
+                let Ok(Some(ev)) = ahead.next_record() else {
+                    break;
+                };
+                if ev.timestamp - b.1 > BURST_US {
+                    end = at;
+                    break;
+                }
+                if let Some(u) = sent_us(cfg, ev.channel, ev.timestamp, ev.data) {
+                    let t = ev.timestamp;
+                    b = (b.0.min(t), b.1.max(t), b.2.min(u), b.3.max(u));
+                    last = t;
+                }
+            }
+        }
+        (self.last, self.burst_end) = (Some(last), end);
+        if b.3 - b.2 > self.limit_us {
+            self.spans.push((b.0, b.1));
+        }
+    }
 }
 
 fn write_step(
@@ -207,21 +320,19 @@ pub fn replay(
     let period_ns = (1e9 / cfg.trigger.rate_hz).round() as i64;
     let mut next_tick = 1i64;
     let mut arrivals = Arrivals::new(cfg);
-    let held = held_up_spans(cfg, input)?;
-    let mut next_held = 0;
+    let mut hold_ups = HoldUps::new(cfg, input)?;
     // Records borrowed from the (mapped) log: no copy before the output's.
-    while let Some(ev) = log.next_record() {
+    loop {
+        let offset = log.offset();
+        let Some(ev) = log.next_record() else {
+            break;
+        };
         stats.events += 1;
+        let held_up = hold_ups.see(offset, ev.channel, ev.timestamp, ev.data);
         if ev.channel == cmd_ch.as_bytes() || ev.channel == st_ch.as_bytes() {
             continue;
         }
         out.write_bytes(ev.timestamp, ev.channel, ev.data)?;
-        while held.get(next_held).is_some_and(|s| s.1 < ev.timestamp) {
-            next_held += 1;
-        }
-        let held_up = held
-            .get(next_held)
-            .is_some_and(|s| s.0 <= ev.timestamp && ev.timestamp <= s.1);
         let Some(input) = to_input(
             cfg,
             &mut arrivals,
@@ -289,4 +400,166 @@ pub fn replay(
     stats.rejected = sup.rejected();
     out.finish()?;
     Ok(stats)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use truetrack_msgs::truetrack::FfStatusT;
+
+    /// The simulator's seeded random source, for the logs' shapes: a
+    /// number in `0..n`.
+    fn below(rng: &mut truetrack_sim::rng::Rng, n: u64) -> u64 {
+        rng.next_u64() % n
+    }
+
+    /// A log at 20 Hz with the daemon's own outputs among the inputs, and
+    /// every kind of gap: a reader held up (its backlog read at once,
+    /// senders' times spanning up to 2 s), a lockstep simulator's pause
+    /// (one sample's messages after it), bursts back to back, a burst at
+    /// the very end, an undecodable message inside one; stamps only ever
+    /// forward.
+    fn write_log(path: &Path, seed: u64) -> usize {
+        let rng = &mut truetrack_sim::rng::Rng::new(seed);
+        let mut w = LogWriter::create(path).unwrap();
+        let (mut u, mut t) = (1_000_000i64, 5_000_000i64);
+        let mut n = 0;
+        let mut put = |w: &mut LogWriter, t: i64, ch: &str, data: &[u8]| {
+            w.write(t, ch, data).unwrap();
+            n += 1;
+        };
+        for _ in 0..400 {
+            let imu = ImuT {
+                utime: u,
+                ..Default::default()
+            }
+            .encode()
+            .unwrap();
+            let rocker = RockerT {
+                utime: u,
+                angle: 0.0,
+            }
+            .encode()
+            .unwrap();
+            match below(rng, 10) {
+                // Held up: the backlog of `k` periods read within a burst.
+                0 | 1 => {
+                    let k = 1 + below(rng, 40) as i64;
+                    t += 100_000 + below(rng, 300_000) as i64;
+                    for j in 0..k {
+                        let m = ImuT {
+                            utime: u + j * 50_000,
+                            ..Default::default()
+                        };
+                        put(&mut w, t, "ROVER_IMU", &m.encode().unwrap());
+                        if below(rng, 4) == 0 {
+                            put(
+                                &mut w,
+                                t + 1,
+                                "ROVER_FF_STATUS",
+                                &FfStatusT::default().encode().unwrap(),
+                            );
+                        }
+                        if below(rng, 9) == 0 {
+                            put(&mut w, t + 2, "ROVER_ROCKER", b"not a message");
+                        }
+                        // Mostly within a burst's 1 ms, now and then not.
+                        t += match below(rng, 20) {
+                            0 => 1_000 + below(rng, 500),
+                            _ => below(rng, 900),
+                        } as i64;
+                    }
+                    u += k * 50_000;
+                    continue;
+                }
+                // A pause (a lockstep simulator's: one sample's messages
+                // after it), about as long as a hold-up's threshold or
+                // longer.
+                2 => t += 140_000 + below(rng, 40_000) as i64,
+                3 => t += 150_000 + below(rng, 400_000) as i64,
+                _ => t += 50_000 + below(rng, 2_000) as i64,
+            }
+            put(&mut w, t, "ROVER_IMU", &imu);
+            put(&mut w, t + 5, "ROVER_ROCKER", &rocker);
+            if below(rng, 3) == 0 {
+                put(&mut w, t + 900, "ROVER_WHEEL_CMD", b"out");
+            }
+            u += 50_000;
+        }
+        w.finish().unwrap();
+        n
+    }
+
+    /// The records' held-up flags as the pass's spans give them.
+    fn flags_from_pass(cfg: &DaemonConfig, path: &Path) -> Vec<bool> {
+        let held = held_up_spans(cfg, path).unwrap();
+        let mut next = 0;
+        let mut log = crate::logs::events(path).unwrap();
+        let mut flags = Vec::new();
+        while let Some(ev) = log.next_record() {
+            while held.get(next).is_some_and(|s| s.1 < ev.timestamp) {
+                next += 1;
+            }
+            flags.push(
+                held.get(next)
+                    .is_some_and(|s| s.0 <= ev.timestamp && ev.timestamp <= s.1),
+            );
+        }
+        flags
+    }
+
+    /// The same, found on the way; and the spans found.
+    fn flags_on_the_way(cfg: &DaemonConfig, path: &Path) -> (Vec<bool>, Vec<(i64, i64)>) {
+        let mut h = HoldUps::new(cfg, path).unwrap();
+        assert!(h.ahead.is_some(), "a regular file is read mapped");
+        let mut log = crate::logs::events(path).unwrap();
+        let mut flags = Vec::new();
+        loop {
+            let at = log.offset();
+            let Some(ev) = log.next_record() else {
+                break;
+            };
+            flags.push(h.see(at, ev.channel, ev.timestamp, ev.data));
+        }
+        (flags, h.spans)
+    }
+
+    #[test]
+    fn the_spans_found_on_the_way_are_the_passes() {
+        let cfg = DaemonConfig::default();
+        let dir = std::env::temp_dir().join(format!("truetrack-holdups-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("log");
+        let (mut spans, mut held) = (0, 0);
+        for seed in 0..40 {
+            let n = write_log(&path, seed);
+            let pass = flags_from_pass(&cfg, &path);
+            let (found, on_the_way) = flags_on_the_way(&cfg, &path);
+            assert_eq!(pass.len(), n);
+            assert_eq!(
+                on_the_way,
+                held_up_spans(&cfg, &path).unwrap(),
+                "seed {seed}"
+            );
+            assert_eq!(found, pass, "seed {seed}");
+            spans += on_the_way.len();
+            held += pass.iter().filter(|&&f| f).count();
+            // Cut short inside the log: both stop at the damage alike.
+            let bytes = std::fs::read(&path).unwrap();
+            std::fs::write(&path, &bytes[..bytes.len() * 2 / 3]).unwrap();
+            let (found, on_the_way) = flags_on_the_way(&cfg, &path);
+            assert_eq!(
+                on_the_way,
+                held_up_spans(&cfg, &path).unwrap(),
+                "seed {seed}, cut"
+            );
+            assert_eq!(found, flags_from_pass(&cfg, &path), "seed {seed}, cut");
+        }
+        // The logs have what is compared: hold-ups, and records in them.
+        assert!(
+            spans >= 40 && held >= 400,
+            "{spans} spans, {held} records held up"
+        );
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }
