@@ -1,4 +1,5 @@
-//! A native reader of LCM event logs, in Rust: the files lcm-logger writes.
+//! A native reader and writer of LCM event logs, in Rust: the files
+//! lcm-logger writes.
 //!
 //! Each record is, big-endian: the sync word `0xEDA1DA01` (u32), the event
 //! number (i64), the timestamp (i64, µs), the channel's length (i32) and
@@ -15,8 +16,13 @@
 //!
 //! A regular file is read through a read-only memory mapping of the bytes
 //! it holds when opened (the kernel copies nothing; bytes appended later,
-//! by a logger still writing, are not seen). Anything else, or a file the
-//! kernel will not map, is read through the buffer.
+//! by a logger still writing, are not seen), and can be read again from
+//! any record's offset ([`LogReader::seek_mapped`]). Anything else, or a
+//! file the kernel will not map, is read through the buffer.
+//!
+//! [`LogWriter`] writes the records liblcm's `lcm_eventlog_write_event`
+//! writes, byte for byte, through buffers that a thread of its own writes
+//! to the file.
 
 use std::fs::File;
 use std::io::{self, Read};
