@@ -590,15 +590,25 @@ impl LogWriter {
         }
     }
 
-    /// The writer thread's end: its error, or one saying it stopped.
-    fn stopped(&mut self) -> LogError {
+    /// Close the channel to the writer thread and wait for it: what it
+    /// ended with (nothing to wait for once joined).
+    fn join(&mut self) -> io::Result<()> {
         self.full = None;
+        match self.thread.take().map(std::thread::JoinHandle::join) {
+            Some(Ok(r)) => r,
+            Some(Err(_)) => Err(io::Error::other("the log's writer thread panicked")),
+            None => Ok(()),
+        }
+    }
+
+    /// The writer thread's end after a hand-over failed: its error, or one
+    /// saying it stopped.
+    fn stopped(&mut self) -> LogError {
         self.failed = true;
-        let e = match self.thread.take().map(std::thread::JoinHandle::join) {
-            Some(Ok(Err(e))) => e,
-            Some(Err(_)) => io::Error::other("the log's writer thread panicked"),
-            Some(Ok(Ok(()))) | None => io::Error::other("the log's writer thread stopped"),
-        };
+        let e = self
+            .join()
+            .err()
+            .unwrap_or_else(|| io::Error::other("the log's writer thread stopped"));
         self.io(e)
     }
 
@@ -671,12 +681,10 @@ impl LogWriter {
                 return Err(self.stopped());
             }
         }
-        self.full = None;
-        match self.thread.take().map(std::thread::JoinHandle::join) {
-            Some(Ok(Ok(()))) | None => Ok(()),
-            Some(Ok(Err(e))) => Err(self.io(e)),
-            Some(Err(_)) => Err(self.io(io::Error::other("the log's writer thread panicked"))),
-        }
+        self.join().map_err(|e| {
+            self.failed = true;
+            self.io(e)
+        })
     }
 
     /// Write what is left and close, reporting any failure to write.
