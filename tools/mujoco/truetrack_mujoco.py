@@ -524,7 +524,8 @@ class Daemon:
                     "lockstep rate)?"
                 )
             self.lc.handle_timeout(50)
-        # Its status follows at once (the heights the daemon computed).
+        # Its status follows (`rt.status_delay_us` later): the heights the
+        # daemon computed.
         until = time.monotonic() + 0.5
         while self.heights is None and time.monotonic() < until:
             self.lc.handle_timeout(10)

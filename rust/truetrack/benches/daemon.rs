@@ -277,6 +277,18 @@ fn latency() {
             cmd_utime,
         ),
         daemon("(f) truetrack run, pinned", "pinned.toml", pinned),
+        // The defaults as they were before the status waited for the
+        // command's consumer: each step's status right behind its command.
+        daemon(
+            "(g) defaults, status at once",
+            "status-at-once.toml",
+            "[rt]\nstatus_delay_us = 0\n".into(),
+        ),
+        daemon(
+            "(h) spinning, status at once",
+            "spin-status-at-once.toml",
+            "[rt]\nrt_spin_us = 1000000\nio_spin_us = 2000\nstatus_delay_us = 0\n".into(),
+        ),
     ];
     // Where each target is in `targets`, for the summary line.
     const DEFAULTS: usize = 0;
@@ -284,6 +296,8 @@ fn latency() {
     const SLEEPING: usize = 2;
     const ECHO: usize = 3;
     const PINNED: usize = 5;
+    const STATUS_AT_ONCE: usize = 6;
+    const SPINNING_STATUS_AT_ONCE: usize = 7;
     println!("End-to-end latency, IMU publish -> reply receive, udpm on loopback in a network namespace, µs");
     println!(
         "{:<28} {:>7} {:>8} {:>9} {:>9} {:>9} {:>7} {:>7}",
@@ -335,11 +349,11 @@ fn latency() {
                 met
             );
         }
-        // Against the echo (b), round by round: the median of the rounds'
+        // Against a peer, round by round: the median of the rounds'
         // differences of medians, and their range.
-        let over_echo = |i: usize| {
+        let over = |i: usize, peer: usize| {
             let mut d: Vec<f64> = (0..ROUNDS as usize)
-                .map(|r| round_medians[i][r] - round_medians[ECHO][r])
+                .map(|r| round_medians[i][r] - round_medians[peer][r])
                 .collect();
             d.sort_by(f64::total_cmp);
             format!(
@@ -349,6 +363,7 @@ fn latency() {
                 d[d.len() - 1]
             )
         };
+        let over_echo = |i: usize| over(i, ECHO);
         println!(
             "{:<28} {:>5}Hz  over the C echo, median of {ROUNDS} rounds' differences (range), µs: defaults {}, pinned {}, spinning {}, sleeping {}",
             "",
@@ -357,6 +372,15 @@ fn latency() {
             over_echo(PINNED),
             over_echo(SPINNING),
             over_echo(SLEEPING)
+        );
+        println!(
+            "{:<28} {:>5}Hz  the status right behind its command (rt.status_delay_us = 0), over the C echo: defaults {}, spinning {}; its cost over the defaults' {}, over spinning's {}",
+            "",
+            rate,
+            over_echo(STATUS_AT_ONCE),
+            over_echo(SPINNING_STATUS_AT_ONCE),
+            over(STATUS_AT_ONCE, DEFAULTS),
+            over(SPINNING_STATUS_AT_ONCE, SPINNING)
         );
     }
 }

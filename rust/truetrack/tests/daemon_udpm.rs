@@ -598,3 +598,101 @@ fn a_timer_trigger_config_replays_its_ticks() {
         "{n} ticks replayed over {span_s:.2} s at 50 Hz"
     );
 }
+
+/// What arrived on the command and status channels, in arrival order:
+/// (is a status, its `utime`, liblcm's receive time in µs).
+fn outputs(lcm: &mut Lcm) -> Rc<RefCell<Vec<(bool, i64, i64)>>> {
+    let seen: Rc<RefCell<Vec<(bool, i64, i64)>>> = Rc::default();
+    for (channel, is_status) in [("ROVER_WHEEL_CMD", false), ("ROVER_FF_STATUS", true)] {
+        let s = seen.clone();
+        lcm.subscribe_raw(channel, DEFAULT_QUEUE, move |r| {
+            let utime = if is_status {
+                FfStatusT::decode(r.data).unwrap().utime
+            } else {
+                WheelCmdT::decode(r.data).unwrap().utime
+            };
+            s.borrow_mut().push((is_status, utime, r.recv_utime));
+        })
+        .unwrap();
+    }
+    seen
+}
+
+/// A step's status goes out `rt.status_delay_us` after its command, and
+/// never after the next step's command: with the delay shorter than the
+/// samples' period, and with it longer (each status then goes out just
+/// before the next command), every command is followed by its own status
+/// and by nothing else first, down to the shutdown's zero.
+#[test]
+fn each_status_follows_its_command_and_comes_before_the_next() {
+    if isolate("each_status_follows_its_command_and_comes_before_the_next") {
+        return;
+    }
+    let dir = tmp("status-delay");
+    let inputs = Inputs::new();
+    for (delay_us, period_ms) in [(2000u32, 50u64), (10_000, 5), (0, 5)] {
+        let cfg = dir.join(format!("delay{delay_us}.toml"));
+        std::fs::write(&cfg, format!("[rt]\nstatus_delay_us = {delay_us}\n")).unwrap();
+        let mut lcm = Lcm::new(Some(LCM_URL)).unwrap();
+        let seen = outputs(&mut lcm);
+        let d = daemon(&["--config", cfg.to_str().unwrap()]);
+        pump(&mut lcm, Duration::from_millis(600));
+        // Samples on a steady grid: handled in between, 1 ms at a time.
+        let start = Instant::now();
+        for k in 0..60u32 {
+            inputs.sample(&lcm, i64::from(k), 0.0);
+            let next = start + Duration::from_millis(period_ms) * (k + 1);
+            while Instant::now() < next {
+                lcm.handle_timeout(Duration::from_millis(1)).unwrap();
+            }
+        }
+        let err = stop(d, "-TERM");
+        pump(&mut lcm, Duration::from_millis(300));
+        // From the first sample's command on (a watchdog step's status
+        // before it may still have been pending when the sample came).
+        let all = seen.borrow();
+        let first = all
+            .iter()
+            .position(|&(status, utime, _)| !status && utime == Inputs::utime(0))
+            .expect("the first sample's command");
+        let seen = &all[first..];
+        let what = |i: usize| {
+            format!(
+                "delay {delay_us} µs, every {period_ms} ms: {:?}",
+                &seen[i.saturating_sub(3)..(i + 3).min(seen.len())]
+            )
+        };
+        assert!(seen.len() >= 2 * 55, "{} outputs; {err}", seen.len());
+        // Pairs: a command, then the status of the same step.
+        assert_eq!(
+            seen.len() % 2,
+            0,
+            "delay {delay_us} µs: an unpaired output; {seen:?}"
+        );
+        let mut gaps = Vec::new();
+        for (i, pair) in seen.chunks(2).enumerate() {
+            let (c, s) = (pair[0], pair[1]);
+            assert!(
+                !c.0 && s.0,
+                "output {}: not a command then a status: {}",
+                2 * i,
+                what(2 * i)
+            );
+            assert_eq!(
+                c.1,
+                s.1,
+                "output {}: a status of another step: {}",
+                2 * i,
+                what(2 * i)
+            );
+            gaps.push(s.2 - c.2);
+        }
+        gaps.sort_unstable();
+        let median = gaps[gaps.len() / 2];
+        if delay_us == 2000 {
+            // Received at least half the delay apart (the two datagrams'
+            // own delivery times differ by far less).
+            assert!(median >= 1000, "median gap {median} µs with a 2 ms delay");
+        }
+    }
+}

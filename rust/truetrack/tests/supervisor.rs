@@ -419,6 +419,13 @@ fn bad_configs_name_the_file_key_and_reason() {
             )
         );
     }
+    let e = DaemonConfig::parse("[rt]\nstatus_delay_us = 20000\n", "j.toml")
+        .unwrap_err()
+        .to_string();
+    assert_eq!(
+        e,
+        "j.toml: invalid `rt.status_delay_us`: 20000 must be at most 10000"
+    );
     let c = DaemonConfig::parse("[rt]\ncpu = 1\nio_cpu = 0\n", "i.toml").unwrap();
     assert_eq!((c.rt.cpu, c.rt.io_cpu), (Some(1), Some(0)));
     // Called directly, an impossible CPU is an error, not a panic.

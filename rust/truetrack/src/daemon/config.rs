@@ -156,6 +156,12 @@ pub struct Rt {
     /// (saves its wake-up per step; for an RT thread on a core of its own:
     /// `rt.cpu` on an isolated CPU; 0 disables).
     pub rt_spin_us: u32,
+    /// A step's status goes out this long after its command, µs (0: right
+    /// behind it). Each datagram wakes every receiver on the group, and a
+    /// status right behind the command competes for the cores with the
+    /// command's consumer waking for it. It still comes before the next
+    /// step's command.
+    pub status_delay_us: u32,
 }
 
 impl Default for Rt {
@@ -169,6 +175,7 @@ impl Default for Rt {
             io_spin_us: 300,
             anticipate_us: 1000,
             rt_spin_us: 0,
+            status_delay_us: 300,
         }
     }
 }
@@ -484,6 +491,12 @@ impl DaemonConfig {
             return Err(format!(
                 "invalid `rt.io_spin_us`: {} must be at most 10000",
                 self.rt.io_spin_us
+            ));
+        }
+        if self.rt.status_delay_us > 10_000 {
+            return Err(format!(
+                "invalid `rt.status_delay_us`: {} must be at most 10000",
+                self.rt.status_delay_us
             ));
         }
         if !(2..=1 << 20).contains(&self.rt.queue_capacity) {

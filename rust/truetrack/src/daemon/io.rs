@@ -35,7 +35,7 @@ use truetrack_msgs::truetrack::{
 use super::arrival::{ArrivalCheck, HoldUps, POLL_MS};
 use super::config::DaemonConfig;
 use super::os::{
-    apply_rt, arrival_ns, block_stop_signals, monotonic_ns, pin_to, poll_readable, Wake,
+    apply_rt, arrival_ns, block_stop_signals, monotonic_ns, pin_to, poll_readable_ns, Wake,
 };
 use super::rt::{Anticipation, Counters, Inject, Latest, Outgoing, RtLoop};
 use super::supervisor::{Input, Source, Step, Supervisor};
@@ -50,6 +50,13 @@ const CONTROL_QUEUE: usize = 10;
 const DISPATCH_BURST: usize = 1000;
 
 /// Encode and publish one step (no allocation: fixed buffers).
+///
+/// The command goes out at once; the status, by default, a little later
+/// (`rt.status_delay_us`). Each datagram on the group wakes every member
+/// socket's receiving thread, the daemon's own among them, and a status
+/// sent right behind its command takes the cores the command's consumer
+/// (the CAN bridge) needs to wake for it. The status still follows its
+/// own command and comes before the next one.
 pub struct Publisher {
     cmd: Channel,
     status: Channel,
@@ -63,6 +70,11 @@ pub struct Publisher {
     /// Commands dropped for that, and when that was last reported.
     pub late: u64,
     late_reported: Option<Instant>,
+    /// How long after its command a status goes out, ns.
+    status_delay_ns: i64,
+    /// The last command's status, not yet published, and when it is due
+    /// (monotonic clock, ns).
+    pending: Option<(i64, FfStatusT)>,
 }
 
 impl Publisher {
@@ -77,6 +89,8 @@ impl Publisher {
             max_wait_ns: (cfg.safety.stale_s * 1e9) as i64,
             late: 0,
             late_reported: None,
+            status_delay_ns: i64::from(cfg.rt.status_delay_us) * 1000,
+            pending: None,
         })
     }
 
@@ -102,13 +116,47 @@ impl Publisher {
         self.publish(lcm, &o.step);
     }
 
-    /// Publish the command, then the status. A failure (no route, a full
-    /// socket buffer) is counted and reported at most every 10 s; the
-    /// daemon carries on, and the drives' own timeouts cover the gap.
+    /// Publish the command, and its status after `rt.status_delay_us`
+    /// (the status still pending from the step before goes first). A
+    /// failure (no route, a full socket buffer) is counted and reported at
+    /// most every 10 s; the daemon carries on, and the drives' own
+    /// timeouts cover the gap.
     pub fn publish(&mut self, lcm: &Lcm, step: &Step) {
-        let r = lcm
-            .publish_into(&self.cmd, &step.cmd, &mut self.buf)
-            .and_then(|_| lcm.publish_into(&self.status, &step.status, &mut self.buf));
+        self.flush_status(lcm);
+        let r = lcm.publish_into(&self.cmd, &step.cmd, &mut self.buf);
+        self.count(r);
+        if self.status_delay_ns > 0 {
+            self.pending = Some((monotonic_ns() + self.status_delay_ns, step.status.clone()));
+        } else {
+            let r = lcm.publish_into(&self.status, &step.status, &mut self.buf);
+            self.count(r);
+        }
+    }
+
+    /// Publish the pending status if it is due by `now_ns`.
+    pub fn status_due(&mut self, lcm: &Lcm, now_ns: i64) {
+        if self.pending.as_ref().is_some_and(|(due, _)| *due <= now_ns) {
+            self.flush_status(lcm);
+        }
+    }
+
+    /// Publish the pending status now, if there is one.
+    pub fn flush_status(&mut self, lcm: &Lcm) {
+        if let Some((_, status)) = self.pending.take() {
+            let r = lcm.publish_into(&self.status, &status, &mut self.buf);
+            self.count(r);
+        }
+    }
+
+    /// How long this thread may sleep before a status is due, ns (at
+    /// most `max_ns`).
+    pub fn sleep_ns(&self, now_ns: i64, max_ns: i64) -> i64 {
+        self.pending
+            .as_ref()
+            .map_or(max_ns, |(due, _)| (due - now_ns).clamp(0, max_ns))
+    }
+
+    fn count<T>(&mut self, r: lcm::Result<T>) {
         if let Err(e) = r {
             self.errors += 1;
             if !matches!(self.reported, Some(t) if t.elapsed() <= Duration::from_secs(10)) {
@@ -517,17 +565,19 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
             std::thread::sleep(Duration::from_secs(1));
         }
         ran();
-        let [lcm_ready, io_ready, sig, hup] = poll_readable(
+        // Asleep until an input, or the pending status is due.
+        let [lcm_ready, io_ready, sig, hup] = poll_readable_ns(
             [
                 lcm.fileno(),
                 wake_io.fd(),
                 sig_r.as_raw_fd(),
                 hup_r.as_raw_fd(),
             ],
-            POLL_MS,
+            publisher.sleep_ns(monotonic_ns(), i64::from(POLL_MS) * 1_000_000),
         );
         // Longer in poll than it sleeps: held up inside it.
         ran();
+        publisher.status_due(&lcm, monotonic_ns());
         if hup {
             let mut b = [0u8; 16];
             while std::io::Read::read(&mut &hup_r, &mut b).is_ok_and(|n| n > 0) {}
@@ -623,6 +673,7 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
         }
     };
     publisher.publish(&lcm, &last);
+    publisher.flush_status(&lcm);
     let (rejected, merged) = sup.as_ref().map_or((-1, 0), |s| (s.rejected(), s.merged()));
     if let Some(s) = &sup {
         let zero = s.rocker_zero_deg();

@@ -143,13 +143,30 @@ impl Wake {
 /// Wait until any of `fds` is readable, or `timeout_ms` passes. Returns the
 /// readable flags.
 pub fn poll_readable<const N: usize>(fds: [RawFd; N], timeout_ms: i32) -> [bool; N] {
+    poll_readable_ns(fds, i64::from(timeout_ms) * 1_000_000)
+}
+
+/// [`poll_readable`] with a timeout to the nanosecond (`ppoll`; 0: do not
+/// block, negative: no timeout).
+pub fn poll_readable_ns<const N: usize>(fds: [RawFd; N], timeout_ns: i64) -> [bool; N] {
     let mut p = fds.map(|fd| libc::pollfd {
         fd,
         events: libc::POLLIN,
         revents: 0,
     });
-    // SAFETY: `p` is an array of N valid pollfd structures.
-    let rc = unsafe { libc::poll(p.as_mut_ptr(), N as libc::nfds_t, timeout_ms) };
+    let ts = libc::timespec {
+        tv_sec: (timeout_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (timeout_ns % 1_000_000_000) as libc::c_long,
+    };
+    let timeout: *const libc::timespec = if timeout_ns < 0 {
+        std::ptr::null()
+    } else {
+        &ts
+    };
+    // SAFETY: `p` is an array of N valid pollfd structures; `timeout` is
+    // null or points to `ts`, a valid timespec that ppoll only reads; a
+    // null signal mask leaves the thread's own unchanged.
+    let rc = unsafe { libc::ppoll(p.as_mut_ptr(), N as libc::nfds_t, timeout, std::ptr::null()) };
     if rc <= 0 {
         return [false; N];
     }
