@@ -277,8 +277,9 @@ fn latency() {
             cmd_utime,
         ),
         daemon("(f) truetrack run, pinned", "pinned.toml", pinned),
-        // The defaults as they were before the status waited for the
-        // command's consumer: each step's status right behind its command.
+        // The peers of the status's delay (`rt.status_delay_us`): each
+        // step's status right behind its command, with the defaults and
+        // with both threads spinning.
         daemon(
             "(g) defaults, status at once",
             "status-at-once.toml",

@@ -1,7 +1,8 @@
 //! The daemon over real UDP multicast, each test in its own network
 //! namespace: determinism against the golden log and `truetrack replay`
 //! with lcm-logplayer at -s 1 and -s 10, bad messages on the wire, shutdown,
-//! and the RT thread's system calls under strace.
+//! the RT thread's system calls under strace, and when each status goes
+//! out against its command.
 
 use std::cell::RefCell;
 use std::path::{Path, PathBuf};
