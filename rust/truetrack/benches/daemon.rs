@@ -290,6 +290,13 @@ fn latency() {
             "spin-status-at-once.toml",
             "[rt]\nrt_spin_us = 1000000\nio_spin_us = 2000\nstatus_delay_us = 0\n".into(),
         ),
+        // The peer of pinning while anticipating: the defaults with both
+        // threads free to run on any CPU throughout.
+        daemon(
+            "(i) defaults, never pinned",
+            "never-pinned.toml",
+            "[rt]\npin_while_anticipating = false\n".into(),
+        ),
     ];
     // Where each target is in `targets`, for the summary line.
     const DEFAULTS: usize = 0;
@@ -299,6 +306,7 @@ fn latency() {
     const PINNED: usize = 5;
     const STATUS_AT_ONCE: usize = 6;
     const SPINNING_STATUS_AT_ONCE: usize = 7;
+    const NEVER_PINNED: usize = 8;
     println!("End-to-end latency, IMU publish -> reply receive, udpm on loopback in a network namespace, µs");
     println!(
         "{:<28} {:>7} {:>8} {:>9} {:>9} {:>9} {:>7} {:>7}",
@@ -382,6 +390,13 @@ fn latency() {
             over_echo(SPINNING_STATUS_AT_ONCE),
             over(STATUS_AT_ONCE, DEFAULTS),
             over(SPINNING_STATUS_AT_ONCE, SPINNING)
+        );
+        println!(
+            "{:<28} {:>5}Hz  the threads never pinned (rt.pin_while_anticipating = false), over the C echo: {}; over the defaults' {}",
+            "",
+            rate,
+            over_echo(NEVER_PINNED),
+            over(NEVER_PINNED, DEFAULTS)
         );
     }
 }

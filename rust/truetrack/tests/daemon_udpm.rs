@@ -697,3 +697,88 @@ fn each_status_follows_its_command_and_comes_before_the_next() {
         }
     }
 }
+
+/// The CPUs a thread of process `pid` may run on, as the kernel lists
+/// them (`0-1`, `1`).
+fn cpus_allowed(pid: u32, tid: u32) -> String {
+    std::fs::read_to_string(format!("/proc/{pid}/task/{tid}/status"))
+        .unwrap()
+        .lines()
+        .find_map(|l| l.strip_prefix("Cpus_allowed_list:"))
+        .unwrap()
+        .trim()
+        .to_string()
+}
+
+/// The daemon's RT thread, by its name.
+fn rt_tid(pid: u32) -> u32 {
+    std::fs::read_dir(format!("/proc/{pid}/task"))
+        .unwrap()
+        .filter_map(|e| e.ok()?.file_name().to_str()?.parse().ok())
+        .find(|tid: &u32| {
+            std::fs::read_to_string(format!("/proc/{pid}/task/{tid}/comm"))
+                .is_ok_and(|c| c.trim() == "truetrack-rt")
+        })
+        .expect("the RT thread")
+}
+
+/// `rt.pin_while_anticipating` (the default): samples at 200 Hz, which the
+/// RT thread anticipates, pin it to the last CPU and the I/O thread (the
+/// main thread) to the one before; at 1 kHz, which it does not
+/// anticipate, both run on every CPU again. On one CPU nothing is pinned.
+#[test]
+fn the_threads_are_pinned_only_while_anticipating() {
+    if isolate("the_threads_are_pinned_only_while_anticipating") {
+        return;
+    }
+    // The step-rate cap (250 Hz by default) above the 1 kHz samples, so
+    // that each is stepped.
+    let cfg = tmp("pinning").join("fast.toml");
+    std::fs::write(&cfg, "[trigger]\nmax_rate_hz = 5000.0\n").unwrap();
+    let lcm = Lcm::new(Some(LCM_URL)).unwrap();
+    let d = daemon(&["--config", cfg.to_str().unwrap()]);
+    std::thread::sleep(Duration::from_millis(600));
+    let pid = d.id();
+    let rt = rt_tid(pid);
+    let every = cpus_allowed(pid, pid);
+    let inputs = Inputs::new();
+    // Paced on a steady grid, `period_us` apart, for `n` samples from `k0`.
+    let drive = |k0: i64, n: i64, period_us: u64| {
+        let start = Instant::now();
+        for k in 0..n {
+            inputs.sample(&lcm, k0 + k, 0.0);
+            let next = start + Duration::from_micros(period_us) * (k + 1) as u32;
+            while Instant::now() < next {
+                std::thread::sleep(Duration::from_micros(100));
+            }
+        }
+    };
+    drive(0, 100, 5000);
+    let at_200 = (cpus_allowed(pid, rt), cpus_allowed(pid, pid));
+    drive(100, 500, 1000);
+    let at_1000 = (cpus_allowed(pid, rt), cpus_allowed(pid, pid));
+    let err = stop(d, "-TERM");
+    // The kernel's list (`0-3,6`) expanded, highest last.
+    let listed: Vec<usize> = every
+        .split(',')
+        .flat_map(|r| {
+            let (a, b) = r.split_once('-').unwrap_or((r, r));
+            a.parse().unwrap()..=b.parse().unwrap()
+        })
+        .collect();
+    if listed.len() < 2 {
+        assert_eq!(at_200, (every.clone(), every.clone()), "{err}");
+    } else {
+        let n = listed.len();
+        assert_eq!(
+            at_200,
+            (listed[n - 1].to_string(), listed[n - 2].to_string()),
+            "pinned at 200 Hz (every CPU: {every}); {err}"
+        );
+        assert!(
+            err.contains("while it anticipates the IMU, the RT thread runs on CPU"),
+            "{err}"
+        );
+    }
+    assert_eq!(at_1000, (every.clone(), every), "unpinned at 1 kHz; {err}");
+}

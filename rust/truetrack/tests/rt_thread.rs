@@ -190,6 +190,7 @@ fn rig(
         inject,
         spin_ns,
         anticipation: Anticipation::new(anticipate_ns),
+        pin: None,
     };
     let f = Feeder {
         in_tx,

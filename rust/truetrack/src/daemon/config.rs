@@ -162,6 +162,12 @@ pub struct Rt {
     /// command's consumer waking for it. It still comes before the next
     /// step's command.
     pub status_delay_us: u32,
+    /// With `cpu` and `io_cpu` unset: while the RT thread anticipates the
+    /// IMU samples, it runs on the last CPU the process may use and the
+    /// I/O thread on the one before (an anticipating thread busy-waits,
+    /// and would otherwise hold the core the woken I/O thread needs); both
+    /// go back to every CPU without anticipation.
+    pub pin_while_anticipating: bool,
 }
 
 impl Default for Rt {
@@ -176,6 +182,7 @@ impl Default for Rt {
             anticipate_us: 1000,
             rt_spin_us: 0,
             status_delay_us: 300,
+            pin_while_anticipating: true,
         }
     }
 }

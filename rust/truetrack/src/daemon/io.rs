@@ -33,11 +33,12 @@ use truetrack_msgs::truetrack::{
 };
 
 use super::arrival::{ArrivalCheck, HoldUps, POLL_MS};
-use super::config::DaemonConfig;
+use super::config::{DaemonConfig, TriggerMode};
 use super::os::{
-    apply_rt, arrival_ns, block_stop_signals, monotonic_ns, pin_to, poll_readable_ns, Wake,
+    allowed_cpus, apply_rt, arrival_ns, block_stop_signals, monotonic_ns, pin_to, poll_readable_ns,
+    Wake,
 };
-use super::rt::{Anticipation, Counters, Inject, Latest, Outgoing, RtLoop};
+use super::rt::{Anticipation, Counters, Inject, Latest, Outgoing, PinWhileAnticipating, RtLoop};
 use super::supervisor::{Input, Source, Step, Supervisor};
 
 /// liblcm receive queues, messages: half a second of sensors at 200 Hz
@@ -168,6 +169,25 @@ impl Publisher {
             }
         }
     }
+}
+
+/// `rt.pin_while_anticipating`, for the calling (I/O) thread and the RT
+/// thread it starts: when it is on, no CPU is configured, anticipation is
+/// on and the process may use two CPUs or more.
+fn pin_while_anticipating(cfg: &DaemonConfig) -> Option<PinWhileAnticipating> {
+    let rt = &cfg.rt;
+    if !rt.pin_while_anticipating
+        || rt.cpu.is_some()
+        || rt.io_cpu.is_some()
+        || rt.anticipate_us == 0
+        || rt.rt_spin_us > 0
+        || cfg.trigger.mode != TriggerMode::Sensor
+    {
+        return None;
+    }
+    // SAFETY: gettid has no preconditions.
+    let tid = unsafe { libc::syscall(libc::SYS_gettid) } as libc::pid_t;
+    PinWhileAnticipating::new(tid, allowed_cpus().ok()?)
 }
 
 /// A channel name as a liblcm subscription pattern that matches only it
@@ -458,6 +478,14 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
         .and_then(|v| v.parse().ok());
     #[cfg(not(feature = "fault-injection"))]
     let panic_after_steps = None;
+    let pin = pin_while_anticipating(&cfg);
+    if let Some(p) = &pin {
+        eprintln!(
+            "truetrack: while it anticipates the IMU, the RT thread runs on CPU {} and the I/O \
+             thread on CPU {} (rt.pin_while_anticipating)",
+            p.rt_cpu, p.io_cpu
+        );
+    }
     let rt = RtLoop {
         sup,
         rx: in_rx,
@@ -476,6 +504,7 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
         },
         spin_ns: i64::from(cfg.rt.rt_spin_us) * 1000,
         anticipation: Anticipation::new(i64::from(cfg.rt.anticipate_us) * 1000),
+        pin,
     };
     let rtc = cfg.rt;
     // The RT thread never writes to stderr (its lock could contend with
@@ -696,6 +725,12 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
         publisher.errors,
         publisher.late
     );
+    if counters.pin_failed.load(Ordering::Relaxed) {
+        eprintln!(
+            "truetrack: warning: pinning the threads while anticipating failed, and was not \
+             tried again (rt.pin_while_anticipating)"
+        );
+    }
     match failure {
         Some(why) => bail!("{why}; published zero and stopped"),
         None => Ok(()),

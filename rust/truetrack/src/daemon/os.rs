@@ -212,6 +212,56 @@ pub fn pin_to(cpu: usize) -> io::Result<()> {
     }
 }
 
+/// The CPUs the calling thread may run on.
+pub fn allowed_cpus() -> io::Result<libc::cpu_set_t> {
+    thread_cpus(0)
+}
+
+/// The CPUs thread `tid` (0: the calling thread) may run on.
+pub fn thread_cpus(tid: libc::pid_t) -> io::Result<libc::cpu_set_t> {
+    // SAFETY: a zeroed cpu_set_t is a valid empty set, which
+    // sched_getaffinity fills in (its size given).
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        if libc::sched_getaffinity(tid, std::mem::size_of::<libc::cpu_set_t>(), &mut set) == 0 {
+            Ok(set)
+        } else {
+            Err(io::Error::last_os_error())
+        }
+    }
+}
+
+/// The CPUs of `set`, highest first.
+pub fn cpus_of(set: &libc::cpu_set_t) -> impl Iterator<Item = usize> + '_ {
+    // SAFETY: CPU_ISSET reads within the set for any CPU below CPU_SETSIZE.
+    (0..libc::CPU_SETSIZE as usize)
+        .rev()
+        .filter(move |&c| unsafe { libc::CPU_ISSET(c, set) })
+}
+
+/// A set of one CPU (below `CPU_SETSIZE`).
+pub fn one_cpu(cpu: usize) -> libc::cpu_set_t {
+    // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET writes
+    // within it for a CPU below CPU_SETSIZE, which the callers pass.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(cpu, &mut set);
+        set
+    }
+}
+
+/// Let thread `tid` (0: the calling thread) run on the CPUs of `set`
+/// only. A system call, no allocation.
+pub fn set_cpus(tid: libc::pid_t, set: &libc::cpu_set_t) -> io::Result<()> {
+    // SAFETY: sched_setaffinity only reads the set, of the size given.
+    let rc = unsafe { libc::sched_setaffinity(tid, std::mem::size_of::<libc::cpu_set_t>(), set) };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(io::Error::last_os_error())
+    }
+}
+
 /// Apply the real-time settings to the calling thread, once, at start.
 /// Returns one warning per setting that could not be applied.
 pub fn apply_rt(priority: i32, cpu: Option<usize>, lock_memory: bool) -> Vec<String> {

@@ -9,7 +9,7 @@ use std::sync::Arc;
 use crossbeam_channel::{Receiver, Sender, TrySendError};
 
 use super::config::TriggerMode;
-use super::os::{monotonic_ns, sleep_until, Wake};
+use super::os::{monotonic_ns, one_cpu, set_cpus, sleep_until, Wake};
 use super::supervisor::{Input, Step, Supervisor};
 
 /// A step on its way to be published, with how long it took.
@@ -36,6 +36,10 @@ pub struct Counters {
     /// The RT thread is busy-waiting for an input: a step handed over now
     /// comes back within microseconds, worth the I/O thread waiting for.
     pub rt_awake: AtomicBool,
+    /// Times the two threads were pinned while anticipating.
+    pub pins: AtomicU64,
+    /// Pinning them failed (and is no longer tried).
+    pub pin_failed: AtomicBool,
 }
 
 /// When the next IMU sample should arrive, from the last ones, so that the
@@ -157,6 +161,58 @@ impl Anticipation {
     }
 }
 
+/// Each of the two threads on a CPU of its own while the RT thread
+/// anticipates the IMU samples (`rt.pin_while_anticipating`). An
+/// anticipating RT thread busy-waits on its core; on few cores the I/O
+/// thread, woken by the sample, was then often queued behind it, which
+/// made the defaults' p99 at 200 Hz over a millisecond. Pinned, each keeps
+/// a core. Without anticipation (periods under 2 ms) a hand-over then
+/// wakes a thread on the other core, which costs more than it saves, so
+/// the threads go back to every CPU they may use.
+#[derive(Clone, Copy)]
+pub struct PinWhileAnticipating {
+    io_tid: libc::pid_t,
+    /// The RT thread's CPU: the last the process may use.
+    pub rt_cpu: usize,
+    /// The I/O thread's: the one before it.
+    pub io_cpu: usize,
+    all: libc::cpu_set_t,
+    pinned: bool,
+}
+
+impl PinWhileAnticipating {
+    /// For the I/O thread `io_tid` and the CPUs the process may use
+    /// (`all`), if there are two or more.
+    pub fn new(io_tid: libc::pid_t, all: libc::cpu_set_t) -> Option<Self> {
+        let mut cpus = super::os::cpus_of(&all);
+        let (rt_cpu, io_cpu) = (cpus.next()?, cpus.next()?);
+        Some(Self {
+            io_tid,
+            rt_cpu,
+            io_cpu,
+            all,
+            pinned: false,
+        })
+    }
+
+    /// Pin both threads (from the RT thread) when `anticipating` starts,
+    /// unpin them when it ends; `Ok(true)` when this pinned them.
+    fn follow(&mut self, anticipating: bool) -> std::io::Result<bool> {
+        if anticipating == self.pinned {
+            return Ok(false);
+        }
+        let (rt, io) = if anticipating {
+            (one_cpu(self.rt_cpu), one_cpu(self.io_cpu))
+        } else {
+            (self.all, self.all)
+        };
+        set_cpus(0, &rt)?;
+        set_cpus(self.io_tid, &io)?;
+        self.pinned = anticipating;
+        Ok(anticipating)
+    }
+}
+
 /// Everything the RT thread owns.
 pub struct RtLoop {
     /// The supervisor.
@@ -190,6 +246,8 @@ pub struct RtLoop {
     pub spin_ns: i64,
     /// Sensor trigger: be awake for the next IMU sample.
     pub anticipation: Anticipation,
+    /// Sensor trigger: each thread on a CPU of its own while anticipating.
+    pub pin: Option<PinWhileAnticipating>,
 }
 
 /// Faults a test can inject into the RT thread: a panic (the fault
@@ -324,6 +382,20 @@ impl RtLoop {
                     } else {
                         self.anticipation.window()
                     };
+                    if let Some(p) = self.pin.as_mut() {
+                        // A system call at each start and end of the
+                        // anticipation only; on a failure, never again.
+                        match p.follow(window.is_some()) {
+                            Ok(true) => {
+                                self.counters.pins.fetch_add(1, Ordering::Relaxed);
+                            }
+                            Ok(false) => {}
+                            Err(_) => {
+                                self.pin = None;
+                                self.counters.pin_failed.store(true, Ordering::Relaxed);
+                            }
+                        }
+                    }
                     if let Some((from, to)) = window {
                         let to = self.sup.watchdog_due().map_or(to, |due| due.min(to));
                         let asked = self.anticipation.sleep_until(from);
@@ -385,7 +457,54 @@ impl RtLoop {
 
 #[cfg(test)]
 mod tests {
-    use super::Anticipation;
+    use super::{Anticipation, PinWhileAnticipating};
+    use crate::daemon::os::{allowed_cpus, cpus_of, thread_cpus};
+
+    fn tid() -> libc::pid_t {
+        // SAFETY: gettid has no preconditions.
+        unsafe { libc::syscall(libc::SYS_gettid) as libc::pid_t }
+    }
+
+    fn cpus(tid: libc::pid_t) -> Vec<usize> {
+        cpus_of(&thread_cpus(tid).unwrap()).collect()
+    }
+
+    /// Pinned when the anticipation starts (the RT thread, the caller, on
+    /// the last CPU, the I/O thread on the one before), back on every CPU
+    /// when it ends, and no system call while nothing changes.
+    #[test]
+    fn pinning_follows_the_anticipation() {
+        let all = allowed_cpus().unwrap();
+        let every: Vec<usize> = cpus_of(&all).collect();
+        // A stand-in for the I/O thread, alive while it is checked.
+        let (tid_tx, tid_rx) = std::sync::mpsc::channel();
+        let (done_tx, done_rx) = std::sync::mpsc::channel::<()>();
+        let io = std::thread::spawn(move || {
+            tid_tx.send(tid()).unwrap();
+            let _ = done_rx.recv();
+        });
+        let io_tid = tid_rx.recv().unwrap();
+        let Some(mut p) = PinWhileAnticipating::new(io_tid, all) else {
+            assert!(every.len() < 2, "{every:?}");
+            return;
+        };
+        assert_eq!((p.rt_cpu, p.io_cpu), (every[0], every[1]));
+        // The RT thread: a thread of its own, so the test's is untouched.
+        std::thread::spawn(move || {
+            assert!(!p.follow(false).unwrap(), "not pinned: nothing to undo");
+            assert!(p.follow(true).unwrap());
+            assert_eq!(cpus(0), [p.rt_cpu]);
+            assert_eq!(cpus(io_tid), [p.io_cpu]);
+            assert!(!p.follow(true).unwrap(), "already pinned");
+            assert!(!p.follow(false).unwrap());
+            assert_eq!(cpus(0), every);
+            assert_eq!(cpus(io_tid), every);
+        })
+        .join()
+        .unwrap();
+        done_tx.send(()).unwrap();
+        io.join().unwrap();
+    }
 
     /// A grid of `period` from `t0`, with a deterministic jitter of up to
     /// ±`j` ns.
