@@ -178,7 +178,14 @@ pub struct PinWhileAnticipating {
     pub io_cpu: usize,
     all: libc::cpu_set_t,
     pinned: bool,
+    /// Turns of the RT thread's loop without anticipation while pinned.
+    idle: u32,
 }
+
+/// Turns of the RT thread's loop without anticipation before the threads
+/// are unpinned: a rate near the anticipation's 2 ms limit (a lockstep
+/// simulation) would otherwise pin and unpin them at every other sample.
+const UNPIN_AFTER: u32 = 50;
 
 impl PinWhileAnticipating {
     /// For the I/O thread `io_tid` and the CPUs the process may use
@@ -192,13 +199,20 @@ impl PinWhileAnticipating {
             io_cpu,
             all,
             pinned: false,
+            idle: 0,
         })
     }
 
     /// Pin both threads (from the RT thread) when `anticipating` starts,
-    /// unpin them when it ends; `Ok(true)` when this pinned them.
+    /// unpin them when it has been off for [`UNPIN_AFTER`] turns;
+    /// `Ok(true)` when this pinned them.
     fn follow(&mut self, anticipating: bool) -> std::io::Result<bool> {
-        if anticipating == self.pinned {
+        self.idle = if anticipating || !self.pinned {
+            0
+        } else {
+            self.idle + 1
+        };
+        if anticipating == self.pinned || (self.pinned && self.idle < UNPIN_AFTER) {
             return Ok(false);
         }
         let (rt, io) = if anticipating {
@@ -471,7 +485,8 @@ mod tests {
 
     /// Pinned when the anticipation starts (the RT thread, the caller, on
     /// the last CPU, the I/O thread on the one before), back on every CPU
-    /// when it ends, and no system call while nothing changes.
+    /// once it has been off for `UNPIN_AFTER` turns in a row, and no
+    /// system call while nothing changes.
     #[test]
     fn pinning_follows_the_anticipation() {
         let all = allowed_cpus().unwrap();
@@ -496,7 +511,14 @@ mod tests {
             assert_eq!(cpus(0), [p.rt_cpu]);
             assert_eq!(cpus(io_tid), [p.io_cpu]);
             assert!(!p.follow(true).unwrap(), "already pinned");
-            assert!(!p.follow(false).unwrap());
+            for _ in 1..super::UNPIN_AFTER {
+                assert!(!p.follow(false).unwrap());
+            }
+            assert_eq!(cpus(0), [p.rt_cpu], "still pinned");
+            assert!(!p.follow(true).unwrap(), "anticipating again");
+            for _ in 0..super::UNPIN_AFTER {
+                assert!(!p.follow(false).unwrap());
+            }
             assert_eq!(cpus(0), every);
             assert_eq!(cpus(io_tid), every);
         })
