@@ -35,8 +35,8 @@ use truetrack_msgs::truetrack::{
 use super::arrival::{ArrivalCheck, HoldUps, POLL_MS};
 use super::config::{DaemonConfig, TriggerMode};
 use super::os::{
-    allowed_cpus, apply_rt, arrival_ns, block_stop_signals, monotonic_ns, pin_to, poll_readable_ns,
-    Wake,
+    allowed_cpus, apply_rt, arrival_ns, block_stop_signals, gettid, monotonic_ns, pin_to,
+    poll_readable_ns, Wake,
 };
 use super::rt::{Anticipation, Counters, Inject, Latest, Outgoing, PinWhileAnticipating, RtLoop};
 use super::supervisor::{Input, Source, Step, Supervisor};
@@ -185,9 +185,7 @@ fn pin_while_anticipating(cfg: &DaemonConfig) -> Option<PinWhileAnticipating> {
     {
         return None;
     }
-    // SAFETY: gettid has no preconditions.
-    let tid = unsafe { libc::syscall(libc::SYS_gettid) } as libc::pid_t;
-    PinWhileAnticipating::new(tid, allowed_cpus().ok()?)
+    PinWhileAnticipating::new(gettid(), allowed_cpus().ok()?)
 }
 
 /// A channel name as a liblcm subscription pattern that matches only it
@@ -479,6 +477,7 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
     #[cfg(not(feature = "fault-injection"))]
     let panic_after_steps = None;
     let pin = pin_while_anticipating(&cfg);
+    let pin_cpus = pin.as_ref().map(|p| (p.rt_cpu, p.io_cpu));
     if let Some(p) = &pin {
         eprintln!(
             "truetrack: while it anticipates the IMU, the RT thread runs on CPU {} and the I/O \
@@ -527,9 +526,8 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
             block_stop_signals();
             // Set once at start, before steady state.
             let warnings = apply_rt(rtc.priority, rtc.cpu, rtc.mlockall);
-            // SAFETY: gettid has no preconditions.
-            let tid = unsafe { libc::syscall(libc::SYS_gettid) };
-            let _ = st.set((tid, warnings));
+            let tid = gettid();
+            let _ = st.set((i64::from(tid), warnings));
             rt.run()
         })
         .context("starting the RT thread")?;
@@ -725,6 +723,14 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
         publisher.errors,
         publisher.late
     );
+    if let Some(p) = &pin_cpus {
+        eprintln!(
+            "truetrack: the threads were pinned to CPUs {} and {} {} times while anticipating",
+            p.0,
+            p.1,
+            counters.pins.load(Ordering::Relaxed)
+        );
+    }
     if counters.pin_failed.load(Ordering::Relaxed) {
         eprintln!(
             "truetrack: warning: pinning the threads while anticipating failed, and was not \

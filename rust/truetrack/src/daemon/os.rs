@@ -198,18 +198,13 @@ pub fn pin_to(cpu: usize) -> io::Result<()> {
             format!("CPU {cpu} is beyond the kernel's CPU set"),
         ));
     }
-    // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET writes
-    // within it (`cpu` is below CPU_SETSIZE); sched_setaffinity reads it.
-    let rc = unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        libc::CPU_SET(cpu, &mut set);
-        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
-    };
-    if rc == 0 {
-        Ok(())
-    } else {
-        Err(io::Error::last_os_error())
-    }
+    set_cpus(0, &one_cpu(cpu))
+}
+
+/// The calling thread's kernel id.
+pub fn gettid() -> libc::pid_t {
+    // SAFETY: gettid has no preconditions.
+    unsafe { libc::syscall(libc::SYS_gettid) as libc::pid_t }
 }
 
 /// The CPUs the calling thread may run on.

@@ -472,12 +472,7 @@ impl RtLoop {
 #[cfg(test)]
 mod tests {
     use super::{Anticipation, PinWhileAnticipating};
-    use crate::daemon::os::{allowed_cpus, cpus_of, thread_cpus};
-
-    fn tid() -> libc::pid_t {
-        // SAFETY: gettid has no preconditions.
-        unsafe { libc::syscall(libc::SYS_gettid) as libc::pid_t }
-    }
+    use crate::daemon::os::{allowed_cpus, cpus_of, gettid as tid, thread_cpus};
 
     fn cpus(tid: libc::pid_t) -> Vec<usize> {
         cpus_of(&thread_cpus(tid).unwrap()).collect()
