@@ -1,6 +1,6 @@
 //! A digest of every output field of the step benchmark's inputs, per
 //! variant (`common::VARIANTS`: `truetrack` on smooth and on noisy
-//! attitudes, with the ground set followed over time, and `paper`): two
+//! attitudes, `median` with each step's median alone, and `paper`): two
 //! builds that print the same digests computed the same bits, step for
 //! step. Each variant runs in each copy of the step this CPU has
 //! (`truetrack_core::instruction_set`), which must print the same digest

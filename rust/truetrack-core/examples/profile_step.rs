@@ -3,9 +3,10 @@
 //! `perf record -g target/release/examples/profile_step`, or fewer steps
 //! under an instruction counter:
 //! `valgrind --tool=callgrind target/release/examples/profile_step 100000`.
-//! `profile_step N noisy` steps the attitudes with 0.1° of noise instead,
-//! `profile_step N hypotheses` those with the ground set followed over time
-//! (`estimator.hypotheses.enabled`), and `profile_step N paper` the paper
+//! `profile_step N noisy` steps the attitudes with 0.1° of noise instead
+//! (where the ground set is followed over time), `profile_step N median`
+//! those with each step's median alone (`estimator.hypotheses.enabled =
+//! false`), and `profile_step N paper` the paper
 //! profile. A third argument, `baseline` or `avx`, runs that copy of the
 //! step (`truetrack_core::instruction_set`; the fastest this CPU has
 //! unless told).

@@ -347,7 +347,7 @@ impl Estimator {
         for i in 0..WHEELS {
             d[i] = h[i] - self.prev_h[i];
         }
-        if dt > 0.0 && self.hypotheses.active(noise_rad) {
+        if dt > 0.0 && self.hypotheses.active(noise_rad, dt) {
             let (c, ground, scale) = self.hypotheses.update(&d, noise_rad, dt);
             self.noise_scale = Some(scale);
             return self.ground_step(&d, c, ground);

@@ -36,7 +36,8 @@
 //! Outside `min_noise_deg..=max_noise_deg` of measured attitude noise the
 //! median decides: below, the wheels on the ground agree and it is exact;
 //! above, a step's excursion is inside the noise and no set gathers
-//! evidence fast enough.
+//! evidence fast enough. The upper limit is set at 20 Hz and falls as
+//! `√dt` at faster rates ([`Hypotheses::active`]).
 //!
 //! The matrices depend only on the noise level and the step interval; they
 //! are made again (a few thousand operations) when either moves by 10 %,
@@ -46,6 +47,7 @@
 use nalgebra::{Matrix4, Vector4};
 use serde::{Deserialize, Serialize};
 
+use crate::config::REFERENCE_PERIOD_S;
 use crate::geometry::WHEELS;
 
 /// The hypotheses: every set of two or more wheels (bit `i` is wheel `i`,
@@ -93,12 +95,14 @@ const REBUILD: f64 = 0.1;
 #[serde(deny_unknown_fields, default)]
 pub struct HypothesesConfig {
     /// Follow the hypotheses over time when the attitude is noisy; off,
-    /// `consensus` is the median of each step alone. Off by default: on
-    /// the home simulator it takes the realistic trapezoid from 0.21° to
-    /// 0.08°, but in the independent MuJoCo simulation it gains little on
-    /// the gyro trapezoid (0.39° → 0.34°), nothing on the realistic and
-    /// noisy ones, and loses the field one (0.41° → 0.68° at friction 1.0),
-    /// where its turn under noise adds to the slip's (docs/paper.md).
+    /// `consensus` is the median of each step alone. On by default, within
+    /// `min_noise_deg..=max_noise_deg`: on the home simulator's evaluation
+    /// seeds it takes the realistic trapezoid from 0.21° to 0.08° and the
+    /// field one from 0.51° to 0.41°, and the independent MuJoCo
+    /// simulation, which shares none of its contact, ties the median there
+    /// (docs/paper.md). A wrong geometry costs it more than the median
+    /// (the arm 3 % off, or the wheels' lateral position left at ρ/2 with
+    /// a gyro): measure the rover.
     pub enabled: bool,
     /// RMS vertical speed of a wheel off the ground plane, m/s: a step's
     /// excursion is this times the interval (on the 45° trapezoid at
@@ -114,21 +118,24 @@ pub struct HypothesesConfig {
     /// ground agree within the median's tolerance and the median is exact:
     /// it decides alone.
     pub min_noise_deg: f64,
-    /// Above this measured attitude noise (degrees RMS) a step's excursion
-    /// is inside the noise (at 20 Hz and 0.13 m/s), no set gathers
-    /// evidence fast enough, and the median decides alone.
+    /// Above this measured attitude noise (degrees RMS, at 20 Hz; at `dt`
+    /// it is this times `√(dt / 0.05 s)`) the median decides alone. On the home simulator the hypotheses keep winning up to
+    /// about 0.35° (a step's excursion, 5 mm at 20 Hz and 0.13 m/s, is
+    /// then inside the noise); in MuJoCo their turn under noise adds to
+    /// the slip's from about 0.2° on (the field trapezoid: 0.39° → 0.60°
+    /// at a limit of 0.25°, 0.42° at 0.2°; tuning seeds), so 0.2°.
     pub max_noise_deg: f64,
 }
 
 impl Default for HypothesesConfig {
     fn default() -> Self {
         Self {
-            enabled: false,
+            enabled: true,
             excursion_mps: 0.1,
             model_noise_m: 3e-4,
             switch_nats: 10.0,
             min_noise_deg: 0.04,
-            max_noise_deg: 0.35,
+            max_noise_deg: 0.2,
         }
     }
 }
@@ -157,6 +164,10 @@ pub struct Hypotheses {
     score: [f64; 11],
     /// The scores are all 0 (nothing to forget).
     fresh: bool,
+    /// `min_noise_deg` in rad, squared (rad²), and `max_noise_deg` in rad,
+    /// squared and divided by the reference period (rad²/s); an empty band
+    /// when disabled: a step's test is two multiplies and two comparisons.
+    band: (f64, f64),
 }
 
 /// The larger of two scores (finite: the heights are checked before the
@@ -201,6 +212,15 @@ impl Hypotheses {
             spread: [[1.0; WHEELS]; 11],
             score: [0.0; 11],
             fresh: true,
+            band: if cfg.enabled {
+                let sq = |deg: f64| deg.to_radians() * deg.to_radians();
+                (
+                    sq(cfg.min_noise_deg),
+                    sq(cfg.max_noise_deg) / REFERENCE_PERIOD_S,
+                )
+            } else {
+                (f64::INFINITY, f64::NEG_INFINITY)
+            },
         }
     }
 
@@ -212,11 +232,19 @@ impl Hypotheses {
         }
     }
 
-    /// Whether the attitude's noise (rad RMS per sample) is high enough
-    /// for the hypotheses to decide.
-    pub fn active(&self, noise_rad: f64) -> bool {
-        let deg = noise_rad.to_degrees();
-        self.cfg.enabled && deg >= self.cfg.min_noise_deg && deg <= self.cfg.max_noise_deg
+    /// Whether the attitude's noise (rad RMS per sample) at this interval
+    /// (s) is within the band for the hypotheses to decide. The upper limit
+    /// is set at 20 Hz ([`REFERENCE_PERIOD_S`]): a step's excursion is
+    /// `excursion_mps · dt`, so the evidence a set gathers over a given
+    /// time grows as `dt / σ²`, and a noise of `σ` at `dt` decides as
+    /// `σ √(0.05 s / dt)` does at 20 Hz (0.1° at 100 Hz as 0.22° at 20 Hz).
+    /// The lower limit is the noise itself: below it the attitude is all
+    /// but exact at any rate (what the noise estimator then measures is
+    /// the ground's bends), and the median is exact.
+    #[inline]
+    pub fn active(&self, noise_rad: f64, dt: f64) -> bool {
+        let x = noise_rad * noise_rad;
+        x >= self.band.0 && x <= self.band.1 * dt
     }
 
     fn stale(&self, noise_rad: f64, dt: f64) -> bool {
@@ -510,21 +538,30 @@ mod tests {
     #[test]
     fn quiet_or_very_noisy_attitudes_leave_the_decision_to_the_median() {
         let h = Hypotheses::new(ON, ROLL, PITCH);
-        assert!(!h.active(0.02f64.to_radians()));
-        assert!(h.active(0.1f64.to_radians()));
-        assert!(!h.active(0.5f64.to_radians()));
-        assert!(!h.active(f64::NAN));
+        let dt = REFERENCE_PERIOD_S;
+        assert!(!h.active(0.02f64.to_radians(), dt));
+        assert!(h.active(0.1f64.to_radians(), dt));
+        assert!(!h.active(0.5f64.to_radians(), dt));
+        assert!(!h.active(f64::NAN, dt));
+        // At 100 Hz, 0.1° decides as 0.22° does at 20 Hz, within the
+        // tests' 0.35°; 0.2° there (0.45° at 20 Hz) is not.
+        assert!(h.active(0.1f64.to_radians(), 0.01));
+        assert!(!h.active(0.2f64.to_radians(), 0.01));
+        // The lower limit does not scale: 0.03° is below it at 200 Hz.
+        assert!(!h.active(0.03f64.to_radians(), 0.005));
         let off = HypothesesConfig {
             enabled: false,
             ..ON
         };
-        assert!(!Hypotheses::new(off, ROLL, PITCH).active(1.0));
-        // The tests' tuning is the default's, switched on.
+        assert!(!Hypotheses::new(off, ROLL, PITCH).active(1.0, dt));
+        // The tests' tuning is the default's, with the upper limit the home
+        // simulator alone would choose (the tests drive it up to 0.35°).
         let default = HypothesesConfig {
-            enabled: true,
+            max_noise_deg: ON.max_noise_deg,
             ..Default::default()
         };
         assert_eq!(ON, default);
+        assert!(HypothesesConfig::default().enabled);
     }
 
     #[test]

@@ -167,9 +167,10 @@ fn names_round_trip() {
 #[test]
 fn the_noise_shares_come_only_from_the_ground_set_followed_over_time() {
     let mut cfg = EstimatorConfig::default();
-    let mut median = Estimator::new(cfg);
-    cfg.hypotheses.enabled = true;
+    assert!(cfg.hypotheses.enabled, "on by default");
     let mut followed = Estimator::new(cfg);
+    cfg.hypotheses.enabled = false;
+    let mut median = Estimator::new(cfg);
     let noise = 0.1f64.to_radians();
     for k in 0..20 {
         // Level ground rising as one, with a little attitude noise.

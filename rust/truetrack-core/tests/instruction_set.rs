@@ -1,8 +1,8 @@
 //! The step's two copies, the x86-64 baseline and AVX
 //! (`truetrack_core::instruction_set`), compute the same bits: every
 //! output field of every step, over each variant of the step benchmark's
-//! inputs (the truetrack profile on smooth and on noisy attitudes, with the
-//! ground set followed over time, and the paper's), and through the errors
+//! inputs (the truetrack profile on smooth and on noisy attitudes, with
+//! each step's median alone, and the paper's), and through the errors
 //! and resets of a running controller.
 
 use truetrack_core::{Controller, InstructionSet, Output};

@@ -57,9 +57,10 @@ fn long_run_allocates_nothing() {
         c.estimator.kind = kind;
         configs.push(c);
     }
-    // The ground set followed over time (off by default).
+    // Each step's median alone (the default follows the ground set over
+    // time under a noisy attitude).
     let mut c = ControllerConfig::truetrack();
-    c.estimator.hypotheses.enabled = true;
+    c.estimator.hypotheses.enabled = false;
     configs.push(c);
     // Each in both copies of the step (the baseline and, where this CPU
     // has it, AVX: `truetrack_core::instruction_set`).

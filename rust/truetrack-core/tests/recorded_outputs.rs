@@ -1,10 +1,12 @@
 //! The step gives the commands recorded from the demo's scenarios (closed
 //! loop, in the home simulator) to 1e-12 m/s. The recordings
 //! (`cargo run --release -p truetrack-sim --example record_outputs`) were
-//! last made when the controller learned to measure its attitude noise and
-//! to use a gyro; the step has been restructured for speed against them
-//! since. Any change in float order stays far below 1e-12, any change in
-//! behaviour does not.
+//! made when the controller learned to measure its attitude noise and to
+//! use a gyro, and the step has been restructured for speed against them
+//! since; those whose commands the ground set followed over time changed
+//! (on by default from then on: the noisy trapezoids, rough ground and
+//! the step) were made again then. Any change in float order stays far
+//! below 1e-12, any change in behaviour does not.
 
 use std::path::{Path, PathBuf};
 

@@ -1,8 +1,10 @@
 //! What attitude noise does to the heading, signed, and where it comes
 //! from: the realistic trapezoid at each noise level (degrees RMS, not
 //! told to the controller) against the same seed without noise, for the
-//! default ground set (the median of each step) and the ground set
-//! followed over time (`estimator.hypotheses`). Per estimator: mean |end
+//! median of each step alone (`estimator.hypotheses.enabled = false`) and
+//! the ground set followed over time up to 0.35° of measured noise (the
+//! default follows it up to 0.2°, so at 0.1° it is this row and at 0.3°
+//! mostly the median's). Per estimator: mean |end
 //! yaw|, the signed mean end yaw (± one standard error), and each wheel's
 //! extra commanded distance over the run (mm; what noise adds to a wheel's
 //! path through the convexity of `sqrt(vz² + v²)`), with the left-right
@@ -45,9 +47,10 @@ fn main() {
     if noises.is_empty() {
         noises = vec![0.1, 0.3];
     }
-    let median = ControllerConfig::truetrack();
-    let mut followed = median;
-    followed.estimator.hypotheses.enabled = true;
+    let mut median = ControllerConfig::truetrack();
+    median.estimator.hypotheses.enabled = false;
+    let mut followed = ControllerConfig::truetrack();
+    followed.estimator.hypotheses.max_noise_deg = 0.35;
     println!("paper-trapezoid-realistic, {n} evaluation seeds; extra distance against the same seed without noise, mm");
     println!(
         "{:>6} {:<20} {:>9} {:>17} {:>7} {:>7} {:>7} {:>7} {:>7}",

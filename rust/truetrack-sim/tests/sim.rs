@@ -294,9 +294,11 @@ fn paper_trapezoid_figures() {
 }
 
 /// The realistic trapezoid over all 200 evaluation seeds. Measured: off
-/// 8.789°, paper 1.949° ± 0.052, truetrack 0.208° ± 0.012 (± one standard
-/// error); the claims (truetrack within 0.25°, under a seventh of the
-/// paper's method) must hold by three standard errors.
+/// 8.789°, paper 1.949° ± 0.052, truetrack 0.078° ± 0.005 (± one standard
+/// error; 0.208° ± 0.012 with each step's median alone). The aim is 0.20°;
+/// the claims (truetrack within 0.11°, the measured mean with three
+/// standard errors and a hundredth, and under a seventh of the paper's
+/// method) must hold by three standard errors.
 #[test]
 fn realistic_trapezoid_figures() {
     let n = 200;
@@ -312,7 +314,7 @@ fn realistic_trapezoid_figures() {
         tt.se()
     );
     assert!((7.0..=9.0).contains(&off.mean()));
-    assert!(at_most(&tt, 0.25), "truetrack {:?}", tt.spread());
+    assert!(at_most(&tt, 0.11), "truetrack {:?}", tt.spread());
     assert!(
         below(&tt, 1.0 / 7.0, &paper),
         "truetrack {:?} vs paper {:?}",
@@ -333,11 +335,13 @@ fn unknown_attitude_noise_figures() {
     let mut told = ControllerConfig::truetrack();
     told.derivative.angle_noise_deg = Some(0.1);
     told.derivative.adaptive_span = false;
+    // The controller before it measured its noise: each step's median.
+    told.estimator.hypotheses.enabled = false;
     let told = ControllerChoice::Custom("told-0.1", told);
-    // Bounds: the measured means (0.396°, 0.433°) plus three standard
+    // Bounds: the measured means (0.371°, 0.415°) plus three standard
     // errors, plus a hundredth: a change of float order (an ulp in a sine)
-    // moves a 200-seed mean by a few thousandths (0.432° to 0.433° here).
-    for (noise, bound) in [(0.3, 0.48), (0.5, 0.51)] {
+    // moves a 200-seed mean by a few thousandths (0.432° to 0.433° once).
+    for (noise, bound) in [(0.3, 0.45), (0.5, 0.50)] {
         let mut sc = Scenario::builtin("paper-trapezoid-realistic").unwrap();
         sc.realism.imu_noise_deg = noise;
         let what = format!("{noise}° noise");
@@ -349,15 +353,15 @@ fn unknown_attitude_noise_figures() {
 
 /// Attitude noise turns the rover only at random at the level the defaults
 /// were tuned at: on the realistic trapezoid (0.1°) the signed end yaw
-/// averages to zero over the evaluation seeds (measured −0.005° ± 0.019,
-/// against a spread of 0.27° from seed to seed; `examples/noise_bias.rs`
+/// averages to almost zero over the evaluation seeds (measured +0.044° ±
+/// 0.007, against a spread of 0.093° from seed to seed; each step's
+/// median alone −0.005° ± 0.019, spread 0.27°; `examples/noise_bias.rs`
 /// prints it, with each wheel's extra distance). Noise adds path to every
 /// wheel through the convexity of `sqrt(vz² + v²)`, and the two sides must
 /// get the same share of it. The bound is the measured mean and three
-/// standard errors (0.062°) with a hundredth to spare, rounded up. At
-/// 0.3° they do not: the
-/// median's mean is +0.12° and the ground set followed over time −0.18°
-/// (docs/paper.md).
+/// standard errors (0.065°) with a hundredth to spare. At 0.3° they do
+/// not: the median's mean is +0.12° and the ground set followed over time
+/// −0.18° (docs/paper.md).
 #[test]
 fn attitude_noise_does_not_turn_the_rover_on_average() {
     let sc = Scenario::builtin("paper-trapezoid-realistic").unwrap();
@@ -397,11 +401,12 @@ fn heading_hold_figures() {
 /// The hold's gain has a factor of two to spare: at twice the default
 /// `kp` the field trapezoid, the slowest loop the hold meets (the IMU's
 /// latency and low-pass, the drives' lag and the period's delay), must
-/// still end below four fifths of the feedforward alone, at both
-/// frictions (measured at kp 14: 0.32° ± 0.01 against 0.51° ± 0.03, and
-/// 0.32° against 0.51° at 0.8). A little further the loop rings and the
-/// hold no longer helps (kp 16 at friction 0.8: 0.53° against 0.51°), so
-/// a default of 8 fails this.
+/// still end below the feedforward alone, at both
+/// frictions (measured at kp 14: 0.318° ± 0.013 against 0.414° ± 0.024,
+/// and 0.307° ± 0.014 against 0.447° ± 0.025 at 0.8). A little further the loop rings and
+/// the hold no longer helps (kp 16 at friction 0.8: 0.53°, against the
+/// feedforward's 0.51° with each step's median), so a default of 8 fails
+/// this.
 #[test]
 fn heading_hold_has_a_factor_of_two_in_its_gain() {
     let n = 200;
@@ -417,25 +422,40 @@ fn heading_hold_has_a_factor_of_two_in_its_gain() {
         ("paper-trapezoid-field, friction 0.8", slippery),
     ] {
         let (h, f) = ((twice, "hold at twice kp"), (TT, "feedforward"));
-        compare(what, &sc, h, f, 0.8, n);
+        compare(what, &sc, h, f, 1.0, n);
     }
 }
 
 /// Heading hold follows the IMU's yaw, so that yaw's noise and drift are
 /// its limits: with 0.1° of yaw noise and a drift of 0.01°/s (an AHRS
-/// without a magnetometer) it must still beat the feedforward alone on the
-/// realistic trapezoid (measured: 0.141° ± 0.007 against 0.230° ± 0.013).
-/// At 0.03°/s of drift it no longer does (0.401° ± 0.008; docs/paper.md).
+/// without a magnetometer) it must still take off half of what the
+/// feedforward alone leaves on the field trapezoid (measured: 0.155° ±
+/// 0.007 against 0.470° ± 0.027; at 0.03°/s of drift 0.417°, no better).
+/// On the realistic trapezoid the feedforward alone leaves less than that
+/// yaw's floor (0.079° ± 0.005 against the hold's 0.141° ± 0.007, 0.093°
+/// at 0.002°/s of drift): there the hold must stay within 0.17° (the
+/// measured mean, three standard errors and a hundredth, rounded up), and
+/// is worth turning on only with a better yaw (docs/paper.md).
 #[test]
 fn heading_hold_on_a_drifting_yaw() {
     let n = 200;
     let hold = heading_hold();
-    let mut sc = Scenario::builtin("paper-trapezoid-realistic").unwrap();
-    sc.realism.imu_yaw_noise_deg = 0.1;
-    sc.realism.imu_yaw_drift_dps = 0.01;
-    let what = "yaw noise 0.1°, drift 0.01°/s";
+    let mut field = Scenario::builtin("paper-trapezoid-field").unwrap();
+    let mut realistic = Scenario::builtin("paper-trapezoid-realistic").unwrap();
+    for sc in [&mut field, &mut realistic] {
+        sc.realism.imu_yaw_noise_deg = 0.1;
+        sc.realism.imu_yaw_drift_dps = 0.01;
+    }
+    let what = "field, yaw noise 0.1°, drift 0.01°/s";
     let (h, f) = ((hold, "with heading hold"), (TT, "feedforward"));
-    compare(what, &sc, h, f, 1.0, n);
+    compare(what, &field, h, f, 0.5, n);
+    let held = on_evaluation(&realistic, hold, n);
+    println!(
+        "realistic, yaw noise 0.1°, drift 0.01°/s: with heading hold {:.3}° ± {:.3}",
+        held.mean(),
+        held.se()
+    );
+    assert!(at_most(&held, 0.17), "{:?}", held.spread());
 }
 
 /// The wheels' lateral position as it is: a rover whose wheels run on a
@@ -465,18 +485,21 @@ fn the_wheels_lateral_position_is_its_own_parameter() {
 /// geometry by ρ and ℓ ±3 %, φ ±1°, the wheel radius ±5 mm and the
 /// rocker encoder's zero ±0.5°, all at once, both ways, over the
 /// evaluation seeds. The aim is 0.5° on the realistic trapezoid and 15 %
-/// of `off` on rough ground; measured (see the printout), the shorter arm
-/// misses it (ℓ − 3 % alone: 0.59° and 24 % on the tuning seeds, as the
-/// preview then reads the recorded ground 2 cm from where the trailing
-/// wheel is). The bounds are the measured figures with three standard
-/// errors to spare: a regression gate, not the aim. Heading hold, which
-/// sees what the wrong geometry does to the heading, meets the aim with
-/// room: it must end within 0.02° on the trapezoid and within 3 % of
-/// `off` on rough ground (measured 0.007° both ways, and 1.0 % and
-/// 1.6 %).
+/// of `off` on rough ground; measured (see the printout), the arm's
+/// error misses it: 0.753° ± 0.010 and 0.649° ± 0.007 on the trapezoid,
+/// 25.3 % and 22.2 % of `off` on rough ground (each step's median alone:
+/// 0.556° and 0.546°, 25.8 % and 22.1 %; ℓ − 3 % alone, tuning seeds:
+/// 0.77°, the median 0.62°), since every pitch-borne height is 3 % off and
+/// the ground set followed over time, which trusts the model's levers,
+/// takes the error for the ground's. The bounds are the measured figures
+/// with three standard errors to spare: a regression gate, not the aim.
+/// Heading hold, which sees what the wrong geometry does to the heading,
+/// meets the aim with room: it must end within 0.02° on the trapezoid and
+/// within 3 % of `off` on rough ground (measured 0.004° both ways, and
+/// 1.0 % and 1.6 %).
 #[test]
 fn model_mismatch_figures() {
-    const BOUND: [f64; 2] = [0.63, 0.35];
+    const BOUND: [f64; 2] = [0.79, 0.35];
     let hold = heading_hold();
     let g = Geometry::ORYX2;
     for sign in [1.0, -1.0] {
@@ -610,9 +633,9 @@ fn gyro_figures() {
 /// The field trapezoid: noise three times the defaults' reference,
 /// correlated, filtered, late and drifting, and wheels that slip.
 /// Measured over 200 evaluation seeds: off 8.822°, paper 3.95°, truetrack
-/// 0.505° ± 0.028. The claims: truetrack under half of the paper's method
-/// and the paper's under `off` (paired), and truetrack within 0.60° (the
-/// measured mean, three standard errors and a hundredth).
+/// 0.414° ± 0.024. The claims: truetrack under half of the paper's method
+/// and the paper's under `off` (paired), and truetrack within 0.50° (the
+/// measured mean, three standard errors and a hundredth, rounded up).
 #[test]
 fn field_trapezoid_figures() {
     let n = 200;
@@ -634,7 +657,7 @@ fn field_trapezoid_figures() {
         paper.spread()
     );
     assert!(below(&paper, 1.0, &off));
-    assert!(at_most(&tt, 0.60), "truetrack {:?}", tt.spread());
+    assert!(at_most(&tt, 0.50), "truetrack {:?}", tt.spread());
 }
 
 /// The deterministic suite (one run each: its ground has no seed) holds
@@ -923,42 +946,36 @@ fn commands_do_not_alternate_on_steep_ramps() {
     }
 }
 
-/// The ground set followed over time (`estimator.hypotheses.enabled`,
-/// off by default) against the default's median of each step, on the home
-/// simulator's noisy trapezoids over the evaluation seeds. Measured:
-/// realistic 0.078° ± 0.005 against 0.208° ± 0.012, field 0.367° ± 0.019
-/// against 0.505° ± 0.028, 0.5° of noise 0.370° ± 0.021 against 0.433°.
-/// It must stay under three quarters of the median's on the realistic
-/// trapezoid (paired, by three standard errors of the differences) and
-/// within 0.11° (the measured mean, three standard errors and a
-/// hundredth), and below the median on the others. It is off by default
-/// because the MuJoCo simulation, which shares none of this one's
-/// contact, does not confirm it (docs/paper.md).
+/// The ground set followed over time (`estimator.hypotheses`, on by
+/// default between 0.04° and 0.2° of measured attitude noise) against the
+/// median of each step alone (`enabled = false`), on the home simulator's
+/// noisy trapezoids over the evaluation seeds. Measured: realistic
+/// 0.078° ± 0.005 against 0.208° ± 0.012, field 0.414° ± 0.024 against
+/// 0.505° ± 0.028, gyro 0.066° ± 0.004 against 0.092° ± 0.004. It must
+/// stay under half the median's on the realistic trapezoid and below it
+/// on the others (paired, by three standard errors of the differences).
+/// MuJoCo, which shares none of this simulator's contact, ties the two
+/// (docs/paper.md).
 #[test]
 fn the_ground_set_followed_over_time() {
     let n = 200;
-    let mut on = ControllerConfig::truetrack();
-    on.estimator.hypotheses.enabled = true;
-    let on = ControllerChoice::Custom("hypotheses", on);
-    let mut noisy = Scenario::builtin("paper-trapezoid-realistic").unwrap();
-    noisy.realism.imu_noise_deg = 0.5;
+    let mut median = ControllerConfig::truetrack();
+    median.estimator.hypotheses.enabled = false;
+    let median = ControllerChoice::Custom("median", median);
     let cases = [
-        (
-            "realistic",
-            Scenario::builtin("paper-trapezoid-realistic").unwrap(),
-            0.75,
-        ),
-        (
-            "field",
-            Scenario::builtin("paper-trapezoid-field").unwrap(),
-            1.0,
-        ),
-        ("0.5° noise", noisy, 1.0),
+        ("realistic", "paper-trapezoid-realistic", 0.5),
+        ("field", "paper-trapezoid-field", 1.0),
+        ("gyro", "paper-trapezoid-gyro", 1.0),
     ];
-    for (what, sc, k) in cases {
-        let tt = compare(what, &sc, (on, "followed over time"), (TT, "median"), k, n);
-        if what == "realistic" {
-            assert!(at_most(&tt, 0.11), "{:?}", tt.spread());
-        }
+    for (what, name, k) in cases {
+        let sc = Scenario::builtin(name).unwrap();
+        compare(
+            what,
+            &sc,
+            (TT, "followed over time"),
+            (median, "median"),
+            k,
+            n,
+        );
     }
 }

@@ -4,7 +4,7 @@
 //! pitch, ±0.12 rocker), stepped at 20 Hz and 0.13 m/s; and the same
 //! with 0.1° RMS of white noise on roll and pitch, the realistic IMU,
 //! under which no two wheels' motions agree (and `consensus` follows its
-//! ground set over time where `estimator.hypotheses.enabled` is set).
+//! ground set over time, unless `estimator.hypotheses.enabled` is unset).
 
 use truetrack_core::{ControllerConfig, InstructionSet, Sample};
 
@@ -61,11 +61,12 @@ pub fn sample(attitudes: &[(f64, f64, f64)], k: i64) -> Sample {
 
 /// The variants `profile_step` and `output_digest` step, by name: the
 /// truetrack profile on the smooth attitudes (`truetrack`) and on the noisy
-/// ones (`noisy`), on the noisy ones with the ground set followed over
-/// time (`hypotheses`: `estimator.hypotheses.enabled`), and the paper
-/// profile (`paper`).
+/// ones (`noisy`, where it follows the ground set over time), on the noisy
+/// ones with each step's median alone (`median`:
+/// `estimator.hypotheses.enabled = false`), and the paper profile
+/// (`paper`).
 #[allow(dead_code)]
-pub const VARIANTS: [&str; 4] = ["truetrack", "noisy", "hypotheses", "paper"];
+pub const VARIANTS: [&str; 4] = ["truetrack", "noisy", "median", "paper"];
 
 /// The config and the attitudes of a variant of [`VARIANTS`], or None for
 /// any other name.
@@ -73,12 +74,14 @@ pub const VARIANTS: [&str; 4] = ["truetrack", "noisy", "hypotheses", "paper"];
 pub fn variant(name: &str) -> Option<(ControllerConfig, Attitudes)> {
     let mut cfg = match name {
         "paper" => ControllerConfig::paper(),
-        "truetrack" | "noisy" | "hypotheses" => ControllerConfig::truetrack(),
+        "truetrack" | "noisy" | "median" => ControllerConfig::truetrack(),
         _ => return None,
     };
-    cfg.estimator.hypotheses.enabled = name == "hypotheses";
+    if name == "median" {
+        cfg.estimator.hypotheses.enabled = false;
+    }
     let inputs = match name {
-        "noisy" | "hypotheses" => noisy_attitudes(),
+        "noisy" | "median" => noisy_attitudes(),
         _ => attitudes(),
     };
     Some((cfg, inputs))
