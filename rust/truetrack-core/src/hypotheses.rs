@@ -118,12 +118,13 @@ pub struct HypothesesConfig {
     /// ground agree within the median's tolerance and the median is exact:
     /// it decides alone.
     pub min_noise_deg: f64,
-    /// Above this measured attitude noise (degrees RMS, at 20 Hz; at `dt`
-    /// it is this times `√(dt / 0.05 s)`) the median decides alone. On the home simulator the hypotheses keep winning up to
-    /// about 0.35° (a step's excursion, 5 mm at 20 Hz and 0.13 m/s, is
-    /// then inside the noise); in MuJoCo their turn under noise adds to
-    /// the slip's from about 0.2° on (the field trapezoid: 0.39° → 0.60°
-    /// at a limit of 0.25°, 0.42° at 0.2°; tuning seeds), so 0.2°.
+    /// Above this measured attitude noise (degrees RMS, at 20 Hz; at an
+    /// interval `dt` the limit is this times `√(dt / 0.05 s)`) the median
+    /// decides alone. On the home simulator the hypotheses keep winning up
+    /// to about 0.35° (a step's excursion, 5 mm at 20 Hz and 0.13 m/s, is
+    /// then inside the noise); in MuJoCo their turn under noise adds to the
+    /// slip's from about 0.2° on (its field trapezoid, tuning seeds: 0.39°
+    /// with the median, 0.42° at a limit of 0.2°, 0.60° at 0.25°), so 0.2°.
     pub max_noise_deg: f64,
 }
 

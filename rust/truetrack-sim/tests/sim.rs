@@ -401,9 +401,9 @@ fn heading_hold_figures() {
 /// The hold's gain has a factor of two to spare: at twice the default
 /// `kp` the field trapezoid, the slowest loop the hold meets (the IMU's
 /// latency and low-pass, the drives' lag and the period's delay), must
-/// still end below the feedforward alone, at both
-/// frictions (measured at kp 14: 0.318° ± 0.013 against 0.414° ± 0.024,
-/// and 0.307° ± 0.014 against 0.447° ± 0.025 at 0.8). A little further the loop rings and
+/// still end below the feedforward alone, at both frictions (measured at
+/// kp 14: 0.318° ± 0.013 against 0.414° ± 0.024, and 0.307° ± 0.014
+/// against 0.447° ± 0.025 at 0.8). A little further the loop rings and
 /// the hold no longer helps (kp 16 at friction 0.8: 0.53°, against the
 /// feedforward's 0.51° with each step's median), so a default of 8 fails
 /// this.
@@ -430,10 +430,10 @@ fn heading_hold_has_a_factor_of_two_in_its_gain() {
 /// its limits: with 0.1° of yaw noise and a drift of 0.01°/s (an AHRS
 /// without a magnetometer) it must still take off half of what the
 /// feedforward alone leaves on the field trapezoid (measured: 0.155° ±
-/// 0.007 against 0.470° ± 0.027; at 0.03°/s of drift 0.417°, no better).
+/// 0.008 against 0.470° ± 0.027; at 0.03°/s of drift 0.417°, no better).
 /// On the realistic trapezoid the feedforward alone leaves less than that
 /// yaw's floor (0.079° ± 0.005 against the hold's 0.141° ± 0.007, 0.093°
-/// at 0.002°/s of drift): there the hold must stay within 0.17° (the
+/// at 0.002°/s of drift): there the hold must stay within 0.18° (the
 /// measured mean, three standard errors and a hundredth, rounded up), and
 /// is worth turning on only with a better yaw (docs/paper.md).
 #[test]
@@ -455,7 +455,7 @@ fn heading_hold_on_a_drifting_yaw() {
         held.mean(),
         held.se()
     );
-    assert!(at_most(&held, 0.17), "{:?}", held.spread());
+    assert!(at_most(&held, 0.18), "{:?}", held.spread());
 }
 
 /// The wheels' lateral position as it is: a rover whose wheels run on a
