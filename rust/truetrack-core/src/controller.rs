@@ -198,13 +198,16 @@ struct Compensated {
 
 /// The bias correction again, with each wheel's own share `k` of the
 /// noise variance `var` ((m/s)²) on its rate (m/s): out of line and cold,
-/// since only the ground set followed over time knows the shares.
+/// since only the ground set followed over time knows the shares. Returns
+/// the flag that says so (raised here, so that the usual path pays
+/// nothing for it).
 #[cold]
 #[inline(never)]
-fn debias_each(vz: &mut [f64; WHEELS], rate: &[f64], var: f64, k: &[f64; WHEELS]) {
+fn debias_each(vz: &mut [f64; WHEELS], rate: &[f64], var: f64, k: &[f64; WHEELS]) -> u32 {
     for i in 0..WHEELS {
         vz[i] = debias(rate[i], var * k[i]);
     }
+    flags::GROUND_SET_FOLLOWED
 }
 
 impl Controller {
@@ -619,10 +622,10 @@ impl Controller {
             axr.copy_from_slice(&slope.rate[WHEELS..2 * WHEELS]);
         }
         // Each wheel's own share of the noise, where the estimator knows it
-        // (the ground set followed over time), out of line: the default's
+        // (the ground set followed over time), out of line: the smooth
         // path pays one test for it.
         if let Some(k) = self.estimator.noise_scale() {
-            debias_each(&mut vz, &slope.rate, var, k);
+            raised = debias_each(&mut vz, &slope.rate, var, k);
         }
         // Stage 6a: the anchor corrects the leading wheels' rates.
         if preview.enabled && preview.anchor {

@@ -34,9 +34,13 @@ pub const GYRO: u32 = 1 << 12;
 /// Heading hold is on and the rover is moving: the drive's yaw rate has
 /// its correction.
 pub const HEADING: u32 = 1 << 13;
+/// The ground set was followed over time this step (the attitude's
+/// measured noise is inside `estimator.hypotheses`' band); without the
+/// flag, each step's median decided it.
+pub const GROUND_SET_FOLLOWED: u32 = 1 << 14;
 
 /// Every flag with its name, for printing.
-pub const NAMES: [(u32, &str); 14] = [
+pub const NAMES: [(u32, &str); 15] = [
     (STALE_IMU, "stale-imu"),
     (STALE_ROCKER, "stale-rocker"),
     (INPUT_REJECTED, "input-rejected"),
@@ -51,4 +55,5 @@ pub const NAMES: [(u32, &str); 14] = [
     (WATCHDOG, "watchdog"),
     (GYRO, "gyro"),
     (HEADING, "heading"),
+    (GROUND_SET_FOLLOWED, "ground-set-followed"),
 ];

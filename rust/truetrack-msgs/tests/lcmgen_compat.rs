@@ -308,22 +308,32 @@ fn encode_checks_array_lengths() {
 #[test]
 fn flag_constants_match_the_core() {
     use truetrack_core::flags;
-    assert_eq!(FfStatusT::FLAG_STALE_IMU as u32, flags::STALE_IMU);
-    assert_eq!(FfStatusT::FLAG_STALE_ROCKER as u32, flags::STALE_ROCKER);
-    assert_eq!(FfStatusT::FLAG_INPUT_REJECTED as u32, flags::INPUT_REJECTED);
-    assert_eq!(FfStatusT::FLAG_LIMITED as u32, flags::LIMITED);
+    // Every flag the core raises, in its order, has its constant.
+    let wire = [
+        FfStatusT::FLAG_STALE_IMU,
+        FfStatusT::FLAG_STALE_ROCKER,
+        FfStatusT::FLAG_INPUT_REJECTED,
+        FfStatusT::FLAG_LIMITED,
+        FfStatusT::FLAG_COMMAND_TIMEOUT,
+        FfStatusT::FLAG_SLOPE_CLAMPED,
+        FfStatusT::FLAG_FIRST_STEP,
+        FfStatusT::FLAG_PREVIEW,
+        FfStatusT::FLAG_UNCOMPENSATED,
+        FfStatusT::FLAG_STOPPED,
+        FfStatusT::FLAG_GUARDED,
+        FfStatusT::FLAG_WATCHDOG,
+        FfStatusT::FLAG_GYRO,
+        FfStatusT::FLAG_HEADING,
+        FfStatusT::FLAG_GROUND_SET_FOLLOWED,
+    ];
+    let core: Vec<u32> = flags::NAMES.iter().map(|&(f, _)| f).collect();
+    let wire: Vec<u32> = wire.iter().map(|&f| f as u32).collect();
+    assert_eq!(wire, core);
+    assert_eq!(FfStatusT::FLAG_HEADING as u32, flags::HEADING);
     assert_eq!(
-        FfStatusT::FLAG_COMMAND_TIMEOUT as u32,
-        flags::COMMAND_TIMEOUT
+        FfStatusT::FLAG_GROUND_SET_FOLLOWED as u32,
+        flags::GROUND_SET_FOLLOWED
     );
-    assert_eq!(FfStatusT::FLAG_SLOPE_CLAMPED as u32, flags::SLOPE_CLAMPED);
-    assert_eq!(FfStatusT::FLAG_FIRST_STEP as u32, flags::FIRST_STEP);
-    assert_eq!(FfStatusT::FLAG_PREVIEW as u32, flags::PREVIEW);
-    assert_eq!(FfStatusT::FLAG_UNCOMPENSATED as u32, flags::UNCOMPENSATED);
-    assert_eq!(FfStatusT::FLAG_STOPPED as u32, flags::STOPPED);
-    assert_eq!(FfStatusT::FLAG_GUARDED as u32, flags::GUARDED);
-    assert_eq!(FfStatusT::FLAG_WATCHDOG as u32, flags::WATCHDOG);
-    assert_eq!(FfStatusT::FLAG_GYRO as u32, flags::GYRO);
     for k in truetrack_core::EstimatorKind::ALL {
         let code = match k {
             truetrack_core::EstimatorKind::Paper => FfStatusT::ESTIMATOR_PAPER,
