@@ -35,8 +35,9 @@ pub const GYRO: u32 = 1 << 12;
 /// its correction.
 pub const HEADING: u32 = 1 << 13;
 /// The ground set was followed over time this step (the attitude's
-/// measured noise is inside `estimator.hypotheses`' band); without the
-/// flag, each step's median decided it.
+/// measured noise is inside `estimator.hypotheses`' band) and the
+/// compensation took its noise shares; without the flag, each step's
+/// median decided it (or, with `FIRST_STEP`, nothing was compensated).
 pub const GROUND_SET_FOLLOWED: u32 = 1 << 14;
 
 /// Every flag with its name, for printing.
