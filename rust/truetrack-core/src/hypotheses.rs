@@ -102,7 +102,8 @@ pub struct HypothesesConfig {
     /// simulation, which shares none of its contact, ties the median there
     /// (docs/paper.md). A wrong geometry costs it more than the median
     /// (the arm 3 % off, or the wheels' lateral position left at ρ/2 with
-    /// a gyro): measure the rover.
+    /// a gyro): calibrate the arm (`truetrack calibrate` over an obstacle)
+    /// and measure the wheels' lateral position.
     pub enabled: bool,
     /// RMS vertical speed of a wheel off the ground plane, m/s: a step's
     /// excursion is this times the interval (on the 45° trapezoid at

@@ -6,19 +6,10 @@
 
 use truetrack_sim::scenario::FIELD;
 use truetrack_sim::seeds::{evaluation, Spread};
-use truetrack_sim::{run, ControllerChoice, Realism, RunOptions, Scenario};
+use truetrack_sim::{abs_end_yaw_spread, ControllerChoice, Realism, Scenario};
 
 fn spread(sc: &Scenario, c: ControllerChoice, seeds: std::ops::Range<u64>) -> Spread {
-    let v: Vec<f64> = seeds
-        .map(|seed| {
-            let o = RunOptions {
-                seed,
-                ..Default::default()
-            };
-            run(sc, c, o).unwrap().metrics.end_yaw_deg.abs()
-        })
-        .collect();
-    Spread::of(&v)
+    abs_end_yaw_spread(sc, c, seeds).unwrap()
 }
 
 fn main() {

@@ -59,6 +59,23 @@ pub struct Truth {
     pub rear_track_offset_m: Option<f64>,
 }
 
+impl Truth {
+    /// The model mismatch the figures are measured under: a rover built
+    /// differently from `g` by ρ and ℓ 3 % (opposite ways), φ 1°, the wheel
+    /// radius 5 mm and the rocker encoder's zero 0.5°, all at once, in the
+    /// direction of `sign` (+1 or −1: ρ longer and ℓ shorter with +1).
+    pub fn mismatch(g: &Geometry, sign: f64) -> Truth {
+        Truth {
+            pivot_spacing_m: Some(g.rho_m * (1.0 + 0.03 * sign)),
+            arm_m: Some(g.arm_m * (1.0 - 0.03 * sign)),
+            arm_angle_deg: Some(g.phi_deg + sign),
+            wheel_radius_m: Some(g.wheel_radius_m + 0.005 * sign),
+            rocker_zero_deg: Some(0.5 * sign),
+            ..Default::default()
+        }
+    }
+}
+
 impl Body {
     /// The body the controller assumes: its lengths, and the wheels at the
     /// pivots' lateral position.

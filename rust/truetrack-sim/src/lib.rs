@@ -22,8 +22,8 @@ pub mod terrain;
 pub use scenario::{Realism, Scenario};
 pub use seeds::Spread;
 pub use sim::{
-    mean_abs_end_yaw, run, run_sim, ControllerChoice, Metrics, RunOptions, RunResult, SensorSample,
-    Sim, TraceRow,
+    abs_end_yaw_spread, mean_abs_end_yaw, run, run_sim, ControllerChoice, Metrics, RunOptions,
+    RunResult, SensorSample, Sim, TraceRow,
 };
 
 /// Why a scenario cannot run.

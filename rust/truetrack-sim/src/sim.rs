@@ -733,6 +733,25 @@ pub fn mean_abs_end_yaw(
     Ok(sum / n)
 }
 
+/// |end yaw| (degrees) of `scenario` under `choice` over `seeds`: mean
+/// and spread.
+pub fn abs_end_yaw_spread(
+    scenario: &Scenario,
+    choice: ControllerChoice,
+    seeds: std::ops::Range<u64>,
+) -> Result<crate::Spread, SimError> {
+    let v = seeds
+        .map(|seed| {
+            let opts = RunOptions {
+                seed,
+                ..Default::default()
+            };
+            Ok(run(scenario, choice, opts)?.metrics.end_yaw_deg.abs())
+        })
+        .collect::<Result<Vec<f64>, SimError>>()?;
+    Ok(crate::Spread::of(&v))
+}
+
 /// Run a world built with [`Sim::new`] to the end of its scenario (a clone
 /// of one world can be run many times, as parameter sweeps do).
 pub fn run_sim(

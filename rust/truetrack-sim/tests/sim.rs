@@ -493,6 +493,9 @@ fn the_wheels_lateral_position_is_its_own_parameter() {
 /// the ground set followed over time, which trusts the model's levers,
 /// takes the error for the ground's. The bounds are the measured figures
 /// with three standard errors to spare: a regression gate, not the aim.
+/// Calibrated with `truetrack calibrate` (the zeros on level ground, the
+/// arm over a step), the same rover meets the aim with room
+/// (`rust/truetrack/tests/calibrate.rs`: 0.08° and 0.11°, 8 % and 7 %).
 /// Heading hold, which sees what the wrong geometry does to the heading,
 /// meets the aim with room: it must end within 0.02° on the trapezoid and
 /// within 3 % of `off` on rough ground (measured 0.004° both ways, and
@@ -503,14 +506,7 @@ fn model_mismatch_figures() {
     let hold = heading_hold();
     let g = Geometry::ORYX2;
     for sign in [1.0, -1.0] {
-        let truth = truetrack_sim::body::Truth {
-            pivot_spacing_m: Some(g.rho_m * (1.0 + 0.03 * sign)),
-            arm_m: Some(g.arm_m * (1.0 - 0.03 * sign)),
-            arm_angle_deg: Some(g.phi_deg + sign),
-            wheel_radius_m: Some(g.wheel_radius_m + 0.005 * sign),
-            rocker_zero_deg: Some(0.5 * sign),
-            ..Default::default()
-        };
+        let truth = truetrack_sim::body::Truth::mismatch(&g, sign);
         let mut realistic = Scenario::builtin("paper-trapezoid-realistic").unwrap();
         realistic.truth = truth;
         let mut rough = Scenario::builtin("rough").unwrap();

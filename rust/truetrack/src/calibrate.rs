@@ -1,5 +1,6 @@
 //! `truetrack calibrate LOG`: the sensors' zeros and the skid-steer factor
-//! from a log of a drive on level ground.
+//! from a log of a drive on level ground, and the arm from a drive over an
+//! obstacle.
 //!
 //! On level ground a rover with an averaging suspension stands level:
 //! its chassis roll and pitch are zero, and so is its rocker angle. What
@@ -12,6 +13,14 @@
 //! with, `Δv = ω χ T`, and so the skid-steer factor `χ`
 //! (`geometry.icr_expansion`): a least-squares fit of `ω` on `Δv`, since
 //! the noise is in the yaw rate. A log without a turn gives no `χ`.
+//!
+//! A straight drive over an obstacle under one side, with level ground
+//! under the other, gives the arm's length as the odometry sees it
+//! ([`arm`]): the controller is run over the log, and the shift that lays
+//! the rear wheel's trace of the obstacle on the front wheel's says how
+//! far the wheelbase is off.
+
+pub mod arm;
 
 use std::path::{Path, PathBuf};
 
@@ -20,6 +29,7 @@ use clap::Args;
 use lcm::{Event, Message as _};
 use truetrack_core::compensation::base_speeds;
 use truetrack_core::heading::wrap;
+use truetrack_core::{Controller, Sample, StepError};
 use truetrack_msgs::truetrack::{DriveCmdT, ImuT, RockerT, WheelStateT};
 
 use crate::daemon::config::DaemonConfig;
@@ -28,7 +38,8 @@ use crate::daemon::config::DaemonConfig;
 #[derive(Args)]
 pub struct CalibrateArgs {
     /// The log: a drive on level ground, with a turn for the skid-steer
-    /// factor.
+    /// factor; or a straight drive over an obstacle under one side, for
+    /// the arm.
     pub log: PathBuf,
     /// The daemon config the log was recorded with (its channels and
     /// geometry); default: the defaults.
@@ -58,6 +69,8 @@ pub struct Calibration {
     /// Whether the wheel speeds were measured (`wheel_state_t`) or taken
     /// from the drive commands.
     pub measured_speeds: bool,
+    /// The arm, from a straight drive over an obstacle under one side.
+    pub arm: Result<arm::ArmEstimate, arm::ArmError>,
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -97,7 +110,7 @@ pub fn estimate(
 ) -> Result<Calibration> {
     let c = &cfg.channels;
     let mut imu: Vec<(i64, [f64; 3])> = Vec::new();
-    let mut rocker: Vec<f64> = Vec::new();
+    let mut rocker: Vec<(i64, f64)> = Vec::new();
     let mut drive: Vec<(i64, [f64; 2])> = Vec::new();
     let mut wheels: Vec<(i64, [f64; 4])> = Vec::new();
     let mut ev = Event {
@@ -117,7 +130,7 @@ pub fn estimate(
             }
         } else if ev.channel == c.rocker {
             match RockerT::decode(&ev.data) {
-                Ok(m) if m.angle.is_finite() => rocker.push(m.angle),
+                Ok(m) if m.angle.is_finite() => rocker.push((m.utime, m.angle)),
                 _ => bad += 1,
             }
         } else if ev.channel == c.drive {
@@ -153,10 +166,11 @@ pub fn estimate(
     drive.sort_by_key(|e| e.0);
     wheels.sort_by_key(|e| e.0);
     imu.sort_by_key(|e| e.0);
+    rocker.sort_by_key(|e| e.0);
     let (roll, roll_s) = centre(imu.iter().map(|e| e.1[0]).collect());
     let (pitch, pitch_s) = centre(imu.iter().map(|e| e.1[1]).collect());
     let rocker_samples = rocker.len();
-    let (rocker_zero, rocker_spread) = centre(rocker);
+    let (rocker_zero, rocker_spread) = centre(rocker.iter().map(|e| e.1).collect());
     // The skid-steer factor over turning intervals.
     let g = &cfg.controller.geometry;
     let measured = !wheels.is_empty();
@@ -195,6 +209,8 @@ pub fn estimate(
     }
     // ω = Δv / (χ T): the fit gives 1 / (χ T).
     let icr = (n >= 2 && swd.abs() > 0.0).then(|| (sdd / (swd * g.track_m), n));
+    let steps = drive_steps(cfg, &imu, &rocker, &drive, &wheels);
+    let arm = arm::estimate(g, &steps);
     Ok(Calibration {
         imu_samples: imu.len(),
         imu_offset: [roll, pitch],
@@ -204,7 +220,54 @@ pub fn estimate(
         rocker_spread,
         icr_expansion: icr,
         measured_speeds: measured,
+        arm,
     })
+}
+
+/// The controller (the config's, its zeros taken off) run over the log's
+/// IMU samples, each with the newest rocker, drive and wheel-speed
+/// messages: the steps of the straight forward drive (no turn commanded),
+/// for the arm.
+fn drive_steps(
+    cfg: &DaemonConfig,
+    imu: &[(i64, [f64; 3])],
+    rocker: &[(i64, f64)],
+    drive: &[(i64, [f64; 2])],
+    wheels: &[(i64, [f64; 4])],
+) -> Vec<arm::DriveStep> {
+    let Ok(mut ctl) = Controller::new(cfg.controller) else {
+        return Vec::new();
+    };
+    let mut steps = Vec::with_capacity(imu.len());
+    for &(t, [roll, pitch, yaw]) in imu {
+        let (Some(angle), Some([forward, yaw_rate])) = (at(rocker, t), at(drive, t)) else {
+            continue;
+        };
+        if let Some(v) = at(wheels, t) {
+            ctl.set_measured_wheel_speeds(v);
+        }
+        let sample = Sample {
+            utime: t,
+            roll,
+            pitch,
+            rocker: angle,
+            forward,
+            yaw_rate,
+            yaw: Some(yaw),
+        };
+        match ctl.step(&sample) {
+            Ok(o) if forward > 0.0 && yaw_rate.abs() <= TURNING => steps.push(arm::DriveStep {
+                odometry_m: o.odometry_m,
+                height_m: o.kinematic_height,
+                pitch: o.attitude[1],
+                rocker: angle - ctl.rocker_zero_deg().to_radians(),
+            }),
+            Ok(_) => {}
+            Err(StepError::Gap { .. }) => ctl.reset(),
+            Err(_) => {}
+        }
+    }
+    steps
 }
 
 /// Estimate from the log at `path`.
@@ -215,6 +278,10 @@ pub fn estimate_log(cfg: &DaemonConfig, path: &Path) -> Result<Calibration> {
 
 /// A spread above this says the ground was not level, rad (1°).
 const LEVEL: f64 = 0.0175;
+
+/// The arm's line is printed when its shift's standard error is within
+/// this share of the wheelbase (0.5 %: the arm within about that).
+const ARM_SE: f64 = 0.005;
 
 /// Run the command: print the estimates, the config lines and warnings.
 pub fn run(a: CalibrateArgs) -> Result<()> {
@@ -245,11 +312,20 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
     let spread = cal.imu_spread[0]
         .max(cal.imu_spread[1])
         .max(cal.rocker_spread);
+    // A drive over an obstacle (the arm's) can hold the rover tilted for
+    // most of the log with little spread: not level either.
+    let obstacle = matches!(cal.arm, Ok(_) | Err(arm::ArmError::NoMatch { .. }));
+    let level = spread <= LEVEL && !obstacle;
     if spread > LEVEL {
         eprintln!(
             "truetrack calibrate: warning: the angles spread by {:.2}°: the ground was not level, \
              and the zeros are only as good as that",
             deg(spread)
+        );
+    } else if obstacle {
+        eprintln!(
+            "truetrack calibrate: warning: the drive crossed an obstacle under one side: the \
+             ground was not level, and the angles are not the zeros"
         );
     }
     match cal.icr_expansion {
@@ -266,22 +342,73 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
             "skid-steer factor: not estimated (no turn in the log: drive a turn on level ground)"
         ),
     }
+    let g = &cfg.controller.geometry;
+    let mut arm_line = None;
+    match &cal.arm {
+        Ok(a) => {
+            println!(
+                "arm over the obstacle under the {} side ({:.3} m of relief, {} rear-wheel samples \
+                 matched): the rear wheel met the front wheel's ground {:+.1} mm (± {:.1}) past the \
+                 geometry's {:.1} mm wheelbase (traces within {:.1} mm RMS): arm_m {:.4} m against \
+                 {:.4} m ({:+.2} %)",
+                ["left", "right"][a.side],
+                a.relief_m,
+                a.matched,
+                a.shift_m * 1e3,
+                a.shift_se_m * 1e3,
+                a.wheelbase_m * 1e3,
+                a.residual_m * 1e3,
+                a.arm_m,
+                g.arm_m,
+                100.0 * (a.arm_m / g.arm_m - 1.0)
+            );
+            if a.shift_se_m <= ARM_SE * a.wheelbase_m {
+                arm_line = Some(a.arm_m);
+            } else {
+                eprintln!(
+                    "truetrack calibrate: warning: the arm's shift is uncertain by {:.1} mm, more \
+                     than {} % of the wheelbase: drive over the obstacle again, straight and slowly",
+                    a.shift_se_m * 1e3,
+                    100.0 * ARM_SE
+                );
+            }
+        }
+        Err(e) => println!(
+            "arm: not estimated ({e}: drive straight over an obstacle, a board or a ramp 3 cm or \
+             more, under one side only)"
+        ),
+    }
     println!();
     println!("# add to the daemon's config:");
+    // Zeros read off ground that was not level are not zeros.
+    let mark = if !level {
+        "# not level, not a zero: "
+    } else {
+        ""
+    };
     println!("[controller.sensors]");
-    println!("imu_roll_offset_deg = {:.3}", deg(cal.imu_offset[0]));
-    println!("imu_pitch_offset_deg = {:.3}", deg(cal.imu_offset[1]));
-    println!("rocker_zero_deg = {:.3}", deg(cal.rocker_zero));
+    println!("{mark}imu_roll_offset_deg = {:.3}", deg(cal.imu_offset[0]));
+    println!("{mark}imu_pitch_offset_deg = {:.3}", deg(cal.imu_offset[1]));
+    println!("{mark}rocker_zero_deg = {:.3}", deg(cal.rocker_zero));
+    let mut geometry = Vec::new();
     if let Some((chi, _)) = cal.icr_expansion {
         if (1.0..=3.0).contains(&chi) {
-            println!();
-            println!("[controller.geometry]");
-            println!("icr_expansion = {chi:.3}");
+            geometry.push(format!("icr_expansion = {chi:.3}"));
         } else {
             eprintln!(
                 "truetrack calibrate: warning: a skid-steer factor of {chi:.3} is outside [1, 3] \
                  (geometry.icr_expansion's range): check the turn and the wheel speeds"
             );
+        }
+    }
+    if let Some(arm) = arm_line {
+        geometry.push(format!("arm_m = {arm:.4}"));
+    }
+    if !geometry.is_empty() {
+        println!();
+        println!("[controller.geometry]");
+        for l in geometry {
+            println!("{l}");
         }
     }
     Ok(())

@@ -9,9 +9,9 @@ use std::process::Command;
 
 use lcm::{LogWriter, Message};
 use truetrack_core::compensation::base_speeds;
-use truetrack_core::Geometry;
+use truetrack_core::{ControllerConfig, Geometry};
 use truetrack_msgs::truetrack::{DriveCmdT, ImuT, RockerT, WheelStateT};
-use truetrack_sim::{Realism, Scenario, Sim};
+use truetrack_sim::{abs_end_yaw_spread, ControllerChoice, Realism, Scenario, Sim};
 
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("truetrack-cal-{name}-{}", std::process::id()));
@@ -30,6 +30,8 @@ struct Truth {
     skid_track_m: f64,
     yaw_rate: f64,
     terrain: &'static str,
+    /// The true arm over the controller's (`Geometry::ORYX2`).
+    arm_scale: f64,
 }
 
 /// A level rover on flat ground, mounted true, that turns as the
@@ -41,6 +43,7 @@ const LEVEL: Truth = Truth {
     skid_track_m: 0.836,
     yaw_rate: 0.0,
     terrain: "flat",
+    arm_scale: 1.0,
 };
 
 /// Drive the simulated rover with its base speeds and log what its
@@ -59,7 +62,15 @@ fn write_log(path: &Path, t: &Truth, seed: u64) {
     sc.truth.rocker_zero_deg = Some(t.rocker_deg);
     sc.truth.skid_track_m = Some(t.skid_track_m);
     let g = Geometry::ORYX2;
-    let mut sim = Sim::new(&sc, g, seed).unwrap();
+    sc.truth.arm_m = Some(g.arm_m * t.arm_scale);
+    write_scenario_log(path, &sc, seed);
+}
+
+/// Drive the simulated rover of `sc` with its base speeds for the
+/// scenario's duration and log what its sensors and drives report.
+fn write_scenario_log(path: &Path, sc: &Scenario, seed: u64) {
+    let g = Geometry::ORYX2;
+    let mut sim = Sim::new(sc, g, seed).unwrap();
     let base = base_speeds(&g, sc.forward_mps, sc.yaw_rate);
     let mut log = LogWriter::create(path).unwrap();
     let dt = 1.0 / f64::from(sc.control_hz);
@@ -140,7 +151,7 @@ fn the_zeros_and_the_skid_steer_factor_come_back() {
                 rocker_deg: 0.7,
                 skid_track_m: 1.0,
                 yaw_rate: 0.1,
-                terrain: "flat",
+                ..LEVEL
             },
         ),
         (
@@ -151,7 +162,7 @@ fn the_zeros_and_the_skid_steer_factor_come_back() {
                 rocker_deg: -2.0,
                 skid_track_m: 0.9,
                 yaw_rate: -0.15,
-                terrain: "flat",
+                ..LEVEL
             },
         ),
     ] {
@@ -238,4 +249,160 @@ fn a_log_without_sensors_is_a_clear_error() {
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("at least 20"), "{err}");
+}
+
+/// A straight drive over the 8 cm step under the right side, with the
+/// rover's arm 3 % shorter or longer than the config's, or as it is, ten
+/// seeds each: the arm comes back within `BOUND` % (measured: 0.27 % RMS,
+/// mean −0.02 %, at worst 0.66 %), and the zeros, read off ground that
+/// was not level, are printed commented out.
+#[test]
+fn the_arm_comes_back_from_a_drive_over_a_step() {
+    const BOUND: f64 = 1.0;
+    let dir = tmp("arm");
+    let mut errors = Vec::new();
+    for scale in [0.97, 1.03, 1.0] {
+        for seed in 11..21 {
+            let log = dir.join(format!("step-{seed}.lcmlog"));
+            write_log(
+                &log,
+                &Truth {
+                    terrain: "step",
+                    arm_scale: scale,
+                    ..LEVEL
+                },
+                seed,
+            );
+            let (out, _) = truetrack(&["calibrate", log.to_str().unwrap()]);
+            let lines = out
+                .split("# add to the daemon's config:\n")
+                .nth(1)
+                .expect("config lines");
+            assert!(
+                lines.contains("# not level, not a zero: rocker_zero_deg"),
+                "{lines}"
+            );
+            let cfg = dir.join(format!("arm-{seed}.toml"));
+            std::fs::write(&cfg, lines).unwrap();
+            let (keys, _) = truetrack(&["config", "--config", cfg.to_str().unwrap(), "--keys"]);
+            assert_eq!(key(&keys, "controller.sensors.rocker_zero_deg"), 0.0);
+            let arm = key(&keys, "controller.geometry.arm_m");
+            let want = Geometry::ORYX2.arm_m * scale;
+            errors.push(100.0 * (arm / want - 1.0));
+        }
+    }
+    let n = errors.len() as f64;
+    let mean = errors.iter().sum::<f64>() / n;
+    let worst = errors.iter().fold(0.0f64, |a, e| a.max(e.abs()));
+    println!("arm error over {n} drives: mean {mean:+.3} %, worst {worst:.3} %: {errors:.2?}");
+    assert!(worst < BOUND, "{errors:?}");
+}
+
+/// Mean |end yaw| (degrees) of `sc` under `choice` over the first `n`
+/// evaluation seeds, and its standard error.
+fn end_yaw(sc: &Scenario, choice: ControllerChoice, n: u64) -> (f64, f64) {
+    let s = abs_end_yaw_spread(sc, choice, truetrack_sim::seeds::evaluation(n)).unwrap();
+    (s.mean, s.standard_error())
+}
+
+/// Model mismatch, calibrated: the rover built differently from the
+/// config by ρ and ℓ ±3 %, φ ±1°, the wheel radius ±5 mm and the rocker
+/// encoder's zero ±0.5°, all at once, both ways (as `tests/sim.rs`'s
+/// `model_mismatch_figures`), calibrated as in the field: a straight drive
+/// on level ground gives the zeros, then one over the 8 cm step under the
+/// right side, with those zeros in the config, gives the arm. Calibrated,
+/// the realistic trapezoid must end within 0.5° and rough ground within
+/// 15 % of `off` (each with three standard errors to spare), over the
+/// 200 evaluation seeds. Measured (see the printout): uncalibrated 0.753°
+/// and 0.649°, 25.3 % and 22.2 % of `off`; calibrated 0.079° ± 0.004 and
+/// 0.110° ± 0.006, 8.1 % ± 0.5 and 7.0 % ± 0.5.
+#[test]
+fn a_mismatched_rover_calibrated_over_a_step_holds_its_figures() {
+    let g = Geometry::ORYX2;
+    let dir = tmp("mismatch");
+    for (sign, seed) in [(1.0, 31), (-1.0, 32)] {
+        let truth = truetrack_sim::body::Truth::mismatch(&g, sign);
+        // As in the field: the zeros from a straight drive on level
+        // ground, then, with them in the config, the arm from a straight
+        // drive over the step.
+        let realism = Realism {
+            rocker_bits: 12,
+            wheel_speed_noise_mps: 0.003,
+            ..Scenario::builtin("paper-trapezoid-realistic")
+                .unwrap()
+                .realism
+        };
+        let mut cfg_text = String::new();
+        let mut keys = String::new();
+        for (k, terrain) in ["flat", "step"].into_iter().enumerate() {
+            let mut drive = Scenario::builtin(terrain).unwrap();
+            drive.duration_s = 12.0;
+            drive.realism = realism;
+            drive.truth = truth;
+            let log = dir.join(format!("{terrain}-{seed}.lcmlog"));
+            write_scenario_log(&log, &drive, seed + 10 * k as u64);
+            let cfg = dir.join(format!("mismatch-{seed}-{k}.toml"));
+            std::fs::write(&cfg, &cfg_text).unwrap();
+            let (out, err) = truetrack(&[
+                "calibrate",
+                log.to_str().unwrap(),
+                "--config",
+                cfg.to_str().unwrap(),
+            ]);
+            println!("{out}{err}");
+            let lines = out
+                .split("# add to the daemon's config:\n")
+                .nth(1)
+                .expect("config lines");
+            // The level drive's zeros, and the step's arm after them.
+            cfg_text = if k == 0 {
+                lines.to_string()
+            } else {
+                let arm = lines
+                    .lines()
+                    .find(|l| l.starts_with("arm_m = "))
+                    .expect("an arm");
+                format!("{cfg_text}\n[controller.geometry]\n{arm}\n")
+            };
+            std::fs::write(&cfg, &cfg_text).unwrap();
+            keys = truetrack(&["config", "--config", cfg.to_str().unwrap(), "--keys"]).0;
+        }
+        let mut calibrated = ControllerConfig::truetrack();
+        calibrated.geometry.arm_m = key(&keys, "controller.geometry.arm_m");
+        calibrated.sensors.rocker_zero_deg = key(&keys, "controller.sensors.rocker_zero_deg");
+        calibrated.sensors.imu_roll_offset_deg =
+            key(&keys, "controller.sensors.imu_roll_offset_deg");
+        calibrated.sensors.imu_pitch_offset_deg =
+            key(&keys, "controller.sensors.imu_pitch_offset_deg");
+        let calibrated = ControllerChoice::Custom("calibrated", calibrated);
+        let tt = ControllerChoice::Custom("truetrack", ControllerConfig::truetrack());
+        let mut realistic = Scenario::builtin("paper-trapezoid-realistic").unwrap();
+        realistic.truth = truth;
+        let mut rough = Scenario::builtin("rough").unwrap();
+        rough.truth = truth;
+        let n = 200;
+        let (before, before_se) = end_yaw(&realistic, tt, n);
+        let (after, after_se) = end_yaw(&realistic, calibrated, n);
+        let (rough_before, _) = end_yaw(&rough, tt, n);
+        let (rough_after, rough_se) = end_yaw(&rough, calibrated, n);
+        let (off, _) = end_yaw(&rough, ControllerChoice::Off, n);
+        println!(
+            "mismatch {sign:+}, arm_m {:.4} (true {:.4}), rocker zero {:+.3}°: realistic {before:.3}° ± {before_se:.3} → \
+             {after:.3}° ± {after_se:.3}; rough {:.1} % → {:.1} % ± {:.1} of off ({off:.3}°)",
+            key(&keys, "controller.geometry.arm_m"),
+            g.arm_m * (1.0 - 0.03 * sign),
+            key(&keys, "controller.sensors.rocker_zero_deg"),
+            100.0 * rough_before / off,
+            100.0 * rough_after / off,
+            100.0 * rough_se / off
+        );
+        assert!(
+            after + 3.0 * after_se <= 0.5,
+            "{sign}: {after} ± {after_se}"
+        );
+        assert!(
+            rough_after + 3.0 * rough_se <= 0.15 * off,
+            "{sign}: {rough_after} ± {rough_se} against off {off}"
+        );
+    }
 }

@@ -1,0 +1,346 @@
+//! The arm's length from a straight drive over an obstacle under one side.
+//!
+//! Every height the kinematics give scales with the arm ℓ, and so does the
+//! along-track distance between a side's front and rear wheel (the
+//! wheelbase, `2 ℓ cos φ`); the distance the rover travels comes from the
+//! wheels' speeds instead. An arm that is 3 % off puts every slope the
+//! controller measures 3 % off, and on 45° ramps that alone turns the rover
+//! by about 0.6° (docs/paper.md, *Model mismatch*). What shows the error is
+//! the rear wheel: it crosses the ground its front wheel crossed, one
+//! wheelbase of travel later. With the other side's wheels on level ground
+//! as the height reference, the obstacle side's front and rear wheel each
+//! trace the obstacle's profile against the side's odometry; the shift
+//! that lays the rear wheel's trace on the front wheel's is the wheelbase's
+//! error in the odometry's own metres, and the arm that makes the two agree
+//! (`ℓ (W + δ) / W`) puts the slopes right as well, since a slope is a
+//! height over a distance travelled (an error in the wheel radius, which
+//! scales the odometry, is taken up the same way).
+//!
+//! Both wheels' heights come from the same sensors through the same delay,
+//! so a lag shifts both traces alike and the registration does not see it.
+
+use truetrack_core::kinematics::along_track;
+use truetrack_core::Geometry;
+
+/// One controller step of the drive: what the registration needs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DriveStep {
+    /// Each side's odometry (left, right), m.
+    pub odometry_m: [f64; 2],
+    /// The wheels' kinematic heights (FL, FR, RL, RR), m, in a level frame.
+    pub height_m: [f64; 4],
+    /// The pitch and the rocker angle the step used, rad (the zeros
+    /// taken off).
+    pub pitch: f64,
+    /// The rocker angle, rad.
+    pub rocker: f64,
+}
+
+/// The arm's estimate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmEstimate {
+    /// The side the obstacle was under (0 left, 1 right).
+    pub side: usize,
+    /// The obstacle's relief on that side, m.
+    pub relief_m: f64,
+    /// The rear wheel's samples matched against the front wheel's trace.
+    pub matched: usize,
+    /// The wheelbase the geometry gives over the drive, m.
+    pub wheelbase_m: f64,
+    /// How much further the rear wheel went than that wheelbase before it
+    /// met the front wheel's ground, m.
+    pub shift_m: f64,
+    /// Its standard error, m (from the fit's residual and the trace's
+    /// slopes; the residual's correlation makes it a lower bound).
+    pub shift_se_m: f64,
+    /// The RMS of the traces' difference at the best shift, m.
+    pub residual_m: f64,
+    /// The arm that makes the wheelbase agree, m.
+    pub arm_m: f64,
+}
+
+/// Why a drive gives no arm.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ArmError {
+    /// Neither side had an obstacle with level ground beside it.
+    #[error(
+        "no obstacle under one side with level ground under the other (relief {left_m:.3} m on \
+         the left, {right_m:.3} m on the right; at least {MIN_RELIEF_M} m under one side, and \
+         the other side's front and rear wheel within {MAX_LEVEL_SPREAD_M} m of each other)"
+    )]
+    NoObstacle {
+        /// Relief on the left, m.
+        left_m: f64,
+        /// Relief on the right, m.
+        right_m: f64,
+    },
+    /// The traces overlap too little, or the best shift is at the edge
+    /// of the search.
+    #[error("the rear wheel's trace does not match the front wheel's within ±{max_shift_m:.3} m")]
+    NoMatch {
+        /// The search's half width, m.
+        max_shift_m: f64,
+    },
+}
+
+/// Relief under the obstacle side the drive needs, m.
+pub const MIN_RELIEF_M: f64 = 0.03;
+
+/// The level side's front and rear wheel must stay within this of each
+/// other (5th to 95th percentile), m.
+pub const MAX_LEVEL_SPREAD_M: f64 = 0.015;
+
+/// The search's half width, as a share of the wheelbase.
+const MAX_SHIFT: f64 = 0.1;
+
+/// The search's grid, m.
+const GRID_M: f64 = 2.5e-4;
+
+/// The 5th-to-95th percentile range.
+fn spread(v: impl Iterator<Item = f64>) -> f64 {
+    let mut v: Vec<f64> = v.collect();
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(f64::total_cmp);
+    let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
+    at(0.95) - at(0.05)
+}
+
+/// A trace: heights (m) by along-track position (m), sorted.
+struct Trace {
+    x: Vec<f64>,
+    h: Vec<f64>,
+}
+
+impl Trace {
+    fn new(mut pts: Vec<(f64, f64)>) -> Self {
+        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        Self {
+            x: pts.iter().map(|p| p.0).collect(),
+            h: pts.iter().map(|p| p.1).collect(),
+        }
+    }
+
+    /// The height at `x`, linearly interpolated, inside the trace.
+    fn at(&self, x: f64) -> Option<f64> {
+        let n = self.x.len();
+        if n < 2 || x < self.x[0] || x > self.x[n - 1] {
+            return None;
+        }
+        let k = self.x.partition_point(|&v| v <= x).clamp(1, n - 1);
+        let (x0, x1) = (self.x[k - 1], self.x[k]);
+        let f = if x1 > x0 { (x - x0) / (x1 - x0) } else { 0.0 };
+        Some(self.h[k - 1] + f * (self.h[k] - self.h[k - 1]))
+    }
+
+    /// The trace's slope at `x`, over `±half` m.
+    fn slope(&self, x: f64, half: f64) -> Option<f64> {
+        Some((self.at(x + half)? - self.at(x - half)?) / (2.0 * half))
+    }
+}
+
+/// The mean-removed mean square of `rear − front(x − shift)` and the count.
+fn misfit(front: &Trace, rear: &[(f64, f64)], shift: f64) -> (f64, usize) {
+    let (mut s, mut s2, mut n) = (0.0, 0.0, 0usize);
+    for &(x, h) in rear {
+        if let Some(f) = front.at(x - shift) {
+            let e = h - f;
+            s += e;
+            s2 += e * e;
+            n += 1;
+        }
+    }
+    if n == 0 {
+        return (f64::INFINITY, 0);
+    }
+    let m = s / n as f64;
+    (s2 / n as f64 - m * m, n)
+}
+
+/// The arm from a forward drive's steps with an obstacle under one side.
+pub fn estimate(g: &Geometry, steps: &[DriveStep]) -> Result<ArmEstimate, ArmError> {
+    // Each side's front and rear wheel heights above the other side's
+    // mean (the level side: the body's own height cancels).
+    let sides = [(0usize, 2usize), (1, 3)];
+    let level = |side: usize| {
+        let (f, r) = sides[side];
+        spread(steps.iter().map(|s| s.height_m[f] - s.height_m[r]))
+    };
+    let above = |s: &DriveStep, side: usize, wheel: usize| {
+        let (f, r) = sides[1 - side];
+        s.height_m[wheel] - 0.5 * (s.height_m[f] + s.height_m[r])
+    };
+    let relief: [f64; 2] =
+        std::array::from_fn(|side| spread(steps.iter().map(|s| above(s, side, sides[side].0))));
+    let side = (0..2)
+        .filter(|&s| relief[s] >= MIN_RELIEF_M && level(1 - s) <= MAX_LEVEL_SPREAD_M)
+        .max_by(|&a, &b| relief[a].total_cmp(&relief[b]))
+        .ok_or(ArmError::NoObstacle {
+            left_m: relief[0],
+            right_m: relief[1],
+        })?;
+    let (f, r) = sides[side];
+    let mut front = Vec::with_capacity(steps.len());
+    let mut rear = Vec::with_capacity(steps.len());
+    let mut base = 0.0;
+    for s in steps {
+        let ax = along_track(g, s.pitch, s.rocker);
+        let o = s.odometry_m[side];
+        front.push((o + ax[f], above(s, side, f)));
+        rear.push((o + ax[r], above(s, side, r)));
+        base += ax[f] - ax[r];
+    }
+    let wheelbase = base / steps.len() as f64;
+    let front = Trace::new(front);
+    let max_shift = MAX_SHIFT * wheelbase;
+    let cells = (max_shift / GRID_M).round() as i64;
+    let at = |k: i64| k as f64 * GRID_M;
+    let need = rear.len() / 2;
+    let mut best: Option<(i64, f64)> = None;
+    for k in -cells..=cells {
+        let (m, n) = misfit(&front, &rear, at(k));
+        if n >= need && best.is_none_or(|(_, b)| m < b) {
+            best = Some((k, m));
+        }
+    }
+    let no_match = ArmError::NoMatch {
+        max_shift_m: max_shift,
+    };
+    let (k, m0) = best.ok_or(no_match.clone())?;
+    if k.abs() == cells {
+        return Err(no_match);
+    }
+    // A parabola through the best grid point and its neighbours.
+    let (m_lo, _) = misfit(&front, &rear, at(k - 1));
+    let (m_hi, _) = misfit(&front, &rear, at(k + 1));
+    let curv = m_lo - 2.0 * m0 + m_hi;
+    let frac = if curv > 0.0 {
+        (0.5 * (m_lo - m_hi) / curv).clamp(-0.5, 0.5)
+    } else {
+        0.0
+    };
+    let shift = at(k) + frac * GRID_M;
+    let (m, matched) = misfit(&front, &rear, shift);
+    // Standard error: residual over the root of the summed squared slopes
+    // (the shift's sensitivity), slopes over 1 cm.
+    let ss: f64 = rear
+        .iter()
+        .filter_map(|&(x, _)| front.slope(x - shift, 0.005))
+        .map(|d| d * d)
+        .sum();
+    let residual = m.max(0.0).sqrt();
+    Ok(ArmEstimate {
+        side,
+        relief_m: relief[side],
+        matched,
+        wheelbase_m: wheelbase,
+        shift_m: shift,
+        shift_se_m: if ss > 0.0 {
+            residual / ss.sqrt()
+        } else {
+            f64::INFINITY
+        },
+        residual_m: residual,
+        arm_m: g.arm_m * (wheelbase + shift) / wheelbase,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use truetrack_core::kinematics::heights_exact;
+
+    /// A rover of arm `true_arm` (its wheels where that arm puts them)
+    /// driven over a 6 cm ramp under the right side, seen through the
+    /// geometry's arm: the shift and the arm come back; the obstacle under
+    /// the left is found there; level ground under both gives no arm.
+    #[test]
+    fn a_known_wheelbase_error_comes_back() {
+        let g = Geometry::ORYX2;
+        // The ground under the obstacle side: a 6 cm rise from 1.0 m to
+        // 1.1 m.
+        let ground = |x: f64| 0.06 * ((x - 1.0) / 0.1).clamp(0.0, 1.0);
+        for (true_arm, obstacle_side) in [(0.32, 1), (0.34, 1), (0.33, 0)] {
+            let truth = Geometry {
+                arm_m: true_arm,
+                ..g
+            };
+            let (f, r) = [(0usize, 2usize), (1, 3)][obstacle_side];
+            let (of, or) = [(0usize, 2usize), (1, 3)][1 - obstacle_side];
+            // The attitude (roll, pitch, rocker) that puts the true
+            // rover's wheels on the ground (level under the other side),
+            // by Newton's method on three height differences.
+            let pose = |odo: f64, start: [f64; 3]| {
+                let miss = |a: [f64; 3]| {
+                    let z = heights_exact(&truth, a[0], a[1], a[2]);
+                    let x = along_track(&truth, a[1], a[2]);
+                    let (gf, gr) = (ground(odo + x[f]), ground(odo + x[r]));
+                    [
+                        z[of] - z[or],
+                        (z[f] - z[r]) - (gf - gr),
+                        0.5 * (z[f] + z[r] - z[of] - z[or]) - 0.5 * (gf + gr),
+                    ]
+                };
+                let mut a = start;
+                for _ in 0..30 {
+                    let m = miss(a);
+                    let mut j = [[0.0; 3]; 3];
+                    for c in 0..3 {
+                        let mut b = a;
+                        b[c] += 1e-7;
+                        let mb = miss(b);
+                        for row in 0..3 {
+                            j[row][c] = (mb[row] - m[row]) / 1e-7;
+                        }
+                    }
+                    let det = |j: &[[f64; 3]; 3]| {
+                        j[0][0] * (j[1][1] * j[2][2] - j[1][2] * j[2][1])
+                            - j[0][1] * (j[1][0] * j[2][2] - j[1][2] * j[2][0])
+                            + j[0][2] * (j[1][0] * j[2][1] - j[1][1] * j[2][0])
+                    };
+                    let d = det(&j);
+                    for c in 0..3 {
+                        let mut jc = j;
+                        for row in 0..3 {
+                            jc[row][c] = m[row];
+                        }
+                        a[c] -= det(&jc) / d;
+                    }
+                }
+                a
+            };
+            let mut steps = Vec::new();
+            let mut a = [0.0; 3];
+            for k in 0..400 {
+                let odo = 0.005 * k as f64;
+                a = pose(odo, a);
+                let [roll, pitch, rocker] = a;
+                // Heights as the geometry's kinematics give them: the
+                // measured angles through the assumed arm.
+                steps.push(DriveStep {
+                    odometry_m: [odo; 2],
+                    height_m: heights_exact(&g, roll, pitch, rocker),
+                    pitch,
+                    rocker,
+                });
+            }
+            let est = estimate(&g, &steps).unwrap();
+            assert_eq!(est.side, obstacle_side);
+            assert!((est.arm_m - true_arm).abs() < 2.5e-4, "{true_arm}: {est:?}");
+        }
+        let flat = vec![
+            DriveStep {
+                odometry_m: [0.0; 2],
+                height_m: [0.0; 4],
+                pitch: 0.0,
+                rocker: 0.0,
+            };
+            100
+        ];
+        assert!(matches!(
+            estimate(&g, &flat),
+            Err(ArmError::NoObstacle { .. })
+        ));
+    }
+}
