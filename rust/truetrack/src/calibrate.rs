@@ -239,7 +239,12 @@ fn drive_steps(
         return Vec::new();
     };
     let mut steps = Vec::with_capacity(imu.len());
+    let mut unwrapped: Option<(f64, f64)> = None;
     for &(t, [roll, pitch, yaw]) in imu {
+        // The yaw, unwrapped (a turn through ±π keeps counting).
+        let (last, turned) = unwrapped.unwrap_or((yaw, yaw));
+        let turned = turned + wrap(yaw - last);
+        unwrapped = Some((yaw, turned));
         let (Some(angle), Some([forward, yaw_rate])) = (at(rocker, t), at(drive, t)) else {
             continue;
         };
@@ -261,6 +266,7 @@ fn drive_steps(
                 height_m: o.kinematic_height,
                 pitch: o.attitude[1],
                 rocker: angle - ctl.rocker_zero_deg().to_radians(),
+                yaw: turned,
             }),
             Ok(_) => {}
             Err(StepError::Gap { .. }) => ctl.reset(),

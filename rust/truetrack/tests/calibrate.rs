@@ -253,8 +253,8 @@ fn a_log_without_sensors_is_a_clear_error() {
 
 /// A straight drive over the 8 cm step under the right side, with the
 /// rover's arm 3 % shorter or longer than the config's, or as it is, ten
-/// seeds each: the arm comes back within `BOUND` % (measured: 0.27 % RMS,
-/// mean −0.02 %, at worst 0.66 %), and the zeros, read off ground that
+/// seeds each: the arm comes back within `BOUND` % (measured: 0.24 % RMS,
+/// mean +0.03 %, at worst 0.56 %), and the zeros, read off ground that
 /// was not level, are printed commented out.
 #[test]
 fn the_arm_comes_back_from_a_drive_over_a_step() {
@@ -314,8 +314,8 @@ fn end_yaw(sc: &Scenario, choice: ControllerChoice, n: u64) -> (f64, f64) {
 /// the realistic trapezoid must end within 0.5° and rough ground within
 /// 15 % of `off` (each with three standard errors to spare), over the
 /// 200 evaluation seeds. Measured (see the printout): uncalibrated 0.753°
-/// and 0.649°, 25.3 % and 22.2 % of `off`; calibrated 0.079° ± 0.004 and
-/// 0.110° ± 0.006, 8.1 % ± 0.5 and 7.0 % ± 0.5.
+/// and 0.649°, 25.3 % and 22.2 % of `off`; calibrated 0.075° ± 0.004 and
+/// 0.123° ± 0.006, 8.4 % ± 0.5 and 7.1 % ± 0.5.
 #[test]
 fn a_mismatched_rover_calibrated_over_a_step_holds_its_figures() {
     let g = Geometry::ORYX2;

@@ -9,7 +9,8 @@
 //! the rear wheel: it crosses the ground its front wheel crossed, one
 //! wheelbase of travel later. With the other side's wheels on level ground
 //! as the height reference, the obstacle side's front and rear wheel each
-//! trace the obstacle's profile against the side's odometry; the shift
+//! trace the obstacle's profile against the side's travel (the sides'
+//! mean odometry and the IMU's heading, [`estimate`]); the shift
 //! that lays the rear wheel's trace on the front wheel's is the wheelbase's
 //! error in the odometry's own metres, and the arm that makes the two agree
 //! (`ℓ (W + δ) / W`) puts the slopes right as well, since a slope is a
@@ -34,6 +35,8 @@ pub struct DriveStep {
     pub pitch: f64,
     /// The rocker angle, rad.
     pub rocker: f64,
+    /// The IMU's yaw, rad (counter-clockwise), unwrapped.
+    pub yaw: f64,
 }
 
 /// The arm's estimate.
@@ -186,7 +189,14 @@ pub fn estimate(g: &Geometry, steps: &[DriveStep]) -> Result<ArmEstimate, ArmErr
     let mut base = 0.0;
     for s in steps {
         let ax = along_track(g, s.pitch, s.rocker);
-        let o = s.odometry_m[side];
+        // The side's pivot's travel: the chassis centre's (the mean of
+        // the sides' odometry) plus half the pivots' spacing times the
+        // heading's change (two points of a rigid body ρ apart across
+        // differ in forward speed by ω ρ, skidding or not). Wheels that
+        // slip on the obstacle drag one side's odometry and push the
+        // other's the other way; the mean takes most of that out.
+        let o = 0.5 * (s.odometry_m[0] + s.odometry_m[1])
+            + [-0.5, 0.5][side] * g.rho_m * (s.yaw - steps[0].yaw);
         front.push((o + ax[f], above(s, side, f)));
         rear.push((o + ax[r], above(s, side, r)));
         base += ax[f] - ax[r];
@@ -323,6 +333,7 @@ mod tests {
                     height_m: heights_exact(&g, roll, pitch, rocker),
                     pitch,
                     rocker,
+                    yaw: 0.0,
                 });
             }
             let est = estimate(&g, &steps).unwrap();
@@ -335,6 +346,7 @@ mod tests {
                 height_m: [0.0; 4],
                 pitch: 0.0,
                 rocker: 0.0,
+                yaw: 0.0,
             };
             100
         ];
