@@ -240,6 +240,9 @@ fn drive_steps(
     };
     let mut steps = Vec::with_capacity(imu.len());
     let mut unwrapped: Option<(f64, f64)> = None;
+    // A turn, a stop, reversing or a gap ends a straight stretch (a
+    // rejected sample does not).
+    let (mut stretch, mut open) = (0u32, false);
     for &(t, [roll, pitch, yaw]) in imu {
         // The yaw, unwrapped (a turn through ±π keeps counting).
         let (last, turned) = unwrapped.unwrap_or((yaw, yaw));
@@ -261,15 +264,22 @@ fn drive_steps(
             yaw: Some(yaw),
         };
         match ctl.step(&sample) {
-            Ok(o) if forward > 0.0 && yaw_rate.abs() <= TURNING => steps.push(arm::DriveStep {
-                odometry_m: o.odometry_m,
-                height_m: o.kinematic_height,
-                pitch: o.attitude[1],
-                rocker: angle - ctl.rocker_zero_deg().to_radians(),
-                yaw: turned,
-            }),
-            Ok(_) => {}
-            Err(StepError::Gap { .. }) => ctl.reset(),
+            Ok(o) if forward > 0.0 && yaw_rate.abs() <= TURNING => {
+                open = true;
+                steps.push(arm::DriveStep {
+                    odometry_m: o.odometry_m,
+                    height_m: o.kinematic_height,
+                    pitch: o.attitude[1],
+                    rocker: angle - ctl.rocker_zero_deg().to_radians(),
+                    yaw: turned,
+                    stretch,
+                })
+            }
+            Ok(_) => stretch += u32::from(std::mem::take(&mut open)),
+            Err(StepError::Gap { .. }) => {
+                stretch += u32::from(std::mem::take(&mut open));
+                ctl.reset()
+            }
             Err(_) => {}
         }
     }
@@ -285,9 +295,12 @@ pub fn estimate_log(cfg: &DaemonConfig, path: &Path) -> Result<Calibration> {
 /// A spread above this says the ground was not level, rad (1°).
 const LEVEL: f64 = 0.0175;
 
-/// The arm's line is printed when its shift's standard error is within
-/// this share of the wheelbase (0.5 %: the arm within about that).
+/// The arm's line is printed when its standard error is within this share
+/// of it.
 const ARM_SE: f64 = 0.005;
+
+/// Crossings whose arms differ by more than this share are warned of.
+const ARM_AGREE: f64 = 0.01;
 
 /// Run the command: print the estimates, the config lines and warnings.
 pub fn run(a: CalibrateArgs) -> Result<()> {
@@ -352,29 +365,53 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
     let mut arm_line = None;
     match &cal.arm {
         Ok(a) => {
-            println!(
-                "arm over the obstacle under the {} side ({:.3} m of relief, {} rear-wheel samples \
-                 matched): the rear wheel met the front wheel's ground {:+.1} mm (± {:.1}) past the \
-                 geometry's {:.1} mm wheelbase (traces within {:.1} mm RMS): arm_m {:.4} m against \
-                 {:.4} m ({:+.2} %)",
-                ["left", "right"][a.side],
-                a.relief_m,
-                a.matched,
-                a.shift_m * 1e3,
-                a.shift_se_m * 1e3,
-                a.wheelbase_m * 1e3,
-                a.residual_m * 1e3,
-                a.arm_m,
-                g.arm_m,
-                100.0 * (a.arm_m / g.arm_m - 1.0)
-            );
-            if a.shift_se_m <= ARM_SE * a.wheelbase_m {
+            for c in &a.crossings {
+                println!(
+                    "arm over the obstacle under the {} side ({:.3} m of relief, {} rear-wheel \
+                     samples matched): the rear wheel met the front wheel's ground {:+.1} mm (± {:.1}) \
+                     past the geometry's {:.1} mm wheelbase (traces within {:.1} mm RMS): arm_m \
+                     {:.4} m against {:.4} m ({:+.2} %)",
+                    ["left", "right"][c.side],
+                    c.relief_m,
+                    c.matched,
+                    c.shift_m * 1e3,
+                    c.shift_se_m * 1e3,
+                    c.wheelbase_m * 1e3,
+                    c.residual_m * 1e3,
+                    c.arm_m,
+                    g.arm_m,
+                    100.0 * (c.arm_m / g.arm_m - 1.0)
+                );
+            }
+            let (lo, hi) = a.crossings.iter().fold((f64::MAX, f64::MIN), |(l, h), c| {
+                (l.min(c.arm_m), h.max(c.arm_m))
+            });
+            if a.crossings.len() > 1 {
+                println!(
+                    "arm over {} crossings: {:.4} m ± {:.4} (the crossings {:.4}-{:.4} m)",
+                    a.crossings.len(),
+                    a.arm_m,
+                    a.arm_se_m,
+                    lo,
+                    hi
+                );
+                if hi - lo > ARM_AGREE * a.arm_m {
+                    eprintln!(
+                        "truetrack calibrate: warning: the crossings' arms differ by {:.1} %, more \
+                         than {} %: wheels that slip over the obstacle shorten or stretch the \
+                         odometry; check the arm with a tape",
+                        100.0 * (hi - lo) / a.arm_m,
+                        100.0 * ARM_AGREE
+                    );
+                }
+            }
+            if a.arm_se_m <= ARM_SE * a.arm_m {
                 arm_line = Some(a.arm_m);
             } else {
                 eprintln!(
-                    "truetrack calibrate: warning: the arm's shift is uncertain by {:.1} mm, more \
-                     than {} % of the wheelbase: drive over the obstacle again, straight and slowly",
-                    a.shift_se_m * 1e3,
+                    "truetrack calibrate: warning: the arm is uncertain by {:.1} mm, more than {} %: \
+                     drive over the obstacle again, straight and slowly",
+                    a.arm_se_m * 1e3,
                     100.0 * ARM_SE
                 );
             }

@@ -11,6 +11,7 @@ use lcm::{LogWriter, Message};
 use truetrack_core::compensation::base_speeds;
 use truetrack_core::{ControllerConfig, Geometry};
 use truetrack_msgs::truetrack::{DriveCmdT, ImuT, RockerT, WheelStateT};
+use truetrack_sim::terrain::{Side, TerrainSpec};
 use truetrack_sim::{abs_end_yaw_spread, ControllerChoice, Realism, Scenario, Sim};
 
 fn tmp(name: &str) -> PathBuf {
@@ -69,14 +70,21 @@ fn write_log(path: &Path, t: &Truth, seed: u64) {
 /// Drive the simulated rover of `sc` with its base speeds for the
 /// scenario's duration and log what its sensors and drives report.
 fn write_scenario_log(path: &Path, sc: &Scenario, seed: u64) {
+    let mut log = LogWriter::create(path).unwrap();
+    log_drive(&mut log, sc, seed, 0);
+    log.finish().unwrap();
+}
+
+/// Log one drive of `sc` into `log`, its times `t0_us` later than the
+/// simulator's.
+fn log_drive(log: &mut LogWriter, sc: &Scenario, seed: u64, t0_us: i64) {
     let g = Geometry::ORYX2;
     let mut sim = Sim::new(sc, g, seed).unwrap();
     let base = base_speeds(&g, sc.forward_mps, sc.yaw_rate);
-    let mut log = LogWriter::create(path).unwrap();
     let dt = 1.0 / f64::from(sc.control_hz);
     for _ in 0..(sc.duration_s / dt).round() as u64 {
         let s = sim.sense();
-        let u = s.utime;
+        let u = s.utime + t0_us;
         let at = 1_700_000_000_000_000 + u;
         let drive = DriveCmdT {
             utime: u,
@@ -108,7 +116,6 @@ fn write_scenario_log(path: &Path, sc: &Scenario, seed: u64) {
         sim.command(base);
         sim.advance(dt);
     }
-    log.finish().unwrap();
 }
 
 fn truetrack(args: &[&str]) -> (String, String) {
@@ -296,6 +303,51 @@ fn the_arm_comes_back_from_a_drive_over_a_step() {
     let worst = errors.iter().fold(0.0f64, |a, e| a.max(e.abs()));
     println!("arm error over {n} drives: mean {mean:+.3} %, worst {worst:.3} %: {errors:.2?}");
     assert!(worst < BOUND, "{errors:?}");
+}
+
+/// Two drives in one log (a gap between them), over the step under the
+/// right side and then under the left, of a rover whose arm is 3 % short:
+/// two crossings, each side's, and their combination within 1 %.
+#[test]
+fn crossings_under_both_sides_combine() {
+    let dir = tmp("both");
+    let g = Geometry::ORYX2;
+    let path = dir.join("both.lcmlog");
+    let mut log = LogWriter::create(&path).unwrap();
+    for (k, side) in [Side::Right, Side::Left].into_iter().enumerate() {
+        let mut sc = Scenario::builtin("step").unwrap();
+        sc.duration_s = 12.0;
+        sc.terrain = TerrainSpec::Step {
+            side,
+            start_m: 0.5,
+            height_m: 0.08,
+        };
+        sc.realism = Realism {
+            imu_noise_deg: 0.1,
+            rocker_bits: 12,
+            wheel_speed_noise_mps: 0.003,
+            ..Realism::default()
+        };
+        sc.truth.arm_m = Some(0.97 * g.arm_m);
+        log_drive(&mut log, &sc, 41 + k as u64, 20_000_000 * k as i64);
+    }
+    log.finish().unwrap();
+    let (out, _) = truetrack(&["calibrate", path.to_str().unwrap()]);
+    println!("{out}");
+    let sides: Vec<&str> = out
+        .lines()
+        .filter_map(|l| l.strip_prefix("arm over the obstacle under the "))
+        .map(|l| l.split(' ').next().unwrap())
+        .collect();
+    assert_eq!(sides, ["right", "left"], "{out}");
+    assert!(out.contains("arm over 2 crossings"), "{out}");
+    let arm: f64 = out
+        .lines()
+        .find_map(|l| l.strip_prefix("arm_m = "))
+        .expect("an arm")
+        .parse()
+        .unwrap();
+    assert!((arm / (0.97 * g.arm_m) - 1.0).abs() < 0.01, "{arm}");
 }
 
 /// Mean |end yaw| (degrees) of `sc` under `choice` over the first `n`

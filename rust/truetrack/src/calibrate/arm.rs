@@ -37,11 +37,14 @@ pub struct DriveStep {
     pub rocker: f64,
     /// The IMU's yaw, rad (counter-clockwise), unwrapped.
     pub yaw: f64,
+    /// The straight stretch of driving the step belongs to: a turn, a
+    /// stop, reversing or a gap in the log starts another.
+    pub stretch: u32,
 }
 
-/// The arm's estimate.
+/// What one crossing of an obstacle gives.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ArmEstimate {
+pub struct Crossing {
     /// The side the obstacle was under (0 left, 1 right).
     pub side: usize,
     /// The obstacle's relief on that side, m.
@@ -60,6 +63,20 @@ pub struct ArmEstimate {
     pub residual_m: f64,
     /// The arm that makes the wheelbase agree, m.
     pub arm_m: f64,
+    /// Its standard error, m.
+    pub arm_se_m: f64,
+}
+
+/// The arm's estimate: every crossing's, and their combination.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArmEstimate {
+    /// The crossings, in the log's order.
+    pub crossings: Vec<Crossing>,
+    /// The arm, m: the crossings' mean weighted by their inverse
+    /// variances.
+    pub arm_m: f64,
+    /// Its standard error, m.
+    pub arm_se_m: f64,
 }
 
 /// Why a drive gives no arm.
@@ -161,8 +178,70 @@ fn misfit(front: &Trace, rear: &[(f64, f64)], shift: f64) -> (f64, usize) {
     (s2 / n as f64 - m * m, n)
 }
 
-/// The arm from a forward drive's steps with an obstacle under one side.
+/// Steps a straight stretch needs before it is tried.
+const MIN_STEPS: usize = 40;
+
+/// The arm from a log's forward drives: each straight stretch that
+/// crossed an obstacle under one side with level ground under the other
+/// is a crossing, and the crossings are combined. Without one, the error
+/// of the stretch that came closest (a failed match before no obstacle).
 pub fn estimate(g: &Geometry, steps: &[DriveStep]) -> Result<ArmEstimate, ArmError> {
+    let mut crossings = Vec::new();
+    let mut closest: Option<ArmError> = None;
+    for stretch in steps.chunk_by(|a, b| a.stretch == b.stretch) {
+        if stretch.len() < MIN_STEPS {
+            continue;
+        }
+        match crossing(g, stretch) {
+            Ok(c) => crossings.push(c),
+            Err(e) => closest = Some(closer(closest, e)),
+        }
+    }
+    if crossings.is_empty() {
+        return Err(closest.unwrap_or(ArmError::NoObstacle {
+            left_m: 0.0,
+            right_m: 0.0,
+        }));
+    }
+    let w: Vec<f64> = crossings
+        .iter()
+        .map(|c| 1.0 / (c.arm_se_m * c.arm_se_m).max(f64::MIN_POSITIVE))
+        .collect();
+    let sw: f64 = w.iter().sum();
+    let arm_m = crossings
+        .iter()
+        .zip(&w)
+        .map(|(c, w)| c.arm_m * w)
+        .sum::<f64>()
+        / sw;
+    Ok(ArmEstimate {
+        crossings,
+        arm_m,
+        arm_se_m: sw.sqrt().recip(),
+    })
+}
+
+/// Of two stretches' errors, the one that came closer to a crossing: a
+/// failed match, else the larger reliefs seen.
+fn closer(a: Option<ArmError>, b: ArmError) -> ArmError {
+    match (a, b) {
+        (Some(m @ ArmError::NoMatch { .. }), _) => m,
+        (
+            Some(ArmError::NoObstacle { left_m, right_m }),
+            ArmError::NoObstacle {
+                left_m: l,
+                right_m: r,
+            },
+        ) => ArmError::NoObstacle {
+            left_m: left_m.max(l),
+            right_m: right_m.max(r),
+        },
+        (_, b) => b,
+    }
+}
+
+/// One straight stretch's crossing.
+fn crossing(g: &Geometry, steps: &[DriveStep]) -> Result<Crossing, ArmError> {
     // Each side's front and rear wheel heights above the other side's
     // mean (the level side: the body's own height cancels).
     let sides = [(0usize, 2usize), (1, 3)];
@@ -240,19 +319,21 @@ pub fn estimate(g: &Geometry, steps: &[DriveStep]) -> Result<ArmEstimate, ArmErr
         .map(|d| d * d)
         .sum();
     let residual = m.max(0.0).sqrt();
-    Ok(ArmEstimate {
+    let shift_se = if ss > 0.0 {
+        residual / ss.sqrt()
+    } else {
+        f64::INFINITY
+    };
+    Ok(Crossing {
         side,
         relief_m: relief[side],
         matched,
         wheelbase_m: wheelbase,
         shift_m: shift,
-        shift_se_m: if ss > 0.0 {
-            residual / ss.sqrt()
-        } else {
-            f64::INFINITY
-        },
+        shift_se_m: shift_se,
         residual_m: residual,
         arm_m: g.arm_m * (wheelbase + shift) / wheelbase,
+        arm_se_m: g.arm_m * shift_se / wheelbase,
     })
 }
 
@@ -261,83 +342,88 @@ mod tests {
     use super::*;
     use truetrack_core::kinematics::heights_exact;
 
-    /// A rover of arm `true_arm` (its wheels where that arm puts them)
-    /// driven over a 6 cm ramp under the right side, seen through the
-    /// geometry's arm: the shift and the arm come back; the obstacle under
-    /// the left is found there; level ground under both gives no arm.
+    /// A straight drive of 2 m, stretch `stretch`, of a rover whose arm is
+    /// `true_arm` (its wheels where that arm puts them) over a 6 cm ramp
+    /// (from 1.0 m to 1.1 m) under `side`, seen through the geometry's arm
+    /// (ORYX 2.0's): the attitude that puts the true rover's wheels on the
+    /// ground, level under the other side, by Newton's method on three
+    /// height differences, and the heights the geometry's kinematics give
+    /// from it.
+    fn drive(true_arm: f64, side: usize, stretch: u32) -> Vec<DriveStep> {
+        let g = Geometry::ORYX2;
+        let truth = Geometry {
+            arm_m: true_arm,
+            ..g
+        };
+        let ground = |x: f64| 0.06 * ((x - 1.0) / 0.1).clamp(0.0, 1.0);
+        let (f, r) = [(0usize, 2usize), (1, 3)][side];
+        let (of, or) = [(0usize, 2usize), (1, 3)][1 - side];
+        let pose = |odo: f64, start: [f64; 3]| {
+            let miss = |a: [f64; 3]| {
+                let z = heights_exact(&truth, a[0], a[1], a[2]);
+                let x = along_track(&truth, a[1], a[2]);
+                let (gf, gr) = (ground(odo + x[f]), ground(odo + x[r]));
+                [
+                    z[of] - z[or],
+                    (z[f] - z[r]) - (gf - gr),
+                    0.5 * (z[f] + z[r] - z[of] - z[or]) - 0.5 * (gf + gr),
+                ]
+            };
+            let det = |j: &[[f64; 3]; 3]| {
+                j[0][0] * (j[1][1] * j[2][2] - j[1][2] * j[2][1])
+                    - j[0][1] * (j[1][0] * j[2][2] - j[1][2] * j[2][0])
+                    + j[0][2] * (j[1][0] * j[2][1] - j[1][1] * j[2][0])
+            };
+            let mut a = start;
+            for _ in 0..30 {
+                let m = miss(a);
+                let mut j = [[0.0; 3]; 3];
+                for c in 0..3 {
+                    let mut b = a;
+                    b[c] += 1e-7;
+                    let mb = miss(b);
+                    for row in 0..3 {
+                        j[row][c] = (mb[row] - m[row]) / 1e-7;
+                    }
+                }
+                let d = det(&j);
+                for c in 0..3 {
+                    let mut jc = j;
+                    for row in 0..3 {
+                        jc[row][c] = m[row];
+                    }
+                    a[c] -= det(&jc) / d;
+                }
+            }
+            a
+        };
+        let mut steps = Vec::new();
+        let mut a = [0.0; 3];
+        for k in 0..400 {
+            let odo = 0.005 * k as f64;
+            a = pose(odo, a);
+            let [roll, pitch, rocker] = a;
+            steps.push(DriveStep {
+                odometry_m: [odo; 2],
+                height_m: heights_exact(&g, roll, pitch, rocker),
+                pitch,
+                rocker,
+                yaw: 0.0,
+                stretch,
+            });
+        }
+        steps
+    }
+
+    /// A known wheelbase error comes back as the arm, from an obstacle
+    /// under either side; level ground gives no arm.
     #[test]
     fn a_known_wheelbase_error_comes_back() {
         let g = Geometry::ORYX2;
-        // The ground under the obstacle side: a 6 cm rise from 1.0 m to
-        // 1.1 m.
-        let ground = |x: f64| 0.06 * ((x - 1.0) / 0.1).clamp(0.0, 1.0);
-        for (true_arm, obstacle_side) in [(0.32, 1), (0.34, 1), (0.33, 0)] {
-            let truth = Geometry {
-                arm_m: true_arm,
-                ..g
-            };
-            let (f, r) = [(0usize, 2usize), (1, 3)][obstacle_side];
-            let (of, or) = [(0usize, 2usize), (1, 3)][1 - obstacle_side];
-            // The attitude (roll, pitch, rocker) that puts the true
-            // rover's wheels on the ground (level under the other side),
-            // by Newton's method on three height differences.
-            let pose = |odo: f64, start: [f64; 3]| {
-                let miss = |a: [f64; 3]| {
-                    let z = heights_exact(&truth, a[0], a[1], a[2]);
-                    let x = along_track(&truth, a[1], a[2]);
-                    let (gf, gr) = (ground(odo + x[f]), ground(odo + x[r]));
-                    [
-                        z[of] - z[or],
-                        (z[f] - z[r]) - (gf - gr),
-                        0.5 * (z[f] + z[r] - z[of] - z[or]) - 0.5 * (gf + gr),
-                    ]
-                };
-                let mut a = start;
-                for _ in 0..30 {
-                    let m = miss(a);
-                    let mut j = [[0.0; 3]; 3];
-                    for c in 0..3 {
-                        let mut b = a;
-                        b[c] += 1e-7;
-                        let mb = miss(b);
-                        for row in 0..3 {
-                            j[row][c] = (mb[row] - m[row]) / 1e-7;
-                        }
-                    }
-                    let det = |j: &[[f64; 3]; 3]| {
-                        j[0][0] * (j[1][1] * j[2][2] - j[1][2] * j[2][1])
-                            - j[0][1] * (j[1][0] * j[2][2] - j[1][2] * j[2][0])
-                            + j[0][2] * (j[1][0] * j[2][1] - j[1][1] * j[2][0])
-                    };
-                    let d = det(&j);
-                    for c in 0..3 {
-                        let mut jc = j;
-                        for row in 0..3 {
-                            jc[row][c] = m[row];
-                        }
-                        a[c] -= det(&jc) / d;
-                    }
-                }
-                a
-            };
-            let mut steps = Vec::new();
-            let mut a = [0.0; 3];
-            for k in 0..400 {
-                let odo = 0.005 * k as f64;
-                a = pose(odo, a);
-                let [roll, pitch, rocker] = a;
-                // Heights as the geometry's kinematics give them: the
-                // measured angles through the assumed arm.
-                steps.push(DriveStep {
-                    odometry_m: [odo; 2],
-                    height_m: heights_exact(&g, roll, pitch, rocker),
-                    pitch,
-                    rocker,
-                    yaw: 0.0,
-                });
-            }
-            let est = estimate(&g, &steps).unwrap();
-            assert_eq!(est.side, obstacle_side);
+        for (true_arm, side) in [(0.32, 1), (0.34, 1), (0.33, 0)] {
+            let est = estimate(&g, &drive(true_arm, side, 0)).unwrap();
+            assert_eq!(est.crossings.len(), 1, "{est:?}");
+            assert_eq!(est.crossings[0].side, side);
             assert!((est.arm_m - true_arm).abs() < 2.5e-4, "{true_arm}: {est:?}");
         }
         let flat = vec![
@@ -347,11 +433,36 @@ mod tests {
                 pitch: 0.0,
                 rocker: 0.0,
                 yaw: 0.0,
+                stretch: 0,
             };
             100
         ];
         assert!(matches!(
             estimate(&g, &flat),
+            Err(ArmError::NoObstacle { .. })
+        ));
+    }
+
+    /// A log that crosses the obstacle under the right side, turns (a
+    /// stretch too short to try) and crosses it back under the left gives
+    /// two crossings and their combination. Joined into one stretch, the
+    /// two obstacles under different sides give none.
+    #[test]
+    fn crossings_under_either_side_combine() {
+        let g = Geometry::ORYX2;
+        let mut log = drive(0.32, 1, 0);
+        log.extend(drive(0.32, 1, 1).into_iter().take(10));
+        log.extend(drive(0.32, 0, 2));
+        let est = estimate(&g, &log).unwrap();
+        let sides: Vec<usize> = est.crossings.iter().map(|c| c.side).collect();
+        assert_eq!(sides, [1, 0], "{est:?}");
+        assert!((est.arm_m - 0.32).abs() < 2.5e-4, "{est:?}");
+        assert!(est.arm_se_m < est.crossings[0].arm_se_m, "{est:?}");
+        for s in log.iter_mut() {
+            s.stretch = 0;
+        }
+        assert!(matches!(
+            estimate(&g, &log),
             Err(ArmError::NoObstacle { .. })
         ));
     }
