@@ -38,7 +38,8 @@ enum Cmd {
     /// Export a log, one CSV, JSON or Parquet file per channel.
     Export(ExportArgs),
     /// The sensors' zeros (IMU mounting, rocker encoder) and the skid-steer
-    /// factor from a log of a drive on level ground, as config lines.
+    /// factor from a drive on level ground, and the arm from a straight
+    /// drive over an obstacle under one side, as config lines.
     Calibrate(calibrate::CalibrateArgs),
     /// Print the effective configuration (a file, a profile, the defaults)
     /// as TOML, or every key with its value.
