@@ -495,7 +495,7 @@ fn the_wheels_lateral_position_is_its_own_parameter() {
 /// with three standard errors to spare: a regression gate, not the aim.
 /// Calibrated with `truetrack calibrate` (the zeros on level ground, the
 /// arm over a step), the same rover meets the aim with room
-/// (`rust/truetrack/tests/calibrate.rs`: 0.08° and 0.12°, 8 % and 7 %).
+/// (`rust/truetrack/tests/calibrate.rs`: 0.07° and 0.17°, 9 % and 7 %).
 /// Heading hold, which sees what the wrong geometry does to the heading,
 /// meets the aim with room: it must end within 0.02° on the trapezoid and
 /// within 3 % of `off` on rough ground (measured 0.004° both ways, and

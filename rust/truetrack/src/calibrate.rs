@@ -209,7 +209,7 @@ pub fn estimate(
     }
     // ω = Δv / (χ T): the fit gives 1 / (χ T).
     let icr = (n >= 2 && swd.abs() > 0.0).then(|| (sdd / (swd * g.track_m), n));
-    let steps = drive_steps(cfg, &imu, &rocker, &drive, &wheels);
+    let steps = drive_steps(cfg, &imu, &rocker, &drive, &wheels)?;
     let arm = arm::estimate(g, &steps);
     Ok(Calibration {
         imu_samples: imu.len(),
@@ -234,10 +234,9 @@ fn drive_steps(
     rocker: &[(i64, f64)],
     drive: &[(i64, [f64; 2])],
     wheels: &[(i64, [f64; 4])],
-) -> Vec<arm::DriveStep> {
-    let Ok(mut ctl) = Controller::new(cfg.controller) else {
-        return Vec::new();
-    };
+) -> Result<Vec<arm::DriveStep>> {
+    let mut ctl = Controller::new(cfg.controller)
+        .map_err(|e| anyhow::anyhow!("invalid `controller.{}`: {}", e.key, e.reason))?;
     let mut steps = Vec::with_capacity(imu.len());
     let mut unwrapped: Option<(f64, f64)> = None;
     // A turn, a stop, reversing or a gap ends a straight stretch (a
@@ -283,7 +282,7 @@ fn drive_steps(
             Err(_) => {}
         }
     }
-    steps
+    Ok(steps)
 }
 
 /// Estimate from the log at `path`.

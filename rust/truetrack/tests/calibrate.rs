@@ -260,8 +260,8 @@ fn a_log_without_sensors_is_a_clear_error() {
 
 /// A straight drive over the 8 cm step under the right side, with the
 /// rover's arm 3 % shorter or longer than the config's, or as it is, ten
-/// seeds each: the arm comes back within `BOUND` % (measured: 0.24 % RMS,
-/// mean +0.03 %, at worst 0.56 %), and the zeros, read off ground that
+/// seeds each: the arm comes back within `BOUND` % (measured: 0.27 % RMS,
+/// mean +0.05 %, at worst 0.68 %), and the zeros, read off ground that
 /// was not level, are printed commented out.
 #[test]
 fn the_arm_comes_back_from_a_drive_over_a_step() {
@@ -269,7 +269,7 @@ fn the_arm_comes_back_from_a_drive_over_a_step() {
     let dir = tmp("arm");
     let mut errors = Vec::new();
     for scale in [0.97, 1.03, 1.0] {
-        for seed in 11..21 {
+        for seed in truetrack_sim::seeds::evaluation(10) {
             let log = dir.join(format!("step-{seed}.lcmlog"));
             write_log(
                 &log,
@@ -329,7 +329,7 @@ fn crossings_under_both_sides_combine() {
             ..Realism::default()
         };
         sc.truth.arm_m = Some(0.97 * g.arm_m);
-        log_drive(&mut log, &sc, 41 + k as u64, 20_000_000 * k as i64);
+        log_drive(&mut log, &sc, 1_000_040 + k as u64, 20_000_000 * k as i64);
     }
     log.finish().unwrap();
     let (out, _) = truetrack(&["calibrate", path.to_str().unwrap()]);
@@ -366,13 +366,13 @@ fn end_yaw(sc: &Scenario, choice: ControllerChoice, n: u64) -> (f64, f64) {
 /// the realistic trapezoid must end within 0.5° and rough ground within
 /// 15 % of `off` (each with three standard errors to spare), over the
 /// 200 evaluation seeds. Measured (see the printout): uncalibrated 0.753°
-/// and 0.649°, 25.3 % and 22.2 % of `off`; calibrated 0.075° ± 0.004 and
-/// 0.123° ± 0.006, 8.4 % ± 0.5 and 7.1 % ± 0.5.
+/// and 0.649°, 25.3 % and 22.2 % of `off`; calibrated 0.073° ± 0.004 and
+/// 0.174° ± 0.007, 8.7 % ± 0.5 and 7.0 % ± 0.5.
 #[test]
 fn a_mismatched_rover_calibrated_over_a_step_holds_its_figures() {
     let g = Geometry::ORYX2;
     let dir = tmp("mismatch");
-    for (sign, seed) in [(1.0, 31), (-1.0, 32)] {
+    for (sign, seed) in [(1.0, 1_000_020), (-1.0, 1_000_021)] {
         let truth = truetrack_sim::body::Truth::mismatch(&g, sign);
         // As in the field: the zeros from a straight drive on level
         // ground, then, with them in the config, the arm from a straight

@@ -30,10 +30,9 @@ pub struct DriveStep {
     pub odometry_m: [f64; 2],
     /// The wheels' kinematic heights (FL, FR, RL, RR), m, in a level frame.
     pub height_m: [f64; 4],
-    /// The pitch and the rocker angle the step used, rad (the zeros
-    /// taken off).
+    /// The pitch the step used, rad (the IMU's offset taken off).
     pub pitch: f64,
-    /// The rocker angle, rad.
+    /// The rocker angle the step used, rad (the encoder's zero taken off).
     pub rocker: f64,
     /// The IMU's yaw, rad (counter-clockwise), unwrapped.
     pub yaw: f64,
@@ -63,8 +62,13 @@ pub struct Crossing {
     pub residual_m: f64,
     /// The arm that makes the wheelbase agree, m.
     pub arm_m: f64,
-    /// Its standard error, m.
-    pub arm_se_m: f64,
+}
+
+impl Crossing {
+    /// The arm's standard error, m: the shift's, scaled as the arm is.
+    pub fn arm_se_m(&self) -> f64 {
+        self.arm_m * self.shift_se_m / (self.wheelbase_m + self.shift_m)
+    }
 }
 
 /// The arm's estimate: every crossing's, and their combination.
@@ -205,7 +209,7 @@ pub fn estimate(g: &Geometry, steps: &[DriveStep]) -> Result<ArmEstimate, ArmErr
     }
     let w: Vec<f64> = crossings
         .iter()
-        .map(|c| 1.0 / (c.arm_se_m * c.arm_se_m).max(f64::MIN_POSITIVE))
+        .map(|c| 1.0 / (c.arm_se_m() * c.arm_se_m()).max(f64::MIN_POSITIVE))
         .collect();
     let sw: f64 = w.iter().sum();
     let arm_m = crossings
@@ -333,7 +337,6 @@ fn crossing(g: &Geometry, steps: &[DriveStep]) -> Result<Crossing, ArmError> {
         shift_se_m: shift_se,
         residual_m: residual,
         arm_m: g.arm_m * (wheelbase + shift) / wheelbase,
-        arm_se_m: g.arm_m * shift_se / wheelbase,
     })
 }
 
@@ -348,7 +351,10 @@ mod tests {
     /// (ORYX 2.0's): the attitude that puts the true rover's wheels on the
     /// ground, level under the other side, by Newton's method on three
     /// height differences, and the heights the geometry's kinematics give
-    /// from it.
+    /// from it. The truth here uses the core's kinematics, so these tests
+    /// check the registration's algebra only; the home simulator's own
+    /// body (`tests/calibrate.rs`) and MuJoCo (`tests/mujoco`) check it
+    /// against rovers that share none of that model.
     fn drive(true_arm: f64, side: usize, stretch: u32) -> Vec<DriveStep> {
         let g = Geometry::ORYX2;
         let truth = Geometry {
@@ -457,7 +463,7 @@ mod tests {
         let sides: Vec<usize> = est.crossings.iter().map(|c| c.side).collect();
         assert_eq!(sides, [1, 0], "{est:?}");
         assert!((est.arm_m - 0.32).abs() < 2.5e-4, "{est:?}");
-        assert!(est.arm_se_m < est.crossings[0].arm_se_m, "{est:?}");
+        assert!(est.arm_se_m < est.crossings[0].arm_se_m(), "{est:?}");
         for s in log.iter_mut() {
             s.stretch = 0;
         }
