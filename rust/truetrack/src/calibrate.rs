@@ -21,6 +21,7 @@
 //! far the wheelbase is off.
 
 pub mod arm;
+pub mod arm_watch;
 
 use std::path::{Path, PathBuf};
 
@@ -33,6 +34,7 @@ use truetrack_core::{Controller, Sample, StepError};
 use truetrack_msgs::truetrack::{DriveCmdT, ImuT, RockerT, WheelStateT};
 
 use crate::daemon::config::DaemonConfig;
+use arm::TURNING;
 
 /// `truetrack calibrate` options.
 #[derive(Args)]
@@ -99,9 +101,6 @@ fn at<T: Copy>(list: &[(i64, T)], t: i64) -> Option<T> {
 /// Yaw rates are fitted over intervals this long, µs: long enough that
 /// the IMU's yaw noise averages out, short against a turn.
 const INTERVAL_US: i64 = 500_000;
-
-/// A commanded yaw rate above this is a turn, rad/s.
-const TURNING: f64 = 0.02;
 
 /// Estimate from a log's events.
 pub fn estimate(
@@ -296,7 +295,7 @@ const LEVEL: f64 = 0.0175;
 
 /// The arm's line is printed when its standard error is within this share
 /// of it.
-const ARM_SE: f64 = 0.005;
+pub const ARM_SE: f64 = 0.005;
 
 /// Crossings whose arms differ by more than this share are warned of.
 const ARM_AGREE: f64 = 0.01;
@@ -332,7 +331,10 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
         .max(cal.rocker_spread);
     // A drive over an obstacle (the arm's) can hold the rover tilted for
     // most of the log with little spread: not level either.
-    let obstacle = matches!(cal.arm, Ok(_) | Err(arm::ArmError::NoMatch { .. }));
+    let obstacle = matches!(
+        cal.arm,
+        Ok(_) | Err(arm::ArmError::NoMatch { .. } | arm::ArmError::Unfinished { .. })
+    );
     let level = spread <= LEVEL && !obstacle;
     if spread > LEVEL {
         eprintln!(

@@ -240,11 +240,38 @@ fn main() -> Result<()> {
             // on the live daemon's own clock: compared are the others.
             let watchdog = |flags: i32| flags as u32 & truetrack_core::flags::WATCHDOG != 0;
             let mut new = Vec::new();
+            // The arm's watch, as the live daemon runs it (in line here).
+            let configured_arm = cfg.controller.geometry.arm_m;
+            let mut arm = cfg
+                .watch
+                .arm
+                .then(|| calibrate::arm_watch::ArmWatch::new(cfg.controller.geometry));
             let s = daemon::replay::replay(&cfg, &a.log, &a.out, |step| {
                 if !watchdog(step.status.flags) {
                     new.push(step.cmd.velocity.map(f64::to_bits))
                 }
+                if let Some(w) = &mut arm {
+                    if let Some(c) = daemon::watch::apply(w, daemon::watch::seen(step)) {
+                        eprintln!(
+                            "replay: {}",
+                            calibrate::arm_watch::crossing_line(&c, configured_arm)
+                        );
+                    }
+                }
             })?;
+            // The log's last stretch ends with it.
+            if let Some(c) = arm.as_mut().and_then(|w| w.end()) {
+                eprintln!(
+                    "replay: {}",
+                    calibrate::arm_watch::crossing_line(&c, configured_arm)
+                );
+            }
+            if let Some(Ok(est)) = arm.map(|w| w.finish()) {
+                eprintln!(
+                    "replay: {}",
+                    calibrate::arm_watch::summary_line(&est, configured_arm, calibrate::ARM_SE)
+                );
+            }
             let secs = t.elapsed().as_secs_f64();
             eprintln!(
                 "replayed {} events, {} steps in {:.3} s ({:.0} steps/s), {} inputs rejected -> {}",

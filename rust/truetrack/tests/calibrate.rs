@@ -258,16 +258,39 @@ fn a_log_without_sensors_is_a_clear_error() {
     assert!(err.contains("at least 20"), "{err}");
 }
 
+/// The arm the daemon's online watch gives for the log: what `truetrack
+/// replay` (the daemon's supervisor and watch over the log) says at its end.
+fn online_arm(log: &Path, out: &Path) -> f64 {
+    let (_, err) = truetrack(&[
+        "replay",
+        "--log",
+        log.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    err.lines()
+        .find_map(|l| l.strip_prefix("replay: the arm measured over "))
+        .and_then(|l| l.split(": ").nth(1))
+        .and_then(|l| l.split(' ').next())
+        .unwrap_or_else(|| panic!("no arm in the replay's log: {err}"))
+        .parse()
+        .unwrap()
+}
+
 /// A straight drive over the 8 cm step under the right side, with the
 /// rover's arm 3 % shorter or longer than the config's, or as it is, ten
-/// seeds each: the arm comes back within `BOUND` % (measured: 0.27 % RMS,
-/// mean +0.05 %, at worst 0.68 %), and the zeros, read off ground that
-/// was not level, are printed commented out.
+/// seeds each: the arm comes back within `BOUND` % (measured: 0.18 % RMS,
+/// mean +0.09 %, at worst 0.39 %), and the zeros, read off ground that
+/// was not level, are printed commented out. The daemon's watch, over the
+/// same log as the daemon would have stepped it, gives the arm as well,
+/// within `BOUND` of the truth and `AGREE` % of the log's estimate.
 #[test]
 fn the_arm_comes_back_from_a_drive_over_a_step() {
     const BOUND: f64 = 1.0;
+    const AGREE: f64 = 0.2;
     let dir = tmp("arm");
     let mut errors = Vec::new();
+    let mut online = Vec::new();
     for scale in [0.97, 1.03, 1.0] {
         for seed in truetrack_sim::seeds::evaluation(10) {
             let log = dir.join(format!("step-{seed}.lcmlog"));
@@ -296,13 +319,29 @@ fn the_arm_comes_back_from_a_drive_over_a_step() {
             let arm = key(&keys, "controller.geometry.arm_m");
             let want = Geometry::ORYX2.arm_m * scale;
             errors.push(100.0 * (arm / want - 1.0));
+            let live = online_arm(&log, &dir.join(format!("replay-{seed}.lcmlog")));
+            online.push((100.0 * (live / want - 1.0), 100.0 * (live / arm - 1.0)));
         }
     }
     let n = errors.len() as f64;
+    let rms = |e: &mut dyn Iterator<Item = f64>| (e.map(|e| e * e).sum::<f64>() / n).sqrt();
     let mean = errors.iter().sum::<f64>() / n;
     let worst = errors.iter().fold(0.0f64, |a, e| a.max(e.abs()));
-    println!("arm error over {n} drives: mean {mean:+.3} %, worst {worst:.3} %: {errors:.2?}");
+    println!(
+        "arm error over {n} drives: {:.3} % RMS, mean {mean:+.3} %, worst {worst:.3} %: \
+         {errors:.2?}",
+        rms(&mut errors.iter().copied())
+    );
+    let worst_online = online.iter().fold(0.0f64, |a, e| a.max(e.0.abs()));
+    let apart = online.iter().fold(0.0f64, |a, e| a.max(e.1.abs()));
+    println!(
+        "the daemon's watch: {:.3} % RMS, worst {worst_online:.3} %; at most {apart:.3} % from \
+         the log's estimate: {online:.2?}",
+        rms(&mut online.iter().map(|e| e.0))
+    );
     assert!(worst < BOUND, "{errors:?}");
+    assert!(worst_online < BOUND, "{online:?}");
+    assert!(apart < AGREE, "{online:?}");
 }
 
 /// Two drives in one log (a gap between them), over the step under the
@@ -367,7 +406,7 @@ fn end_yaw(sc: &Scenario, choice: ControllerChoice, n: u64) -> (f64, f64) {
 /// 15 % of `off` (each with three standard errors to spare), over the
 /// 200 evaluation seeds. Measured (see the printout): uncalibrated 0.753°
 /// and 0.649°, 25.3 % and 22.2 % of `off`; calibrated 0.073° ± 0.004 and
-/// 0.174° ± 0.007, 8.7 % ± 0.5 and 7.0 % ± 0.5.
+/// 0.165° ± 0.007, 8.7 % ± 0.5 and 7.0 % ± 0.5.
 #[test]
 fn a_mismatched_rover_calibrated_over_a_step_holds_its_figures() {
     let g = Geometry::ORYX2;

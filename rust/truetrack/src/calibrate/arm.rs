@@ -98,6 +98,17 @@ pub enum ArmError {
         /// Relief on the right, m.
         right_m: f64,
     },
+    /// The rear wheel did not cross (all of) what the front wheel did.
+    #[error(
+        "the rear wheel did not finish crossing the obstacle (relief {rear_m:.3} m under it, \
+         {front_m:.3} m under the front wheel)"
+    )]
+    Unfinished {
+        /// The front wheel's relief, m.
+        front_m: f64,
+        /// The rear wheel's, m.
+        rear_m: f64,
+    },
     /// The traces overlap too little, or the best shift is at the edge
     /// of the search.
     #[error("the rear wheel's trace does not match the front wheel's within ±{max_shift_m:.3} m")]
@@ -113,6 +124,16 @@ pub const MIN_RELIEF_M: f64 = 0.03;
 /// The level side's front and rear wheel must stay within this of each
 /// other (5th to 95th percentile), m.
 pub const MAX_LEVEL_SPREAD_M: f64 = 0.015;
+
+/// A trace climbs or falls where its slope over ±[`SLOPE_HALF_M`] is at
+/// least this (a 10 % grade: an obstacle's flanks, not the IMU's noise).
+const SLOPED: f64 = 0.1;
+
+/// The half span of that slope, m.
+const SLOPE_HALF_M: f64 = 0.05;
+
+/// The rear wheel's relief must be at least this share of the front's.
+const CROSSED: f64 = 0.7;
 
 /// The search's half width, as a share of the wheelbase.
 const MAX_SHIFT: f64 = 0.1;
@@ -183,7 +204,11 @@ fn misfit(front: &Trace, rear: &[(f64, f64)], shift: f64) -> (f64, usize) {
 }
 
 /// Steps a straight stretch needs before it is tried.
-const MIN_STEPS: usize = 40;
+pub const MIN_STEPS: usize = 40;
+
+/// A commanded yaw rate above this is a turn, rad/s: it ends a straight
+/// stretch.
+pub const TURNING: f64 = 0.02;
 
 /// The arm from a log's forward drives: each straight stretch that
 /// crossed an obstacle under one side with level ground under the other
@@ -201,6 +226,15 @@ pub fn estimate(g: &Geometry, steps: &[DriveStep]) -> Result<ArmEstimate, ArmErr
             Err(e) => closest = Some(closer(closest, e)),
         }
     }
+    combine(crossings, closest)
+}
+
+/// The crossings' arm, their mean weighted by their inverse variances;
+/// without one, `closest` (or no obstacle).
+pub fn combine(
+    crossings: Vec<Crossing>,
+    closest: Option<ArmError>,
+) -> Result<ArmEstimate, ArmError> {
     if crossings.is_empty() {
         return Err(closest.unwrap_or(ArmError::NoObstacle {
             left_m: 0.0,
@@ -227,7 +261,7 @@ pub fn estimate(g: &Geometry, steps: &[DriveStep]) -> Result<ArmEstimate, ArmErr
 
 /// Of two stretches' errors, the one that came closer to a crossing: a
 /// failed match, else the larger reliefs seen.
-fn closer(a: Option<ArmError>, b: ArmError) -> ArmError {
+pub fn closer(a: Option<ArmError>, b: ArmError) -> ArmError {
     match (a, b) {
         (Some(m @ ArmError::NoMatch { .. }), _) => m,
         (
@@ -244,8 +278,8 @@ fn closer(a: Option<ArmError>, b: ArmError) -> ArmError {
     }
 }
 
-/// One straight stretch's crossing.
-fn crossing(g: &Geometry, steps: &[DriveStep]) -> Result<Crossing, ArmError> {
+/// One straight stretch's crossing (at least [`MIN_STEPS`] steps of it).
+pub fn crossing(g: &Geometry, steps: &[DriveStep]) -> Result<Crossing, ArmError> {
     // Each side's front and rear wheel heights above the other side's
     // mean (the level side: the body's own height cancels).
     let sides = [(0usize, 2usize), (1, 3)];
@@ -267,6 +301,15 @@ fn crossing(g: &Geometry, steps: &[DriveStep]) -> Result<Crossing, ArmError> {
             right_m: relief[1],
         })?;
     let (f, r) = sides[side];
+    // The rear wheel must have crossed what the front wheel did (a drive,
+    // or a window of one, that ends between the two gives no crossing).
+    let rear_relief = spread(steps.iter().map(|s| above(s, side, r)));
+    if rear_relief < CROSSED * relief[side] {
+        return Err(ArmError::Unfinished {
+            front_m: relief[side],
+            rear_m: rear_relief,
+        });
+    }
     let mut front = Vec::with_capacity(steps.len());
     let mut rear = Vec::with_capacity(steps.len());
     let mut base = 0.0;
@@ -287,6 +330,21 @@ fn crossing(g: &Geometry, steps: &[DriveStep]) -> Result<Crossing, ArmError> {
     let wheelbase = base / steps.len() as f64;
     let front = Trace::new(front);
     let max_shift = MAX_SHIFT * wheelbase;
+    // Only the obstacle and its surroundings are registered: the front
+    // trace's span where it climbs or falls, widened by the search and
+    // as much again. Level driving before and after it then counts for
+    // nothing, however long (through the traces' mean offset it would
+    // otherwise weigh in).
+    let sloped = front.x.iter().filter(|&&x| {
+        front
+            .slope(x, SLOPE_HALF_M)
+            .is_some_and(|d| d.abs() >= SLOPED)
+    });
+    let (lo, hi) = sloped.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| {
+        (lo.min(x), hi.max(x))
+    });
+    let margin = 2.0 * max_shift;
+    rear.retain(|&(x, _)| x >= lo - margin && x <= hi + margin);
     let cells = (max_shift / GRID_M).round() as i64;
     let at = |k: i64| k as f64 * GRID_M;
     let need = rear.len() / 2;
@@ -341,9 +399,19 @@ fn crossing(g: &Geometry, steps: &[DriveStep]) -> Result<Crossing, ArmError> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use truetrack_core::kinematics::heights_exact;
+
+    /// A step of a level rover standing on level ground.
+    pub(crate) const LEVEL: DriveStep = DriveStep {
+        odometry_m: [0.0; 2],
+        height_m: [0.0; 4],
+        pitch: 0.0,
+        rocker: 0.0,
+        yaw: 0.0,
+        stretch: 0,
+    };
 
     /// A straight drive of 2 m, stretch `stretch`, of a rover whose arm is
     /// `true_arm` (its wheels where that arm puts them) over a 6 cm ramp
@@ -355,7 +423,7 @@ mod tests {
     /// check the registration's algebra only; the home simulator's own
     /// body (`tests/calibrate.rs`) and MuJoCo (`tests/mujoco`) check it
     /// against rovers that share none of that model.
-    fn drive(true_arm: f64, side: usize, stretch: u32) -> Vec<DriveStep> {
+    pub(crate) fn drive(true_arm: f64, side: usize, stretch: u32) -> Vec<DriveStep> {
         let g = Geometry::ORYX2;
         let truth = Geometry {
             arm_m: true_arm,
@@ -432,21 +500,31 @@ mod tests {
             assert_eq!(est.crossings[0].side, side);
             assert!((est.arm_m - true_arm).abs() < 2.5e-4, "{true_arm}: {est:?}");
         }
-        let flat = vec![
-            DriveStep {
-                odometry_m: [0.0; 2],
-                height_m: [0.0; 4],
-                pitch: 0.0,
-                rocker: 0.0,
-                yaw: 0.0,
-                stretch: 0,
-            };
-            100
-        ];
+        let flat = vec![LEVEL; 100];
         assert!(matches!(
             estimate(&g, &flat),
             Err(ArmError::NoObstacle { .. })
         ));
+    }
+
+    /// A drive that ends after the front wheel crossed and before the rear
+    /// wheel did gives no arm, however its noise falls: the rear wheel's
+    /// level trace matches any shift that keeps the obstacle off it.
+    #[test]
+    fn a_drive_that_ends_between_the_wheels_gives_none() {
+        let g = Geometry::ORYX2;
+        let mut steps = drive(0.32, 1, 0);
+        steps.truncate(220);
+        for (k, s) in steps.iter_mut().enumerate() {
+            for (i, h) in s.height_m.iter_mut().enumerate() {
+                *h += 5e-4 * (1.7 * k as f64 + 2.1 * i as f64).sin();
+            }
+        }
+        assert!(
+            matches!(estimate(&g, &steps), Err(ArmError::Unfinished { .. })),
+            "{:?}",
+            estimate(&g, &steps)
+        );
     }
 
     /// A log that crosses the obstacle under the right side, turns (a

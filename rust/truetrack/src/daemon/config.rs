@@ -187,6 +187,23 @@ impl Default for Rt {
     }
 }
 
+/// What the daemon measures of the rover while it drives, off the
+/// real-time path.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Watch {
+    /// Measure the arm on every straight crossing of an obstacle under one
+    /// side, as `truetrack calibrate` does from a log, and say what each
+    /// crossing and all of them give (the daemon's log; replay's too).
+    pub arm: bool,
+}
+
+impl Default for Watch {
+    fn default() -> Self {
+        Self { arm: true }
+    }
+}
+
 /// The file as written.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -203,6 +220,8 @@ struct File {
     safety: Safety,
     #[serde(default)]
     rt: Rt,
+    #[serde(default)]
+    watch: Watch,
     #[serde(default)]
     controller: toml::Table,
 }
@@ -225,6 +244,8 @@ pub struct DaemonConfig {
     pub safety: Safety,
     /// Real-time settings.
     pub rt: Rt,
+    /// What is measured while driving.
+    pub watch: Watch,
     /// The controller: the profile with the file's `[controller]` overrides.
     pub controller: ControllerConfig,
 }
@@ -266,6 +287,7 @@ impl DaemonConfig {
             trigger: Trigger::default(),
             safety: Safety::default(),
             rt: Rt::default(),
+            watch: Watch::default(),
             controller: profile.config(),
         }
     }
@@ -321,6 +343,7 @@ impl DaemonConfig {
             trigger: f.trigger,
             safety: f.safety,
             rt: f.rt,
+            watch: f.watch,
             controller,
         };
         cfg.validate().map_err(err)?;
@@ -354,6 +377,7 @@ impl DaemonConfig {
         put("trigger", toml::Value::try_from(self.trigger));
         put("safety", toml::Value::try_from(self.safety));
         put("rt", toml::Value::try_from(self.rt));
+        put("watch", toml::Value::try_from(self.watch));
         put("controller", toml::Value::try_from(self.controller));
         t
     }
@@ -392,6 +416,7 @@ impl DaemonConfig {
             "trigger": self.trigger,
             "safety": self.safety,
             "rt": self.rt,
+            "watch": self.watch,
             "controller": self.controller,
         });
         let mut out = Vec::new();

@@ -40,6 +40,7 @@ use super::os::{
 };
 use super::rt::{Anticipation, Counters, Inject, Latest, Outgoing, PinWhileAnticipating, RtLoop};
 use super::supervisor::{Input, Source, Step, Supervisor};
+use super::watch::ArmFeed;
 
 /// liblcm receive queues, messages: half a second of sensors at 200 Hz
 /// (older samples would be stale anyway); a command channel needs only
@@ -76,6 +77,8 @@ pub struct Publisher {
     /// The last command's status, not yet published, and when it is due
     /// (monotonic clock, ns).
     pending: Option<(i64, FfStatusT)>,
+    /// The arm's watch, handed every step published (`watch.arm`).
+    pub watch: Option<ArmFeed>,
 }
 
 impl Publisher {
@@ -92,6 +95,7 @@ impl Publisher {
             late_reported: None,
             status_delay_ns: i64::from(cfg.rt.status_delay_us) * 1000,
             pending: None,
+            watch: None,
         })
     }
 
@@ -126,6 +130,9 @@ impl Publisher {
         self.flush_status(lcm);
         let r = lcm.publish_into(&self.cmd, &step.cmd, &mut self.buf);
         self.count(r);
+        if let Some(w) = &mut self.watch {
+            w.see(step);
+        }
         if self.status_delay_ns > 0 {
             self.pending = Some((monotonic_ns() + self.status_delay_ns, step.status.clone()));
         } else {
@@ -276,7 +283,6 @@ fn subscribe<M: Message + 'static>(
     Ok(())
 }
 
-/// The LCM URL in use, for the start-up line.
 /// A zero command flagged stopped, for when no supervisor is left to make
 /// one (the RT thread died).
 fn emergency_zero(utime: i64) -> Step {
@@ -291,6 +297,7 @@ fn emergency_zero(utime: i64) -> Step {
             flags: (flags::STOPPED | flags::GUARDED) as i32,
             ..FfStatusT::default()
         },
+        drive: None,
     }
 }
 
@@ -470,6 +477,13 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
 
     let sup = Supervisor::new(&cfg)
         .map_err(|e| anyhow::anyhow!("invalid `controller.{}`: {}", e.key, e.reason))?;
+    // Before the RT thread and this one change their scheduling and CPUs,
+    // which a thread inherits.
+    let watch = if cfg.watch.arm {
+        Some(ArmFeed::start(cfg.controller.geometry)?)
+    } else {
+        None
+    };
     #[cfg(feature = "fault-injection")]
     let panic_after_steps = std::env::var("TRUETRACK_INJECT_RT_PANIC_AFTER")
         .ok()
@@ -555,6 +569,7 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
     eprintln!("truetrack: rt thread tid {tid}");
 
     let mut publisher = Publisher::new(&cfg)?;
+    publisher.watch = watch;
     eprintln!(
         "truetrack: running, {} profile (its step in {}), {:?} trigger, on {}: in {} {} {} {}, out {} {}",
         cfg.profile.name(),
@@ -701,6 +716,11 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
     };
     publisher.publish(&lcm, &last);
     publisher.flush_status(&lcm);
+    if let Some(w) = publisher.watch.take() {
+        for line in w.finish() {
+            eprintln!("truetrack: {line}");
+        }
+    }
     let (rejected, merged) = sup.as_ref().map_or((-1, 0), |s| (s.rejected(), s.merged()));
     if let Some(s) = &sup {
         let zero = s.rocker_zero_deg();

@@ -8,3 +8,4 @@ pub mod replay;
 pub mod rt;
 pub mod simnode;
 pub mod supervisor;
+pub mod watch;

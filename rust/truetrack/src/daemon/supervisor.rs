@@ -32,6 +32,8 @@ use truetrack_msgs::truetrack::{
 };
 
 use super::config::{DaemonConfig, Safety, Trigger, TriggerMode};
+use crate::calibrate::arm::DriveStep;
+use crate::calibrate::arm_watch::Observation;
 
 /// Which input channel something came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -93,6 +95,9 @@ pub struct Step {
     pub cmd: WheelCmdT,
     /// On the status channel.
     pub status: FfStatusT,
+    /// What the step shows of the drive, for the arm's online estimate
+    /// (`daemon::watch`): None unless the controller ran.
+    pub drive: Option<Observation>,
 }
 
 const NS: f64 = 1e-9;
@@ -514,6 +519,7 @@ impl Supervisor {
                 self.ctl.set_body_rates(r);
             }
         }
+        let imu_yaw = imu.yaw;
         let sample = Sample {
             utime,
             roll: imu.roll,
@@ -542,6 +548,19 @@ impl Supervisor {
                 s.status.rate_noise_dps = o.rate_noise_rad_s.to_degrees() as f32;
                 s.status.window_s = o.window_s as f32;
                 s.status.odometry_m = o.odometry_m;
+                s.drive = Some(Observation {
+                    utime,
+                    forward,
+                    yaw_rate,
+                    step: DriveStep {
+                        odometry_m: o.odometry_m,
+                        height_m: o.kinematic_height,
+                        pitch: o.attitude[1],
+                        rocker: sample.rocker - self.ctl.rocker_zero_deg().to_radians(),
+                        yaw: imu_yaw,
+                        stretch: 0,
+                    },
+                });
                 s
             }
             Err(_) => {
@@ -625,6 +644,7 @@ impl Supervisor {
                 rejected_inputs: self.rejected,
                 ..FfStatusT::default()
             },
+            drive: None,
         }
     }
 
