@@ -333,7 +333,10 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
     // most of the log with little spread: not level either.
     let obstacle = matches!(
         cal.arm,
-        Ok(_) | Err(arm::ArmError::NoMatch { .. } | arm::ArmError::Unfinished { .. })
+        Ok(_)
+            | Err(arm::ArmError::NoMatch { .. }
+                | arm::ArmError::Unfinished { .. }
+                | arm::ArmError::Gentle { .. })
     );
     let level = spread <= LEVEL && !obstacle;
     if spread > LEVEL {

@@ -251,7 +251,7 @@ fn main() -> Result<()> {
                     new.push(step.cmd.velocity.map(f64::to_bits))
                 }
                 if let Some(w) = &mut arm {
-                    if let Some(c) = daemon::watch::apply(w, daemon::watch::seen(step)) {
+                    for c in daemon::watch::apply(w, daemon::watch::seen(step)) {
                         eprintln!(
                             "replay: {}",
                             calibrate::arm_watch::crossing_line(&c, configured_arm)
@@ -260,7 +260,7 @@ fn main() -> Result<()> {
                 }
             })?;
             // The log's last stretch ends with it.
-            if let Some(c) = arm.as_mut().and_then(|w| w.end()) {
+            for c in arm.as_mut().map(|w| w.end()).unwrap_or_default() {
                 eprintln!(
                     "replay: {}",
                     calibrate::arm_watch::crossing_line(&c, configured_arm)

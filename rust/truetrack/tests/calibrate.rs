@@ -11,7 +11,7 @@ use lcm::{LogWriter, Message};
 use truetrack_core::compensation::base_speeds;
 use truetrack_core::{ControllerConfig, Geometry};
 use truetrack_msgs::truetrack::{DriveCmdT, ImuT, RockerT, WheelStateT};
-use truetrack_sim::terrain::{Side, TerrainSpec};
+use truetrack_sim::terrain::{Bump, Side, TerrainSpec};
 use truetrack_sim::{abs_end_yaw_spread, ControllerChoice, Realism, Scenario, Sim};
 
 fn tmp(name: &str) -> PathBuf {
@@ -344,6 +344,34 @@ fn the_arm_comes_back_from_a_drive_over_a_step() {
     assert!(apart < AGREE, "{online:?}");
 }
 
+/// The sensors of the calibration drives: 0.1° of IMU noise, a 12-bit
+/// rocker, 3 mm/s of wheel-speed noise.
+fn calibration_realism() -> Realism {
+    Realism {
+        imu_noise_deg: 0.1,
+        rocker_bits: 12,
+        wheel_speed_noise_mps: 0.003,
+        ..Realism::default()
+    }
+}
+
+/// The sides of the crossings `truetrack calibrate` printed, in order, and
+/// the arm it gives.
+fn crossings_and_arm(out: &str) -> (Vec<&str>, f64) {
+    let sides = out
+        .lines()
+        .filter_map(|l| l.strip_prefix("arm over the obstacle under the "))
+        .map(|l| l.split(' ').next().unwrap())
+        .collect();
+    let arm = out
+        .lines()
+        .find_map(|l| l.strip_prefix("arm_m = "))
+        .expect("an arm")
+        .parse()
+        .unwrap();
+    (sides, arm)
+}
+
 /// Two drives in one log (a gap between them), over the step under the
 /// right side and then under the left, of a rover whose arm is 3 % short:
 /// two crossings, each side's, and their combination within 1 %.
@@ -361,32 +389,58 @@ fn crossings_under_both_sides_combine() {
             start_m: 0.5,
             height_m: 0.08,
         };
-        sc.realism = Realism {
-            imu_noise_deg: 0.1,
-            rocker_bits: 12,
-            wheel_speed_noise_mps: 0.003,
-            ..Realism::default()
-        };
+        sc.realism = calibration_realism();
         sc.truth.arm_m = Some(0.97 * g.arm_m);
         log_drive(&mut log, &sc, 1_000_040 + k as u64, 20_000_000 * k as i64);
     }
     log.finish().unwrap();
     let (out, _) = truetrack(&["calibrate", path.to_str().unwrap()]);
     println!("{out}");
-    let sides: Vec<&str> = out
-        .lines()
-        .filter_map(|l| l.strip_prefix("arm over the obstacle under the "))
-        .map(|l| l.split(' ').next().unwrap())
-        .collect();
+    let (sides, arm) = crossings_and_arm(&out);
     assert_eq!(sides, ["right", "left"], "{out}");
     assert!(out.contains("arm over 2 crossings"), "{out}");
-    let arm: f64 = out
-        .lines()
-        .find_map(|l| l.strip_prefix("arm_m = "))
-        .expect("an arm")
-        .parse()
-        .unwrap();
     assert!((arm / (0.97 * g.arm_m) - 1.0).abs() < 0.01, "{arm}");
+}
+
+/// One straight drive of a rover whose arm is 3 % long over a bump under
+/// its right side and, 1.8 m later, one under its left: each is a crossing
+/// of its own (the other side level beside it), and the two combine within
+/// 1 %; the daemon's watch (replay) finds both as well.
+#[test]
+fn obstacles_under_each_side_in_one_straight_drive() {
+    let dir = tmp("bumps");
+    let g = Geometry::ORYX2;
+    let path = dir.join("bumps.lcmlog");
+    let mut sc = Scenario::builtin("step").unwrap();
+    sc.duration_s = 30.0;
+    let bump = |at_m| Bump {
+        at_m,
+        height_m: 0.06,
+        width_m: 0.3,
+    };
+    sc.terrain = TerrainSpec::Bumps {
+        left: vec![bump(2.6)],
+        right: vec![bump(0.8)],
+    };
+    sc.realism = calibration_realism();
+    sc.truth.arm_m = Some(1.03 * g.arm_m);
+    write_scenario_log(&path, &sc, 1_000_050);
+    let (out, _) = truetrack(&["calibrate", path.to_str().unwrap()]);
+    println!("{out}");
+    let (sides, arm) = crossings_and_arm(&out);
+    assert_eq!(sides, ["right", "left"], "{out}");
+    assert!((arm / (1.03 * g.arm_m) - 1.0).abs() < 0.01, "{arm}");
+    let (_, err) = truetrack(&[
+        "replay",
+        "--log",
+        path.to_str().unwrap(),
+        "--out",
+        dir.join("replay.lcmlog").to_str().unwrap(),
+    ]);
+    println!("{err}");
+    assert!(err.contains("the arm measured over 2 crossings"), "{err}");
+    let live = online_arm(&path, &dir.join("replay2.lcmlog"));
+    assert!((live / arm - 1.0).abs() < 0.002, "{live} against {arm}");
 }
 
 /// Mean |end yaw| (degrees) of `sc` under `choice` over the first `n`

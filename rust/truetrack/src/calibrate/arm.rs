@@ -109,6 +109,16 @@ pub enum ArmError {
         /// The rear wheel's, m.
         rear_m: f64,
     },
+    /// The obstacle nowhere climbs or falls by a 10 % grade: its crossing
+    /// gives too little to register.
+    #[error(
+        "the obstacle ({relief_m:.3} m of relief) rises too gently to register: a board or a \
+         ramp with flanks of 10 % or steeper"
+    )]
+    Gentle {
+        /// Its relief, m.
+        relief_m: f64,
+    },
     /// The traces overlap too little, or the best shift is at the edge
     /// of the search.
     #[error("the rear wheel's trace does not match the front wheel's within ±{max_shift_m:.3} m")]
@@ -210,23 +220,122 @@ pub const MIN_STEPS: usize = 40;
 /// stretch.
 pub const TURNING: f64 = 0.02;
 
-/// The arm from a log's forward drives: each straight stretch that
-/// crossed an obstacle under one side with level ground under the other
-/// is a crossing, and the crossings are combined. Without one, the error
-/// of the stretch that came closest (a failed match before no obstacle).
+/// The arm from a log's forward drives: each obstacle a straight stretch
+/// crossed under one side with level ground under the other (its
+/// [`Segment`]) is a crossing, and the crossings are combined. Without
+/// one, the error of the segment that came closest (a failed match before
+/// no obstacle).
 pub fn estimate(g: &Geometry, steps: &[DriveStep]) -> Result<ArmEstimate, ArmError> {
     let mut crossings = Vec::new();
     let mut closest: Option<ArmError> = None;
     for stretch in steps.chunk_by(|a, b| a.stretch == b.stretch) {
-        if stretch.len() < MIN_STEPS {
-            continue;
-        }
-        match crossing(g, stretch) {
-            Ok(c) => crossings.push(c),
-            Err(e) => closest = Some(closer(closest, e)),
-        }
+        crossings_in(g, stretch, &mut crossings, &mut closest);
     }
     combine(crossings, closest)
+}
+
+/// The crossings of one straight stretch, one per [`Segment`] (into
+/// `crossings`; each failure into `closest`). A stretch without a
+/// segment is tried whole, for the reliefs its error reports.
+pub fn crossings_in(
+    g: &Geometry,
+    stretch: &[DriveStep],
+    crossings: &mut Vec<Crossing>,
+    closest: &mut Option<ArmError>,
+) {
+    if stretch.len() < MIN_STEPS {
+        return;
+    }
+    let segs = segments(g, stretch);
+    let whole = [Segment {
+        steps: 0..stretch.len(),
+        open: false,
+    }];
+    for seg in if segs.is_empty() { &whole[..] } else { &segs } {
+        let part = &stretch[seg.steps.clone()];
+        if part.len() < MIN_STEPS {
+            continue;
+        }
+        match crossing(g, part) {
+            Ok(c) => crossings.push(c),
+            Err(e) => *closest = Some(closer(closest.take(), e)),
+        }
+    }
+}
+
+/// A stretch's steps around one obstacle, or around several whose
+/// crossings overlap: from [`MARGIN_M`] before a front wheel starts to
+/// climb or fall (by a 10 % grade) to [`MARGIN_M`] after its rear wheel
+/// has followed it, against the stretch's mean travel. Apart,
+/// an obstacle under one side and one under the other later on are two
+/// crossings, each with level ground beside it; overlapping, they are one
+/// segment, which gives none.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Segment {
+    /// The segment's steps, indices into the stretch.
+    pub steps: std::ops::Range<usize>,
+    /// The stretch ends before the segment would: its rear wheel has not
+    /// yet followed (a window of a longer drive).
+    pub open: bool,
+}
+
+/// Travel before a segment's first climb and after its rear wheel's
+/// last, m: the registration's search twice over, and some level ground.
+pub const MARGIN_M: f64 = 0.2;
+
+/// A stretch's segments, in order (see [`Segment`]).
+pub fn segments(g: &Geometry, steps: &[DriveStep]) -> Vec<Segment> {
+    let n = steps.len();
+    if n < 2 {
+        return Vec::new();
+    }
+    let travel: Vec<f64> = steps
+        .iter()
+        .map(|s| 0.5 * (s.odometry_m[0] + s.odometry_m[1]))
+        .collect();
+    // Where either front wheel climbs or falls: the slope of the two front
+    // wheels' height difference (the body's own height and pitch cancel,
+    // and the rear wheels do not enter, so a rear wheel's climb is not a
+    // climb of its own).
+    let mut base = 0.0;
+    let mut pts = Vec::with_capacity(n);
+    for (s, &t) in steps.iter().zip(&travel) {
+        let ax = along_track(g, s.pitch, s.rocker);
+        base += 0.5 * (ax[0] + ax[1] - ax[2] - ax[3]);
+        pts.push((t + 0.5 * (ax[0] + ax[1]), s.height_m[0] - s.height_m[1]));
+    }
+    let fronts = Trace::new(pts.clone());
+    let sloped: Vec<bool> = pts
+        .iter()
+        .map(|&(x, _)| {
+            fronts
+                .slope(x, SLOPE_HALF_M)
+                .is_some_and(|d| d.abs() >= SLOPED)
+        })
+        .collect();
+    let wheelbase = base / n as f64;
+    // Travel spans from each climb to its rear wheel's, merged where they
+    // overlap.
+    let mut spans: Vec<(f64, f64)> = Vec::new();
+    for k in (0..n).filter(|&k| sloped[k]) {
+        let (lo, hi) = (travel[k] - MARGIN_M, travel[k] + wheelbase + MARGIN_M);
+        match spans.last_mut() {
+            Some(last) if lo <= last.1 => last.1 = last.1.max(hi),
+            _ => spans.push((lo, hi)),
+        }
+    }
+    let end = travel[n - 1];
+    spans
+        .into_iter()
+        .filter_map(|(lo, hi)| {
+            let first = travel.iter().position(|&t| t >= lo)?;
+            let last = travel.iter().rposition(|&t| t <= hi)?;
+            (last >= first).then(|| Segment {
+                steps: first..last + 1,
+                open: hi > end,
+            })
+        })
+        .collect()
 }
 
 /// The crossings' arm, their mean weighted by their inverse variances;
@@ -343,6 +452,11 @@ pub fn crossing(g: &Geometry, steps: &[DriveStep]) -> Result<Crossing, ArmError>
     let (lo, hi) = sloped.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| {
         (lo.min(x), hi.max(x))
     });
+    if lo > hi {
+        return Err(ArmError::Gentle {
+            relief_m: relief[side],
+        });
+    }
     let margin = 2.0 * max_shift;
     rear.retain(|&(x, _)| x >= lo - margin && x <= hi + margin);
     let cells = (max_shift / GRID_M).round() as i64;
@@ -413,34 +527,55 @@ pub(crate) mod tests {
         stretch: 0,
     };
 
+    /// A 6 cm ramp from `at` to `at + 0.1` m, staying up.
+    pub(crate) fn ramp(at: f64) -> impl Fn(f64) -> f64 {
+        move |x| 0.06 * ((x - at) / 0.1).clamp(0.0, 1.0)
+    }
+
     /// A straight drive of 2 m, stretch `stretch`, of a rover whose arm is
-    /// `true_arm` (its wheels where that arm puts them) over a 6 cm ramp
-    /// (from 1.0 m to 1.1 m) under `side`, seen through the geometry's arm
-    /// (ORYX 2.0's): the attitude that puts the true rover's wheels on the
-    /// ground, level under the other side, by Newton's method on three
-    /// height differences, and the heights the geometry's kinematics give
-    /// from it. The truth here uses the core's kinematics, so these tests
-    /// check the registration's algebra only; the home simulator's own
-    /// body (`tests/calibrate.rs`) and MuJoCo (`tests/mujoco`) check it
-    /// against rovers that share none of that model.
+    /// `true_arm` over a 6 cm ramp (from 1.0 m to 1.1 m) under `side` and
+    /// level ground under the other ([`drive_on`]).
     pub(crate) fn drive(true_arm: f64, side: usize, stretch: u32) -> Vec<DriveStep> {
+        let (up, level) = (ramp(1.0), |_: f64| 0.0);
+        let ground: [&dyn Fn(f64) -> f64; 2] = if side == 0 {
+            [&up, &level]
+        } else {
+            [&level, &up]
+        };
+        drive_on(true_arm, ground, 400, stretch)
+    }
+
+    /// A straight drive of `n` steps of 5 mm, stretch `stretch`, of a
+    /// rover whose arm is `true_arm` (its wheels where that arm puts them)
+    /// over the ground under each side (left, right: height, m, by
+    /// distance, m), seen through the geometry's arm (ORYX 2.0's): the
+    /// attitude that puts the true rover's wheels on the ground, by
+    /// Newton's method on three height differences, and the heights the
+    /// geometry's kinematics give from it. The truth here uses the core's
+    /// kinematics, so these tests check the registration's algebra only;
+    /// the home simulator's own body (`tests/calibrate.rs`) and MuJoCo
+    /// (`tests/mujoco`) check it against rovers that share none of that
+    /// model.
+    pub(crate) fn drive_on(
+        true_arm: f64,
+        ground: [&dyn Fn(f64) -> f64; 2],
+        n: usize,
+        stretch: u32,
+    ) -> Vec<DriveStep> {
         let g = Geometry::ORYX2;
         let truth = Geometry {
             arm_m: true_arm,
             ..g
         };
-        let ground = |x: f64| 0.06 * ((x - 1.0) / 0.1).clamp(0.0, 1.0);
-        let (f, r) = [(0usize, 2usize), (1, 3)][side];
-        let (of, or) = [(0usize, 2usize), (1, 3)][1 - side];
         let pose = |odo: f64, start: [f64; 3]| {
             let miss = |a: [f64; 3]| {
                 let z = heights_exact(&truth, a[0], a[1], a[2]);
                 let x = along_track(&truth, a[1], a[2]);
-                let (gf, gr) = (ground(odo + x[f]), ground(odo + x[r]));
+                let h: [f64; 4] = std::array::from_fn(|i| ground[i & 1](odo + x[i]));
                 [
-                    z[of] - z[or],
-                    (z[f] - z[r]) - (gf - gr),
-                    0.5 * (z[f] + z[r] - z[of] - z[or]) - 0.5 * (gf + gr),
+                    (z[0] - z[2]) - (h[0] - h[2]),
+                    (z[1] - z[3]) - (h[1] - h[3]),
+                    0.5 * (z[1] + z[3] - z[0] - z[2]) - 0.5 * (h[1] + h[3] - h[0] - h[2]),
                 ]
             };
             let det = |j: &[[f64; 3]; 3]| {
@@ -473,7 +608,7 @@ pub(crate) mod tests {
         };
         let mut steps = Vec::new();
         let mut a = [0.0; 3];
-        for k in 0..400 {
+        for k in 0..n {
             let odo = 0.005 * k as f64;
             a = pose(odo, a);
             let [roll, pitch, rocker] = a;
@@ -527,10 +662,35 @@ pub(crate) mod tests {
         );
     }
 
+    /// One straight drive over an obstacle under the right side and,
+    /// later, one under the left: two crossings, each with level ground
+    /// beside it. Under both sides at once: none.
+    #[test]
+    fn obstacles_under_each_side_in_turn_are_two_crossings() {
+        let g = Geometry::ORYX2;
+        let (left, right) = (ramp(3.0), ramp(1.0));
+        let steps = drive_on(0.32, [&left, &right], 900, 0);
+        let segs = segments(&g, &steps);
+        assert_eq!(segs.len(), 2, "{segs:?}");
+        let est = estimate(&g, &steps).unwrap();
+        let sides: Vec<usize> = est.crossings.iter().map(|c| c.side).collect();
+        assert_eq!(sides, [1, 0], "{est:?}");
+        for c in &est.crossings {
+            assert!((c.arm_m - 0.32).abs() < 2.5e-4, "{est:?}");
+        }
+        let (left, right) = (ramp(1.05), ramp(1.0));
+        let both = drive_on(0.32, [&left, &right], 400, 0);
+        assert_eq!(segments(&g, &both).len(), 1);
+        assert!(
+            matches!(estimate(&g, &both), Err(ArmError::NoObstacle { .. })),
+            "{:?}",
+            estimate(&g, &both)
+        );
+    }
+
     /// A log that crosses the obstacle under the right side, turns (a
     /// stretch too short to try) and crosses it back under the left gives
-    /// two crossings and their combination. Joined into one stretch, the
-    /// two obstacles under different sides give none.
+    /// two crossings and their combination.
     #[test]
     fn crossings_under_either_side_combine() {
         let g = Geometry::ORYX2;
@@ -542,12 +702,5 @@ pub(crate) mod tests {
         assert_eq!(sides, [1, 0], "{est:?}");
         assert!((est.arm_m - 0.32).abs() < 2.5e-4, "{est:?}");
         assert!(est.arm_se_m < est.crossings[0].arm_se_m(), "{est:?}");
-        for s in log.iter_mut() {
-            s.stretch = 0;
-        }
-        assert!(matches!(
-            estimate(&g, &log),
-            Err(ArmError::NoObstacle { .. })
-        ));
     }
 }

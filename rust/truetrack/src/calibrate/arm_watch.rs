@@ -3,10 +3,12 @@
 //! is registered as `truetrack calibrate` registers a log's ([`super::arm`]),
 //! from the steps a running daemon (or a replay) makes, in bounded memory.
 //!
-//! A stretch is cut into windows of [`WINDOW_S`]: a window that gives no
-//! crossing keeps its last [`KEEP_S`] for the next, so an obstacle crossed
-//! within that time is never cut in two however long the rover drives
-//! straight. The daemon runs it on a thread of its own, off the real-time
+//! A stretch is cut into windows of [`WINDOW_S`]: each obstacle's segment
+//! of it ([`arm::segments`]) that ends inside a window is tried there, and
+//! the segment the window's end cuts goes on into the next with at least
+//! the window's last [`KEEP_S`], so a crossing that takes less than
+//! `WINDOW_S - KEEP_S` is never cut in two however long the rover drives
+//! straight, and memory stays within a window. The daemon runs it on a thread of its own, off the real-time
 //! path (`daemon::watch`), and says what each crossing gave as it is found
 //! and what they give together when it stops.
 
@@ -29,12 +31,12 @@ pub struct Observation {
     pub step: DriveStep,
 }
 
-/// A window's length, s: longer than any crossing (a wheelbase and the
-/// obstacle at a crawl) by [`KEEP_S`].
+/// A window's length, s.
 pub const WINDOW_S: f64 = 90.0;
 
-/// What a window that gave no crossing hands to the next, s: the longest
-/// crossing that is never cut in two (at 0.05 m/s, 1.5 m of travel).
+/// What a window hands to the next at least, s: the next one is full
+/// this much later. A crossing of up to `WINDOW_S - KEEP_S` (60 s: a
+/// wheelbase, the obstacle and the margins at 2 cm/s) is never cut.
 pub const KEEP_S: f64 = 30.0;
 
 /// The online estimate's state.
@@ -65,10 +67,10 @@ impl ArmWatch {
         }
     }
 
-    /// One step the controller ran. Returns the crossing it completes, if
-    /// any (a turn, a stop or reversing ends a stretch; so does a full
-    /// window).
-    pub fn step(&mut self, o: &Observation) -> Option<Crossing> {
+    /// One step the controller ran. Returns the crossings it completes (a
+    /// turn, a stop or reversing ends a stretch; a full window hands over
+    /// the crossings it holds whole).
+    pub fn step(&mut self, o: &Observation) -> Vec<Crossing> {
         // The yaw, unwrapped (a turn through ±π keeps counting).
         let yaw = o.step.yaw;
         let (last, turned) = self.yaw.unwrap_or((yaw, yaw));
@@ -84,29 +86,44 @@ impl ArmWatch {
         });
         self.utimes.push(o.utime);
         if ((o.utime - self.utimes[0]) as f64) < WINDOW_S * 1e6 {
-            return None;
+            return Vec::new();
         }
-        match self.try_window() {
-            Some(c) => {
-                self.clear();
-                Some(c)
-            }
-            None => {
-                let from = o.utime - (KEEP_S * 1e6) as i64;
-                let k = self.utimes.partition_point(|&u| u < from);
-                self.steps.drain(..k);
-                self.utimes.drain(..k);
-                None
+        // A full window: the segments that end inside it are crossings
+        // (or not); the one its end cuts, and the last KEEP_S, go on.
+        let since = |s: f64| {
+            self.utimes
+                .partition_point(|&u| u < o.utime - (s * 1e6) as i64)
+        };
+        let (mut keep, at_least) = (since(KEEP_S), since(WINDOW_S - KEEP_S));
+        let mut closed = Vec::new();
+        for seg in arm::segments(&self.geometry, &self.steps) {
+            if seg.open {
+                keep = keep.min(seg.steps.start);
+            } else {
+                closed.push(seg.steps);
             }
         }
+        // The next window is full KEEP_S from now: a segment open for
+        // longer than the rest (rough ground under both sides, or a
+        // crawl) is cut. A closed one is never tried twice.
+        keep = keep.max(at_least).max(closed.last().map_or(0, |c| c.end));
+        let before = self.crossings.len();
+        for part in closed {
+            self.try_part(part);
+        }
+        self.steps.drain(..keep);
+        self.utimes.drain(..keep);
+        self.crossings[before..].to_vec()
     }
 
     /// The stretch ended without a step (the controller stopped, reset or
-    /// held its command): returns the crossing it completes, if any.
-    pub fn end(&mut self) -> Option<Crossing> {
-        let c = self.try_window();
+    /// held its command): returns the crossings it completes.
+    pub fn end(&mut self) -> Vec<Crossing> {
+        let before = self.crossings.len();
+        let (g, steps) = (&self.geometry, &self.steps);
+        arm::crossings_in(g, steps, &mut self.crossings, &mut self.closest);
         self.clear();
-        c
+        self.crossings[before..].to_vec()
     }
 
     /// The crossings found so far.
@@ -120,19 +137,13 @@ impl ArmWatch {
         arm::combine(self.crossings, self.closest)
     }
 
-    fn try_window(&mut self) -> Option<Crossing> {
-        if self.steps.len() < MIN_STEPS {
-            return None;
+    fn try_part(&mut self, part: std::ops::Range<usize>) {
+        if part.len() < MIN_STEPS {
+            return;
         }
-        match arm::crossing(&self.geometry, &self.steps) {
-            Ok(c) => {
-                self.crossings.push(c);
-                Some(c)
-            }
-            Err(e) => {
-                self.closest = Some(arm::closer(self.closest.take(), e));
-                None
-            }
+        match arm::crossing(&self.geometry, &self.steps[part]) {
+            Ok(c) => self.crossings.push(c),
+            Err(e) => self.closest = Some(arm::closer(self.closest.take(), e)),
         }
     }
 
@@ -189,7 +200,7 @@ pub fn summary_line(est: &ArmEstimate, configured_m: f64, arm_se: f64) -> String
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::calibrate::arm::tests::{drive, LEVEL};
+    use crate::calibrate::arm::tests::{drive, drive_on, ramp, LEVEL};
 
     /// The observations of a drive's steps, `dt` apart from `t0` (µs).
     fn observations(steps: &[DriveStep], t0: i64, dt: i64) -> Vec<Observation> {
@@ -268,6 +279,33 @@ mod tests {
         }
     }
 
+    /// Two obstacles, under each side in turn, in one straight drive that
+    /// starts after a window's worth of level driving: the watch finds
+    /// both, as the log's estimate does.
+    #[test]
+    fn each_sides_obstacle_in_one_long_drive() {
+        let g = Geometry::ORYX2;
+        let (left, right) = (ramp(3.0), ramp(1.0));
+        let crossing = drive_on(0.32, [&left, &right], 900, 0);
+        let n = 1700;
+        let mut steps = vec![crossing[0]; n];
+        for (k, s) in steps.iter_mut().enumerate() {
+            s.odometry_m = [0.005 * k as f64 - 0.005 * n as f64; 2];
+        }
+        steps.extend(crossing);
+        let offline = arm::estimate(&g, &steps).unwrap();
+        let mut w = ArmWatch::new(g);
+        for o in observations(&steps, 0, 50_000) {
+            w.step(&o);
+        }
+        let online = w.finish().unwrap();
+        assert_eq!(online.crossings.len(), 2, "{online:?}");
+        for (a, b) in online.crossings.iter().zip(&offline.crossings) {
+            assert_eq!(a.side, b.side);
+            assert!((a.arm_m - b.arm_m).abs() < 1e-4, "{online:?} {offline:?}");
+        }
+    }
+
     /// Level ground gives no crossing, and no line.
     #[test]
     fn level_ground_gives_none() {
@@ -275,7 +313,7 @@ mod tests {
         let mut w = ArmWatch::new(g);
         let steps = vec![LEVEL; 5000];
         for o in observations(&steps, 0, 50_000) {
-            assert!(w.step(&o).is_none());
+            assert!(w.step(&o).is_empty());
         }
         assert!(w.crossings().is_empty());
         assert!(matches!(w.finish(), Err(ArmError::NoObstacle { .. })));

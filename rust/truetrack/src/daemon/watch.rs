@@ -49,18 +49,17 @@ pub fn seen(step: &Step) -> Seen {
     }
 }
 
-/// Feed `w` what a step showed; the crossing it completes, if any.
-pub fn apply(w: &mut ArmWatch, s: Seen) -> Option<Crossing> {
+/// Feed `w` what a step showed; the crossings it completes.
+pub fn apply(w: &mut ArmWatch, s: Seen) -> Vec<Crossing> {
     match s {
         Seen::Step(o) => w.step(&o),
         Seen::Restart(o) => {
-            let c = w.end();
-            let d = w.step(&o);
-            // A stretch's first step completes no crossing.
-            c.or(d)
+            let mut c = w.end();
+            c.extend(w.step(&o));
+            c
         }
         Seen::End => w.end(),
-        Seen::Nothing => None,
+        Seen::Nothing => Vec::new(),
     }
 }
 
@@ -89,7 +88,7 @@ impl ArmFeed {
             .spawn(move || {
                 let mut w = ArmWatch::new(g);
                 for s in rx {
-                    if let Some(c) = apply(&mut w, s) {
+                    for c in apply(&mut w, s) {
                         eprintln!("truetrack: {}", crossing_line(&c, configured_m));
                     }
                 }
