@@ -13,8 +13,9 @@
 //! hand-over (`rt.rt_spin_us`, `rt.io_spin_us`) and (e) the daemon with
 //! both sleeping (`rt.anticipate_us = 0`, `rt.io_spin_us = 0`) and (f) the
 //! defaults with the RT and I/O threads pinned to two cores (`rt.cpu`,
-//! `rt.io_cpu`), at 20 Hz, 200 Hz and 1 kHz, in four interleaved rounds
-//! per rate.
+//! `rt.io_cpu`), and the peers of other defaults ((g)-(h) the status's
+//! delay, (i) pinning while anticipating, (j) the arm's watch), at 20 Hz,
+//! 200 Hz and 1 kHz, in four interleaved rounds per rate.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -297,6 +298,13 @@ fn latency() {
             "never-pinned.toml",
             "[rt]\npin_while_anticipating = false\n".into(),
         ),
+        // The peer of the arm's watch (`watch.arm`, on by default): the
+        // defaults without its thread and the I/O thread's try-send.
+        daemon(
+            "(j) defaults, no arm's watch",
+            "no-watch.toml",
+            "[watch]\narm = false\n".into(),
+        ),
     ];
     // Where each target is in `targets`, for the summary line.
     const DEFAULTS: usize = 0;
@@ -307,6 +315,7 @@ fn latency() {
     const STATUS_AT_ONCE: usize = 6;
     const SPINNING_STATUS_AT_ONCE: usize = 7;
     const NEVER_PINNED: usize = 8;
+    const NO_WATCH: usize = 9;
     println!("End-to-end latency, IMU publish -> reply receive, udpm on loopback in a network namespace, µs");
     println!(
         "{:<28} {:>7} {:>8} {:>9} {:>9} {:>9} {:>7} {:>7}",
@@ -397,6 +406,13 @@ fn latency() {
             rate,
             over_echo(NEVER_PINNED),
             over(NEVER_PINNED, DEFAULTS)
+        );
+        println!(
+            "{:<28} {:>5}Hz  without the arm's watch (watch.arm = false), over the C echo: {}; the watch's cost, the defaults over it: {}",
+            "",
+            rate,
+            over_echo(NO_WATCH),
+            over(DEFAULTS, NO_WATCH)
         );
     }
 }

@@ -1,14 +1,16 @@
 //! The arm's online estimate in the daemon ([`ArmWatch`], `watch.arm`),
-//! off the real-time path: the I/O thread hands each step it publishes to
-//! a thread of its own, through a bounded queue it only try-sends to (a
-//! full queue drops the step and counts it), and that thread says what
-//! each crossing gave as it is found. At the stop the I/O thread says what
+//! off the real-time path. The I/O thread hands each step it publishes
+//! to a thread of its own through a bounded queue that it only try-sends
+//! to (a full queue drops the step and counts it) and that the watch
+//! empties every 100 ms (so no send wakes it). The watch says what each
+//! crossing gave as it is found; at the stop the I/O thread says what
 //! they give together. A replay feeds the same watch in line.
 
 use std::thread::JoinHandle;
+use std::time::Duration;
 
 use anyhow::{Context, Result};
-use crossbeam_channel::{bounded, Sender, TrySendError};
+use crossbeam_channel::{bounded, Sender, TryRecvError, TrySendError};
 use truetrack_core::{flags, Geometry};
 
 use super::supervisor::Step;
@@ -67,6 +69,9 @@ pub fn apply(w: &mut ArmWatch, s: Seen) -> Vec<Crossing> {
 /// the trigger's 250 Hz ceiling.
 const QUEUE: usize = 4096;
 
+/// How often the watch's thread empties the queue.
+const POLL: Duration = Duration::from_millis(100);
+
 /// The watch's thread, fed by the I/O thread.
 pub struct ArmFeed {
     tx: Sender<Seen>,
@@ -87,12 +92,24 @@ impl ArmFeed {
             .name("truetrack-arm".into())
             .spawn(move || {
                 let mut w = ArmWatch::new(g);
-                for s in rx {
-                    for c in apply(&mut w, s) {
-                        eprintln!("truetrack: {}", crossing_line(&c, configured_m));
+                // Polled, never waited on: a receiver blocked on the queue
+                // would have every try-send wake it (a futex call on the I/O
+                // thread, and a thread taking a core just as the command's
+                // consumer wakes for it).
+                loop {
+                    std::thread::sleep(POLL);
+                    loop {
+                        match rx.try_recv() {
+                            Ok(s) => {
+                                for c in apply(&mut w, s) {
+                                    eprintln!("truetrack: {}", crossing_line(&c, configured_m));
+                                }
+                            }
+                            Err(TryRecvError::Empty) => break,
+                            Err(TryRecvError::Disconnected) => return w.finish(),
+                        }
                     }
                 }
-                w.finish()
             })
             .context("starting the arm's watch")?;
         Ok(Self {
