@@ -9,6 +9,7 @@ use std::process::Command;
 
 use lcm::{LogWriter, Message};
 use truetrack_core::compensation::base_speeds;
+use truetrack_core::kinematics::along_track;
 use truetrack_core::{ControllerConfig, Geometry};
 use truetrack_msgs::truetrack::{DriveCmdT, ImuT, RockerT, WheelStateT};
 use truetrack_sim::terrain::{Bump, Side, TerrainSpec};
@@ -441,6 +442,44 @@ fn obstacles_under_each_side_in_one_straight_drive() {
     assert!(err.contains("the arm measured over 2 crossings"), "{err}");
     let live = online_arm(&path, &dir.join("replay2.lcmlog"));
     assert!((live / arm - 1.0).abs() < 0.002, "{live} against {arm}");
+}
+
+/// A long straight drive (110 s) whose crossing of the 8 cm step comes
+/// late: inside the watch's first 90 s window, and across its end (the
+/// front wheel at 88 s, the rear 5 s later). The daemon's watch (replay)
+/// finds it once, as the log's estimate does.
+#[test]
+fn a_crossing_late_in_a_long_drive_is_found_once() {
+    let dir = tmp("long");
+    let g = Geometry::ORYX2;
+    for (k, front_s) in [80.0, 88.0].into_iter().enumerate() {
+        let path = dir.join(format!("long-{k}.lcmlog"));
+        let mut sc = Scenario::builtin("step").unwrap();
+        sc.duration_s = 110.0;
+        sc.terrain = TerrainSpec::Step {
+            side: Side::Right,
+            start_m: sc.forward_mps * front_s + along_track(&g, 0.0, 0.0)[0],
+            height_m: 0.08,
+        };
+        sc.realism = calibration_realism();
+        sc.truth.arm_m = Some(0.97 * g.arm_m);
+        write_scenario_log(&path, &sc, 1_000_060 + k as u64);
+        let (out, _) = truetrack(&["calibrate", path.to_str().unwrap()]);
+        let (sides, arm) = crossings_and_arm(&out);
+        assert_eq!(sides, ["right"], "{out}");
+        let (_, err) = truetrack(&[
+            "replay",
+            "--log",
+            path.to_str().unwrap(),
+            "--out",
+            dir.join(format!("replay-{k}.lcmlog")).to_str().unwrap(),
+        ]);
+        println!("front wheel at {front_s} s: calibrate {arm} m; {err}");
+        assert!(err.contains("the arm measured over 1 crossing:"), "{err}");
+        let live = online_arm(&path, &dir.join(format!("replay2-{k}.lcmlog")));
+        assert!((arm / (0.97 * g.arm_m) - 1.0).abs() < 0.01, "{arm}");
+        assert!((live / arm - 1.0).abs() < 0.002, "{live} against {arm}");
+    }
 }
 
 /// Mean |end yaw| (degrees) of `sc` under `choice` over the first `n`
