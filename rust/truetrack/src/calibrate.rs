@@ -242,10 +242,7 @@ fn drive_steps(
     // rejected sample does not).
     let (mut stretch, mut open) = (0u32, false);
     for &(t, [roll, pitch, yaw]) in imu {
-        // The yaw, unwrapped (a turn through ±π keeps counting).
-        let (last, turned) = unwrapped.unwrap_or((yaw, yaw));
-        let turned = turned + wrap(yaw - last);
-        unwrapped = Some((yaw, turned));
+        let turned = arm::unwrap_yaw(&mut unwrapped, yaw);
         let (Some(angle), Some([forward, yaw_rate])) = (at(rocker, t), at(drive, t)) else {
             continue;
         };

@@ -20,6 +20,7 @@
 //! Both wheels' heights come from the same sensors through the same delay,
 //! so a lag shifts both traces alike and the registration does not see it.
 
+use truetrack_core::heading::wrap;
 use truetrack_core::kinematics::along_track;
 use truetrack_core::Geometry;
 
@@ -193,6 +194,12 @@ impl Trace {
     fn slope(&self, x: f64, half: f64) -> Option<f64> {
         Some((self.at(x + half)? - self.at(x - half)?) / (2.0 * half))
     }
+
+    /// Whether the trace climbs or falls at `x` ([`SLOPED`]).
+    fn climbs(&self, x: f64) -> bool {
+        self.slope(x, SLOPE_HALF_M)
+            .is_some_and(|d| d.abs() >= SLOPED)
+    }
 }
 
 /// The mean-removed mean square of `rear − front(x − shift)` and the count.
@@ -211,6 +218,16 @@ fn misfit(front: &Trace, rear: &[(f64, f64)], shift: f64) -> (f64, usize) {
     }
     let m = s / n as f64;
     (s2 / n as f64 - m * m, n)
+}
+
+/// The IMU's yaw `yaw` (rad, wrapped) unwrapped against the last one seen
+/// (`state`: that yaw as measured and unwrapped), so that a turn through
+/// ±π keeps counting.
+pub fn unwrap_yaw(state: &mut Option<(f64, f64)>, yaw: f64) -> f64 {
+    let (last, turned) = state.unwrap_or((yaw, yaw));
+    let turned = turned + wrap(yaw - last);
+    *state = Some((yaw, turned));
+    turned
 }
 
 /// Steps a straight stretch needs before it is tried.
@@ -305,14 +322,7 @@ pub fn segments(g: &Geometry, steps: &[DriveStep]) -> Vec<Segment> {
         pts.push((t + 0.5 * (ax[0] + ax[1]), s.height_m[0] - s.height_m[1]));
     }
     let fronts = Trace::new(pts.clone());
-    let sloped: Vec<bool> = pts
-        .iter()
-        .map(|&(x, _)| {
-            fronts
-                .slope(x, SLOPE_HALF_M)
-                .is_some_and(|d| d.abs() >= SLOPED)
-        })
-        .collect();
+    let sloped: Vec<bool> = pts.iter().map(|&(x, _)| fronts.climbs(x)).collect();
     let wheelbase = base / n as f64;
     // Travel spans from each climb to its rear wheel's, merged where they
     // overlap.
@@ -368,7 +378,7 @@ pub fn combine(
     })
 }
 
-/// Of two stretches' errors, the one that came closer to a crossing: a
+/// Of two segments' errors, the one that came closer to a crossing: a
 /// failed match, else the larger reliefs seen.
 pub fn closer(a: Option<ArmError>, b: ArmError) -> ArmError {
     match (a, b) {
@@ -387,7 +397,8 @@ pub fn closer(a: Option<ArmError>, b: ArmError) -> ArmError {
     }
 }
 
-/// One straight stretch's crossing (at least [`MIN_STEPS`] steps of it).
+/// The crossing of one segment of a straight stretch (or of a whole
+/// stretch; at least [`MIN_STEPS`] steps).
 pub fn crossing(g: &Geometry, steps: &[DriveStep]) -> Result<Crossing, ArmError> {
     // Each side's front and rear wheel heights above the other side's
     // mean (the level side: the body's own height cancels).
@@ -444,11 +455,7 @@ pub fn crossing(g: &Geometry, steps: &[DriveStep]) -> Result<Crossing, ArmError>
     // as much again. Level driving before and after it then counts for
     // nothing, however long (through the traces' mean offset it would
     // otherwise weigh in).
-    let sloped = front.x.iter().filter(|&&x| {
-        front
-            .slope(x, SLOPE_HALF_M)
-            .is_some_and(|d| d.abs() >= SLOPED)
-    });
+    let sloped = front.x.iter().filter(|&&x| front.climbs(x));
     let (lo, hi) = sloped.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| {
         (lo.min(x), hi.max(x))
     });

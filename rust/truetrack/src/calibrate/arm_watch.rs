@@ -12,7 +12,6 @@
 //! path (`daemon::watch`), and says what each crossing gave as it is found
 //! and what they give together when it stops.
 
-use truetrack_core::heading::wrap;
 use truetrack_core::Geometry;
 
 use super::arm::{self, ArmError, ArmEstimate, Crossing, DriveStep, MIN_STEPS, TURNING};
@@ -26,8 +25,8 @@ pub struct Observation {
     pub forward: f64,
     /// The commanded yaw rate, rad/s.
     pub yaw_rate: f64,
-    /// The step, its yaw as the IMU measured it (wrapped) and its stretch
-    /// not yet known (the watch numbers them).
+    /// The step, its yaw as the IMU measured it (wrapped; its stretch is
+    /// not used: the watch holds one stretch at a time).
     pub step: DriveStep,
 }
 
@@ -45,7 +44,6 @@ pub struct ArmWatch {
     geometry: Geometry,
     /// The last yaw seen, as measured and unwrapped, rad.
     yaw: Option<(f64, f64)>,
-    stretch: u32,
     /// The current window's steps and their times (µs).
     steps: Vec<DriveStep>,
     utimes: Vec<i64>,
@@ -59,7 +57,6 @@ impl ArmWatch {
         Self {
             geometry: g,
             yaw: None,
-            stretch: 0,
             steps: Vec::new(),
             utimes: Vec::new(),
             crossings: Vec::new(),
@@ -71,17 +68,12 @@ impl ArmWatch {
     /// turn, a stop or reversing ends a stretch; a full window hands over
     /// the crossings it holds whole).
     pub fn step(&mut self, o: &Observation) -> Vec<Crossing> {
-        // The yaw, unwrapped (a turn through ±π keeps counting).
-        let yaw = o.step.yaw;
-        let (last, turned) = self.yaw.unwrap_or((yaw, yaw));
-        let turned = turned + wrap(yaw - last);
-        self.yaw = Some((yaw, turned));
+        let turned = arm::unwrap_yaw(&mut self.yaw, o.step.yaw);
         if !(o.forward > 0.0 && o.yaw_rate.abs() <= TURNING) {
             return self.end();
         }
         self.steps.push(DriveStep {
             yaw: turned,
-            stretch: self.stretch,
             ..o.step
         });
         self.utimes.push(o.utime);
@@ -148,9 +140,6 @@ impl ArmWatch {
     }
 
     fn clear(&mut self) {
-        if !self.steps.is_empty() {
-            self.stretch += 1;
-        }
         self.steps.clear();
         self.utimes.clear();
     }
