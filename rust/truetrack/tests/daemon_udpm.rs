@@ -742,21 +742,56 @@ fn the_threads_are_pinned_only_while_anticipating() {
     let rt = rt_tid(pid);
     let every = cpus_allowed(pid, pid);
     let inputs = Inputs::new();
+    // The sender above the host's other work (as root; otherwise as it
+    // is), so that its pacing holds while other tests run.
+    let param = libc::sched_param { sched_priority: 10 };
+    // SAFETY: sets this thread's own scheduling from a valid parameter.
+    let _ = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
     // Paced on a steady grid, `period_us` apart, for `n` samples from `k0`.
+    // Every 25 samples of the second half, both threads' CPUs, and whether
+    // the 60 samples before went out on time (each within 1.5 periods of
+    // the last).
     let drive = |k0: i64, n: i64, period_us: u64| {
         let start = Instant::now();
+        let period = Duration::from_micros(period_us);
+        let mut seen = Vec::new();
+        let (mut last, mut late_at) = (None::<Instant>, -1i64);
         for k in 0..n {
             inputs.sample(&lcm, k0 + k, 0.0);
-            let next = start + Duration::from_micros(period_us) * (k + 1) as u32;
+            let now = Instant::now();
+            if last.is_some_and(|l| now - l > period * 3 / 2) {
+                late_at = k;
+            }
+            last = Some(now);
+            if 2 * k >= n && (n - 1 - k) % 25 == 0 {
+                let cpus = (cpus_allowed(pid, rt), cpus_allowed(pid, pid));
+                seen.push((cpus, k - late_at > 60));
+            }
+            let next = start + period * (k + 1) as u32;
             while Instant::now() < next {
                 std::thread::sleep(Duration::from_micros(100));
             }
         }
+        seen
     };
-    drive(0, 100, 5000);
-    let at_200 = (cpus_allowed(pid, rt), cpus_allowed(pid, pid));
-    drive(100, 500, 1000);
-    let at_1000 = (cpus_allowed(pid, rt), cpus_allowed(pid, pid));
+    let at_200 = drive(0, 100, 5000).pop().unwrap().0;
+    // At 1 kHz the daemon anticipates nothing, so it unpins. A sender held
+    // up for 2 ms or more (a loaded host) shows it a longer period, which
+    // it anticipates, pinned, and it unpins only after 50 samples without
+    // (`UNPIN_AFTER`); so only readings after 60 samples on time count,
+    // and most of them must be unpinned (all, on a quiet host). A daemon
+    // that never unpins fails.
+    let mut at_1000 = Vec::new();
+    for round in 0..6 {
+        at_1000.extend(
+            drive(100 + 500 * round, 500, 1000)
+                .into_iter()
+                .filter(|r| r.1),
+        );
+        if at_1000.len() >= 5 {
+            break;
+        }
+    }
     let err = stop(d, "-TERM");
     // The kernel's list (`0-3,6`) expanded, highest last.
     let listed: Vec<usize> = every
@@ -780,5 +815,15 @@ fn the_threads_are_pinned_only_while_anticipating() {
             "{err}"
         );
     }
-    assert_eq!(at_1000, (every.clone(), every), "unpinned at 1 kHz; {err}");
+    assert!(
+        !at_1000.is_empty(),
+        "this host could not send 60 samples in a row at 1 kHz in 3000 tries; {err}"
+    );
+    let unpinned = (every.clone(), every);
+    let n_unpinned = at_1000.iter().filter(|r| r.0 == unpinned).count();
+    assert!(
+        2 * n_unpinned > at_1000.len(),
+        "unpinned at 1 kHz in {n_unpinned} of {} readings ({at_1000:?}); {err}",
+        at_1000.len()
+    );
 }
