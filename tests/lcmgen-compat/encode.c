@@ -12,6 +12,7 @@
 #include "truetrack_wheel_state_t.h"
 #include "truetrack_drive_status_t.h"
 #include "truetrack_ff_status_t.h"
+#include "truetrack_arm_estimate_t.h"
 #include "truetrack_fault_reset_t.h"
 #include "truetrack_gyro_t.h"
 #include "tttest_outer_t.h"
@@ -73,6 +74,17 @@ int main(void) {
   EMIT(truetrack_gyro_t, "truetrack.gyro_t", gy);
   truetrack_fault_reset_t fr = {.utime = 15, .wheel_mask = 15};
   EMIT(truetrack_fault_reset_t, "truetrack.fault_reset_t", fr);
+  truetrack_arm_estimate_t ae = {.utime = 21,
+                                 .side = 1,
+                                 .relief_m = 0.08,
+                                 .crossing_arm_m = 0.3197,
+                                 .crossing_arm_se_m = 0.0003,
+                                 .crossings = 2,
+                                 .arm_m = 0.3201,
+                                 .arm_se_m = 0.0002,
+                                 .configured_arm_m = 0.33,
+                                 .suggested = 1};
+  EMIT(truetrack_arm_estimate_t, "truetrack.arm_estimate_t", ae);
 
   tttest_inner_t items[2] = {{.a = -2, .name = "first", .v = {1.5, -2.5}},
                              {.a = 300, .name = "", .v = {0, 1e300}}};

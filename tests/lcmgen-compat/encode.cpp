@@ -3,6 +3,7 @@
 #include <cstdio>
 #include <vector>
 
+#include "truetrack/arm_estimate_t.hpp"
 #include "truetrack/drive_cmd_t.hpp"
 #include "truetrack/drive_status_t.hpp"
 #include "truetrack/fault_reset_t.hpp"
@@ -59,5 +60,17 @@ int main() {
   gy.rate_y = -0.125;
   gy.rate_z = 2.5;
   emit("truetrack.gyro_t", gy);
+  truetrack::arm_estimate_t ae;
+  ae.utime = 21;
+  ae.side = 1;
+  ae.relief_m = 0.08;
+  ae.crossing_arm_m = 0.3197;
+  ae.crossing_arm_se_m = 0.0003;
+  ae.crossings = 2;
+  ae.arm_m = 0.3201;
+  ae.arm_se_m = 0.0002;
+  ae.configured_arm_m = 0.33;
+  ae.suggested = true;
+  emit("truetrack.arm_estimate_t", ae);
   return 0;
 }

@@ -58,6 +58,11 @@ emit("truetrack.gyro_t", gy)
 fr = truetrack.fault_reset_t()
 fr.utime, fr.wheel_mask = 15, 15
 emit("truetrack.fault_reset_t", fr)
+ae = truetrack.arm_estimate_t()
+ae.utime, ae.side, ae.relief_m = 21, 1, 0.08
+ae.crossing_arm_m, ae.crossing_arm_se_m, ae.crossings = 0.3197, 0.0003, 2
+ae.arm_m, ae.arm_se_m, ae.configured_arm_m, ae.suggested = 0.3201, 0.0002, 0.33, True
+emit("truetrack.arm_estimate_t", ae)
 
 def inner(a, name, v):
     i = tttest.inner_t()

@@ -38,6 +38,8 @@ pub mod channels {
     pub const FF_STATUS: &str = "ROVER_FF_STATUS";
     /// `fault_reset_t`
     pub const FAULT_RESET: &str = "ROVER_FAULT_RESET";
+    /// `arm_estimate_t`
+    pub const ARM: &str = "ROVER_ARM";
 }
 
 /// The test schema of `tests/lcmtypes` (nested and variable-length

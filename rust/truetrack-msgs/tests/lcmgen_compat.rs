@@ -142,6 +142,21 @@ fn rust_side() -> BTreeMap<String, (u64, String)> {
             wheel_mask: 15,
         },
     );
+    emit(
+        &mut out,
+        &ArmEstimateT {
+            utime: 21,
+            side: 1,
+            relief_m: 0.08,
+            crossing_arm_m: 0.3197,
+            crossing_arm_se_m: 0.0003,
+            crossings: 2,
+            arm_m: 0.3201,
+            arm_se_m: 0.0002,
+            configured_arm_m: 0.33,
+            suggested: true,
+        },
+    );
     emit(&mut out, &outer());
     out
 }
@@ -219,7 +234,7 @@ fn fingerprints_and_bytes_equal_lcm_gen_c() {
         .arg("-llcm"));
     let c = parse(&run(&mut Command::new(&exe)));
     let rust = rust_side();
-    assert_eq!(c.len(), 10);
+    assert_eq!(c.len(), 11);
     for (name, want) in &c {
         assert_eq!(
             rust.get(name),
@@ -238,7 +253,7 @@ fn fingerprints_and_bytes_equal_lcm_gen_python() {
         .arg(root().join("tests/lcmgen-compat/encode.py"))
         .arg(&dir)));
     let rust = rust_side();
-    assert_eq!(py.len(), 10);
+    assert_eq!(py.len(), 11);
     for (name, want) in &py {
         assert_eq!(
             rust.get(name),
@@ -276,7 +291,7 @@ fn round_trips_and_any_message() {
     assert!(truetrack_msgs::AnyMessage::decode(&[0u8; 16])
         .unwrap()
         .is_none());
-    assert_eq!(truetrack_msgs::AnyMessage::TYPES.len(), 9);
+    assert_eq!(truetrack_msgs::AnyMessage::TYPES.len(), 10);
 }
 
 #[test]
@@ -367,7 +382,7 @@ fn cpp_headers_from_tools_encode_the_same_bytes() {
         assert_eq!(rust[name].1, hex, "{name}: Rust differs from lcm-gen C++");
         n += 1;
     }
-    assert_eq!(n, 4);
+    assert_eq!(n, 5);
     // The same run built the Python module and the Java jar.
     assert!(out.join("python/truetrack/imu_t.py").exists());
     assert!(

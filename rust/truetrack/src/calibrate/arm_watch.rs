@@ -162,6 +162,13 @@ pub fn crossing_line(c: &Crossing, configured_m: f64) -> String {
     )
 }
 
+/// Whether `est` is worth configuring in place of `configured_m`: within
+/// `arm_se` of itself (a share) and more than three standard errors from
+/// it.
+pub fn worth_configuring(est: &ArmEstimate, configured_m: f64, arm_se: f64) -> bool {
+    est.arm_se_m <= arm_se * est.arm_m && (est.arm_m - configured_m).abs() > 3.0 * est.arm_se_m
+}
+
 /// What the crossings give together, for the daemon's log at its stop.
 /// The config line is offered when the estimate is
 /// within `arm_se` of itself (a share) and more than three standard
@@ -176,7 +183,7 @@ pub fn summary_line(est: &ArmEstimate, configured_m: f64, arm_se: f64) -> String
         est.arm_se_m,
         100.0 * (est.arm_m / configured_m - 1.0)
     );
-    if est.arm_se_m <= arm_se * est.arm_m && (est.arm_m - configured_m).abs() > 3.0 * est.arm_se_m {
+    if worth_configuring(est, configured_m, arm_se) {
         line += &format!(
             "; `arm_m = {:.4}` in [controller.geometry] takes it (a tape measure decides if the \
              two disagree: wheels that slip over the obstacle read it short)",

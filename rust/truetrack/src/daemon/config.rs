@@ -26,6 +26,8 @@ pub struct Channels {
     pub wheel_cmd: String,
     /// `ff_status_t` out.
     pub ff_status: String,
+    /// `arm_estimate_t` out (the arm's watch, `watch.arm`).
+    pub arm: String,
 }
 
 impl Default for Channels {
@@ -39,6 +41,7 @@ impl Default for Channels {
             gyro: c::GYRO.into(),
             wheel_cmd: c::WHEEL_CMD.into(),
             ff_status: c::FF_STATUS.into(),
+            arm: c::ARM.into(),
         }
     }
 }
@@ -545,6 +548,7 @@ impl DaemonConfig {
             ("channels.gyro", &self.channels.gyro),
             ("channels.wheel_cmd", &self.channels.wheel_cmd),
             ("channels.ff_status", &self.channels.ff_status),
+            ("channels.arm", &self.channels.arm),
         ] {
             if v.is_empty() || v.contains('\0') {
                 return Err(format!("invalid `{k}`: `{v}`"));

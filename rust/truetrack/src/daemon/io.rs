@@ -138,6 +138,7 @@ impl Publisher {
         } else {
             let r = lcm.publish_into(&self.status, &step.status, &mut self.buf);
             self.count(r);
+            self.publish_found(lcm);
         }
     }
 
@@ -152,6 +153,15 @@ impl Publisher {
     pub fn flush_status(&mut self, lcm: &Lcm) {
         if let Some((_, status)) = self.pending.take() {
             let r = lcm.publish_into(&self.status, &status, &mut self.buf);
+            self.count(r);
+            self.publish_found(lcm);
+        }
+    }
+
+    /// Publish what the arm's watch found (rarely anything), after a
+    /// status rather than beside a command.
+    fn publish_found(&mut self, lcm: &Lcm) {
+        if let Some(r) = self.watch.as_mut().map(|w| w.publish_found(lcm)) {
             self.count(r);
         }
     }
@@ -480,7 +490,7 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
     // Before the RT thread and this one change their scheduling and CPUs,
     // which a thread inherits.
     let watch = if cfg.watch.arm {
-        Some(ArmFeed::start(cfg.controller.geometry)?)
+        Some(ArmFeed::start(cfg.controller.geometry, &cfg.channels.arm)?)
     } else {
         None
     };
@@ -717,7 +727,7 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
     publisher.publish(&lcm, &last);
     publisher.flush_status(&lcm);
     if let Some(w) = publisher.watch.take() {
-        for line in w.finish() {
+        for line in w.finish(&lcm) {
             eprintln!("truetrack: {line}");
         }
     }

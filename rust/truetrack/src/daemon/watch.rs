@@ -3,19 +3,26 @@
 //! to a thread of its own through a bounded queue that it only try-sends
 //! to (a full queue drops the step and counts it) and that the watch
 //! empties every 100 ms (so no send wakes it). The watch says what each
-//! crossing gave as it is found; at the stop the I/O thread says what
-//! they give together. A replay feeds the same watch in line.
+//! crossing gave as it is found, in the log and as an `arm_estimate_t`
+//! that it hands back for the I/O thread to publish (on
+//! `channels.arm`, after a step's status: the I/O thread owns LCM); at
+//! the stop the I/O thread says what they give together. A replay feeds
+//! the same watch in line.
 
 use std::thread::JoinHandle;
 use std::time::Duration;
 
 use anyhow::{Context, Result};
-use crossbeam_channel::{bounded, Sender, TryRecvError, TrySendError};
+use crossbeam_channel::{bounded, Receiver, Sender, TryRecvError, TrySendError};
+use lcm::{Channel, Lcm};
 use truetrack_core::{flags, Geometry};
+use truetrack_msgs::truetrack::ArmEstimateT;
 
 use super::supervisor::Step;
-use crate::calibrate::arm::{ArmError, ArmEstimate, Crossing};
-use crate::calibrate::arm_watch::{crossing_line, summary_line, ArmWatch, Observation};
+use crate::calibrate::arm::{self, ArmError, ArmEstimate, Crossing};
+use crate::calibrate::arm_watch::{
+    crossing_line, summary_line, worth_configuring, ArmWatch, Observation,
+};
 use crate::calibrate::ARM_SE;
 
 /// What a published step says to the watch.
@@ -65,6 +72,40 @@ pub fn apply(w: &mut ArmWatch, s: Seen) -> Vec<Crossing> {
     }
 }
 
+/// The message for crossing `c`, the last of `all` (every crossing so
+/// far), completed by the step at `utime` (µs), for a rover configured
+/// with an arm of `configured_m`.
+pub fn message(c: &Crossing, all: &[Crossing], configured_m: f64, utime: i64) -> ArmEstimateT {
+    let (arm_m, arm_se_m, suggested) = match arm::combine(all.to_vec(), None) {
+        Ok(est) => (
+            est.arm_m,
+            est.arm_se_m,
+            worth_configuring(&est, configured_m, ARM_SE),
+        ),
+        Err(_) => (f64::NAN, f64::NAN, false),
+    };
+    ArmEstimateT {
+        utime,
+        side: c.side as i8,
+        relief_m: c.relief_m,
+        crossing_arm_m: c.arm_m,
+        crossing_arm_se_m: c.arm_se_m(),
+        crossings: all.len() as i32,
+        arm_m,
+        arm_se_m,
+        configured_arm_m: configured_m,
+        suggested,
+    }
+}
+
+/// The utime of what a step showed, if it has one.
+fn utime(s: &Seen) -> Option<i64> {
+    match s {
+        Seen::Step(o) | Seen::Restart(o) => Some(o.utime),
+        Seen::End | Seen::Nothing => None,
+    }
+}
+
 /// Queue between the I/O thread and the watch's thread, steps: 16 s at
 /// the trigger's 250 Hz ceiling.
 const QUEUE: usize = 4096;
@@ -72,9 +113,15 @@ const QUEUE: usize = 4096;
 /// How often the watch's thread empties the queue.
 const POLL: Duration = Duration::from_millis(100);
 
+/// Messages the watch's thread holds for the I/O thread (one a crossing;
+/// more than this unpublished means the I/O thread is not publishing).
+const FOUND: usize = 64;
+
 /// The watch's thread, fed by the I/O thread.
 pub struct ArmFeed {
     tx: Sender<Seen>,
+    found: Receiver<ArmEstimateT>,
+    channel: Channel,
     thread: JoinHandle<Result<ArmEstimate, ArmError>>,
     configured_m: f64,
     /// Steps the full queue dropped.
@@ -82,16 +129,30 @@ pub struct ArmFeed {
 }
 
 impl ArmFeed {
-    /// Start the thread for a rover of geometry `g`. It inherits the
-    /// calling thread's scheduling and CPUs: start it before either is
-    /// changed.
-    pub fn start(g: Geometry) -> Result<Self> {
+    /// Start the thread for a rover of geometry `g`, its messages for
+    /// `channel`. It inherits the calling thread's scheduling and CPUs:
+    /// start it before either is changed.
+    pub fn start(g: Geometry, channel: &str) -> Result<Self> {
+        let channel = Channel::new(channel)?;
         let (tx, rx) = bounded::<Seen>(QUEUE);
+        let (found_tx, found) = bounded::<ArmEstimateT>(FOUND);
         let configured_m = g.arm_m;
         let thread = std::thread::Builder::new()
             .name("truetrack-arm".into())
             .spawn(move || {
                 let mut w = ArmWatch::new(g);
+                let mut last_utime = 0;
+                let say = |w: &ArmWatch, found: Vec<Crossing>, at: i64| {
+                    let all = w.crossings();
+                    let first = all.len() - found.len();
+                    for (k, c) in found.iter().enumerate() {
+                        eprintln!("truetrack: {}", crossing_line(c, configured_m));
+                        let m = message(c, &all[..=first + k], configured_m, at);
+                        // A full queue: the I/O thread has stopped
+                        // publishing; the log has the line.
+                        let _ = found_tx.try_send(m);
+                    }
+                };
                 // Polled, never waited on: a receiver blocked on the queue
                 // would have every try-send wake it (a futex call on the I/O
                 // thread, and a thread taking a core just as the command's
@@ -101,12 +162,21 @@ impl ArmFeed {
                     loop {
                         match rx.try_recv() {
                             Ok(s) => {
-                                for c in apply(&mut w, s) {
-                                    eprintln!("truetrack: {}", crossing_line(&c, configured_m));
+                                last_utime = utime(&s).unwrap_or(last_utime);
+                                let c = apply(&mut w, s);
+                                if !c.is_empty() {
+                                    say(&w, c, last_utime);
                                 }
                             }
                             Err(TryRecvError::Empty) => break,
-                            Err(TryRecvError::Disconnected) => return w.finish(),
+                            Err(TryRecvError::Disconnected) => {
+                                // The open stretch's crossings, then all.
+                                let c = w.end();
+                                if !c.is_empty() {
+                                    say(&w, c, last_utime);
+                                }
+                                return w.finish();
+                            }
                         }
                     }
                 }
@@ -114,10 +184,19 @@ impl ArmFeed {
             .context("starting the arm's watch")?;
         Ok(Self {
             tx,
+            found,
+            channel,
             thread,
             configured_m,
             dropped: 0,
         })
+    }
+
+    /// Publish what the watch has found since the last call (rarely
+    /// anything: one message a crossing), without allocating. Returns the
+    /// last publishing failure.
+    pub fn publish_found(&mut self, lcm: &Lcm) -> lcm::Result<()> {
+        publish_all(lcm, &self.channel, &self.found)
     }
 
     /// Hand over a published step (never blocks).
@@ -130,10 +209,13 @@ impl ArmFeed {
         }
     }
 
-    /// Stop the thread; what every crossing gives, as lines for the log.
-    pub fn finish(self) -> Vec<String> {
+    /// Stop the thread, publish what it found last, and say what every
+    /// crossing gives, as lines for the log.
+    pub fn finish(self, lcm: &Lcm) -> Vec<String> {
         let Self {
             tx,
+            found,
+            channel,
             thread,
             configured_m,
             dropped,
@@ -145,13 +227,32 @@ impl ArmFeed {
                 "warning: the arm's watch missed {dropped} steps (its queue was full)"
             ));
         }
-        match thread.join() {
+        let joined = thread.join();
+        if let Err(e) = publish_all(lcm, &channel, &found) {
+            lines.push(format!(
+                "warning: publishing the arm's estimate failed ({e})"
+            ));
+        }
+        match joined {
             Ok(Ok(est)) => lines.push(summary_line(&est, configured_m, ARM_SE)),
             Ok(Err(_)) => {}
             Err(_) => lines.push("warning: the arm's watch stopped (it panicked)".into()),
         }
         lines
     }
+}
+
+/// Publish every message waiting in `found` on `channel`, without
+/// allocating; the last failure.
+fn publish_all(lcm: &Lcm, channel: &Channel, found: &Receiver<ArmEstimateT>) -> lcm::Result<()> {
+    let mut buf = [0u8; 128];
+    let mut result = Ok(());
+    while let Ok(m) = found.try_recv() {
+        if let Err(e) = lcm.publish_into(channel, &m, &mut buf) {
+            result = Err(e);
+        }
+    }
+    result
 }
 
 #[cfg(test)]
@@ -190,5 +291,46 @@ mod tests {
             Seen::End
         );
         assert_eq!(seen(&step(flags::INPUT_REJECTED, None)), Seen::Nothing);
+    }
+
+    /// Each crossing's message says what that crossing gives and what all
+    /// of them so far give together, as the stop's summary does; whether
+    /// the arm is worth configuring follows the summary's rule.
+    #[test]
+    fn the_message_is_the_crossing_and_the_combination() {
+        use crate::calibrate::arm::tests::drive;
+        use truetrack_msgs::Message;
+        let g = Geometry::ORYX2;
+        let mut steps = drive(0.32, 1, 0);
+        steps.extend(drive(0.32, 0, 1));
+        let est = arm::estimate(&g, &steps).unwrap();
+        assert_eq!(est.crossings.len(), 2);
+        let (first, second) = (&est.crossings[0], &est.crossings[1]);
+        let m1 = message(first, &est.crossings[..1], g.arm_m, 7);
+        assert_eq!(
+            (m1.utime, i64::from(m1.side), m1.crossings),
+            (7, first.side as i64, 1)
+        );
+        assert_eq!((m1.crossing_arm_m, m1.arm_m), (first.arm_m, first.arm_m));
+        assert_eq!(m1.crossing_arm_se_m, first.arm_se_m());
+        assert_eq!(m1.arm_se_m, first.arm_se_m());
+        assert_eq!(
+            (m1.relief_m, m1.configured_arm_m),
+            (first.relief_m, g.arm_m)
+        );
+        let m2 = message(second, &est.crossings, g.arm_m, 9);
+        assert_eq!((m2.side as usize, m2.crossings), (second.side, 2));
+        assert_eq!(m2.crossing_arm_m, second.arm_m);
+        assert_eq!((m2.arm_m, m2.arm_se_m), (est.arm_m, est.arm_se_m));
+        // 0.32 m against the config's 0.33 m: far beyond three standard
+        // errors, and precise; against itself, not worth a line.
+        assert!(m2.suggested, "{m2:?}");
+        assert!(!message(second, &est.crossings, est.arm_m, 9).suggested);
+        assert_eq!(
+            m2.suggested,
+            summary_line(&est, g.arm_m, ARM_SE).contains("takes it")
+        );
+        // The message fits the buffer it is published from.
+        assert!(m2.encoded_size() <= 128);
     }
 }
