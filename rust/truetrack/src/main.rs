@@ -161,7 +161,7 @@ struct ReplayArgs {
     /// The log to replay.
     #[arg(long)]
     log: PathBuf,
-    /// Where to write the inputs with the new commands and statuses.
+    /// Where to write the inputs with the new commands, statuses and arm estimates.
     #[arg(long)]
     out: PathBuf,
     /// Config file (TOML).
@@ -241,36 +241,20 @@ fn main() -> Result<()> {
             let watchdog = |flags: i32| flags as u32 & truetrack_core::flags::WATCHDOG != 0;
             let mut new = Vec::new();
             // The arm's watch, as the live daemon runs it (in line here).
-            let configured_arm = cfg.controller.geometry.arm_m;
             let mut arm = cfg
                 .watch
                 .arm
-                .then(|| calibrate::arm_watch::ArmWatch::new(cfg.controller.geometry));
-            let s = daemon::replay::replay(&cfg, &a.log, &a.out, |step| {
-                if !watchdog(step.status.flags) {
+                .then(|| daemon::watch::InlineWatch::new(cfg.controller.geometry));
+            let s = daemon::replay::replay_watched(&cfg, &a.log, &a.out, |step| {
+                if let Some(step) = step.filter(|s| !watchdog(s.status.flags)) {
                     new.push(step.cmd.velocity.map(f64::to_bits))
                 }
-                if let Some(w) = &mut arm {
-                    for c in daemon::watch::apply(w, daemon::watch::seen(step)) {
-                        eprintln!(
-                            "replay: {}",
-                            calibrate::arm_watch::crossing_line(&c, configured_arm)
-                        );
-                    }
-                }
+                // The log's last stretch ends with it (`None`).
+                arm.as_mut()
+                    .map_or_else(Vec::new, |w| w.see(step, "replay"))
             })?;
-            // The log's last stretch ends with it.
-            for c in arm.as_mut().map(|w| w.end()).unwrap_or_default() {
-                eprintln!(
-                    "replay: {}",
-                    calibrate::arm_watch::crossing_line(&c, configured_arm)
-                );
-            }
-            if let Some(Ok(est)) = arm.map(|w| w.finish()) {
-                eprintln!(
-                    "replay: {}",
-                    calibrate::arm_watch::summary_line(&est, configured_arm, calibrate::ARM_SE)
-                );
+            if let Some(line) = arm.and_then(|w| w.finish()) {
+                eprintln!("replay: {line}");
             }
             let secs = t.elapsed().as_secs_f64();
             eprintln!(

@@ -9,7 +9,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use lcm::{LogWriter, Message};
-use truetrack_msgs::truetrack::{DriveCmdT, GyroT, ImuT, RockerT, WheelStateT};
+use truetrack_msgs::truetrack::{ArmEstimateT, DriveCmdT, GyroT, ImuT, RockerT, WheelStateT};
 
 use super::arrival::{ArrivalCheck, HELD_UP_NS};
 use super::config::{DaemonConfig, TriggerMode};
@@ -293,6 +293,21 @@ fn write_step(
     Ok(())
 }
 
+/// Write each of `msgs` on `channel` at `timestamp`.
+fn write_all<M: Message>(
+    out: &mut LogWriter,
+    timestamp: i64,
+    channel: &str,
+    msgs: &[M],
+    buf: &mut [u8],
+) -> Result<()> {
+    for m in msgs {
+        let n = m.encode_into(buf)?;
+        out.write(timestamp, channel, &buf[..n])?;
+    }
+    Ok(())
+}
+
 /// Replay `input` into `output`, calling `on_step` with each step. With
 /// the sensor trigger, the watchdog's steps (the IMU quiet for `stale_s`)
 /// are replayed at the times they fall due; the live daemon makes them a
@@ -305,15 +320,37 @@ pub fn replay(
     output: &Path,
     mut on_step: impl FnMut(&Step),
 ) -> Result<ReplayStats> {
+    replay_watched(cfg, input, output, |step| {
+        if let Some(step) = step {
+            on_step(step);
+        }
+        Vec::new()
+    })
+}
+
+/// [`replay`], with the arm's watch: `on_step` is called with each step
+/// and, with `None`, once after the last; the messages it returns (the
+/// crossings the arm's watch completed) are written on `channels.arm`
+/// after that step's status (the last ones at the last step's time). The
+/// log's own messages on `channels.arm`, like its commands and statuses,
+/// are the recorded daemon's, and are not copied.
+pub fn replay_watched(
+    cfg: &DaemonConfig,
+    input: &Path,
+    output: &Path,
+    mut on_step: impl FnMut(Option<&Step>) -> Vec<ArmEstimateT>,
+) -> Result<ReplayStats> {
     let mut sup = Supervisor::new(cfg)
         .map_err(|e| anyhow::anyhow!("invalid `controller.{}`: {}", e.key, e.reason))?;
     let mut log = crate::logs::events(input)?;
     let mut out =
         LogWriter::create(output).with_context(|| format!("writing {}", output.display()))?;
-    let (cmd_ch, st_ch) = (
+    let (cmd_ch, st_ch, arm_ch) = (
         cfg.channels.wheel_cmd.as_str(),
         cfg.channels.ff_status.as_str(),
+        cfg.channels.arm.as_str(),
     );
+    let mut last_at = 0;
     let mut stats = ReplayStats::default();
     let mut buf = [0u8; 512];
     let mut first_at: Option<i64> = None;
@@ -329,7 +366,10 @@ pub fn replay(
         };
         stats.events += 1;
         let held_up = hold_ups.see(offset, ev.channel, ev.timestamp, ev.data);
-        if ev.channel == cmd_ch.as_bytes() || ev.channel == st_ch.as_bytes() {
+        if [cmd_ch, st_ch, arm_ch]
+            .iter()
+            .any(|c| ev.channel == c.as_bytes())
+        {
             continue;
         }
         out.write_bytes(ev.timestamp, ev.channel, ev.data)?;
@@ -371,7 +411,8 @@ pub fn replay(
                 Some(step) => {
                     write_step(&mut out, t / 1000, cmd_ch, st_ch, &step, &mut buf)?;
                     stats.steps += 1;
-                    on_step(&step);
+                    last_at = t / 1000;
+                    write_all(&mut out, last_at, arm_ch, &on_step(Some(&step)), &mut buf)?;
                 }
                 None if cfg.trigger.mode == TriggerMode::Sensor => break,
                 None => {}
@@ -394,9 +435,12 @@ pub fn replay(
             step.status.compute_time_us = ((monotonic_ns() - t0) as f64 * 1e-3) as f32;
             write_step(&mut out, ev.timestamp, cmd_ch, st_ch, &step, &mut buf)?;
             stats.steps += 1;
-            on_step(&step);
+            last_at = ev.timestamp;
+            let found = on_step(Some(&step));
+            write_all(&mut out, last_at, arm_ch, &found, &mut buf)?;
         }
     }
+    write_all(&mut out, last_at, arm_ch, &on_step(None), &mut buf)?;
     stats.rejected = sup.rejected();
     out.finish()?;
     Ok(stats)

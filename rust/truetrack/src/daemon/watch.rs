@@ -98,6 +98,68 @@ pub fn message(c: &Crossing, all: &[Crossing], configured_m: f64, utime: i64) ->
     }
 }
 
+/// Say in the log what each of `found` (the crossings `w` completed
+/// last, at `utime`) gives, each line after `who: `; their messages.
+fn announce(
+    w: &ArmWatch,
+    found: &[Crossing],
+    configured_m: f64,
+    utime: i64,
+    who: &str,
+) -> Vec<ArmEstimateT> {
+    let all = w.crossings();
+    let first = all.len() - found.len();
+    found
+        .iter()
+        .enumerate()
+        .map(|(k, c)| {
+            eprintln!("{who}: {}", crossing_line(c, configured_m));
+            message(c, &all[..=first + k], configured_m, utime)
+        })
+        .collect()
+}
+
+/// The arm's watch in line with the steps, as a replay runs it: the same
+/// crossings, lines and messages as the daemon's thread.
+pub struct InlineWatch {
+    w: ArmWatch,
+    configured_m: f64,
+    last_utime: i64,
+}
+
+impl InlineWatch {
+    /// A watch over a rover of geometry `g`.
+    pub fn new(g: Geometry) -> Self {
+        Self {
+            w: ArmWatch::new(g),
+            configured_m: g.arm_m,
+            last_utime: 0,
+        }
+    }
+
+    /// A step, or with `None` the end of the steps: the messages for the
+    /// crossings it completes, whose lines go to the log after `who: `.
+    pub fn see(&mut self, step: Option<&Step>, who: &str) -> Vec<ArmEstimateT> {
+        let found = match step.map(seen) {
+            Some(s) => {
+                self.last_utime = utime(&s).unwrap_or(self.last_utime);
+                apply(&mut self.w, s)
+            }
+            None => self.w.end(),
+        };
+        if found.is_empty() {
+            return Vec::new();
+        }
+        announce(&self.w, &found, self.configured_m, self.last_utime, who)
+    }
+
+    /// What every crossing gives, as the line for the log, if any.
+    pub fn finish(self) -> Option<String> {
+        let est = self.w.finish().ok()?;
+        Some(summary_line(&est, self.configured_m, ARM_SE))
+    }
+}
+
 /// The utime of what a step showed, if it has one.
 fn utime(s: &Seen) -> Option<i64> {
     match s {
@@ -143,11 +205,7 @@ impl ArmFeed {
                 let mut w = ArmWatch::new(g);
                 let mut last_utime = 0;
                 let say = |w: &ArmWatch, found: Vec<Crossing>, at: i64| {
-                    let all = w.crossings();
-                    let first = all.len() - found.len();
-                    for (k, c) in found.iter().enumerate() {
-                        eprintln!("truetrack: {}", crossing_line(c, configured_m));
-                        let m = message(c, &all[..=first + k], configured_m, at);
+                    for m in announce(w, &found, configured_m, at, "truetrack") {
                         // A full queue: the I/O thread has stopped
                         // publishing; the log has the line.
                         let _ = found_tx.try_send(m);
