@@ -119,8 +119,9 @@ fn announce(
         .collect()
 }
 
-/// The arm's watch in line with the steps, as a replay runs it: the same
-/// crossings, lines and messages as the daemon's thread.
+/// The arm's watch over the steps in order: its crossings, their lines
+/// and their messages. A replay runs it in line; the daemon on its own
+/// thread ([`ArmFeed`]).
 pub struct InlineWatch {
     w: ArmWatch,
     configured_m: f64,
@@ -140,7 +141,12 @@ impl InlineWatch {
     /// A step, or with `None` the end of the steps: the messages for the
     /// crossings it completes, whose lines go to the log after `who: `.
     pub fn see(&mut self, step: Option<&Step>, who: &str) -> Vec<ArmEstimateT> {
-        let found = match step.map(seen) {
+        self.take(step.map(seen), who)
+    }
+
+    /// [`InlineWatch::see`] of what a step showed.
+    fn take(&mut self, s: Option<Seen>, who: &str) -> Vec<ArmEstimateT> {
+        let found = match s {
             Some(s) => {
                 self.last_utime = utime(&s).unwrap_or(self.last_utime);
                 apply(&mut self.w, s)
@@ -153,10 +159,16 @@ impl InlineWatch {
         announce(&self.w, &found, self.configured_m, self.last_utime, who)
     }
 
+    /// What every crossing gives.
+    fn estimate(self) -> Result<ArmEstimate, ArmError> {
+        self.w.finish()
+    }
+
     /// What every crossing gives, as the line for the log, if any.
     pub fn finish(self) -> Option<String> {
-        let est = self.w.finish().ok()?;
-        Some(summary_line(&est, self.configured_m, ARM_SE))
+        let configured_m = self.configured_m;
+        let est = self.estimate().ok()?;
+        Some(summary_line(&est, configured_m, ARM_SE))
     }
 }
 
@@ -202,12 +214,11 @@ impl ArmFeed {
         let thread = std::thread::Builder::new()
             .name("truetrack-arm".into())
             .spawn(move || {
-                let mut w = ArmWatch::new(g);
-                let mut last_utime = 0;
-                let say = |w: &ArmWatch, found: Vec<Crossing>, at: i64| {
-                    for m in announce(w, &found, configured_m, at, "truetrack") {
-                        // A full queue: the I/O thread has stopped
-                        // publishing; the log has the line.
+                let mut w = InlineWatch::new(g);
+                // A full queue: the I/O thread has stopped publishing; the
+                // log has the lines.
+                let hand_back = |found: Vec<ArmEstimateT>| {
+                    for m in found {
                         let _ = found_tx.try_send(m);
                     }
                 };
@@ -219,21 +230,12 @@ impl ArmFeed {
                     std::thread::sleep(POLL);
                     loop {
                         match rx.try_recv() {
-                            Ok(s) => {
-                                last_utime = utime(&s).unwrap_or(last_utime);
-                                let c = apply(&mut w, s);
-                                if !c.is_empty() {
-                                    say(&w, c, last_utime);
-                                }
-                            }
+                            Ok(s) => hand_back(w.take(Some(s), "truetrack")),
                             Err(TryRecvError::Empty) => break,
                             Err(TryRecvError::Disconnected) => {
                                 // The open stretch's crossings, then all.
-                                let c = w.end();
-                                if !c.is_empty() {
-                                    say(&w, c, last_utime);
-                                }
-                                return w.finish();
+                                hand_back(w.take(None, "truetrack"));
+                                return w.estimate();
                             }
                         }
                     }
