@@ -278,19 +278,21 @@ impl<'c> HoldUps<'c> {
     }
 }
 
+/// Write a step's command and status, and the arm's watch's messages it
+/// completed (`found`), on the command, status and arm channels `ch`.
 fn write_step(
     out: &mut LogWriter,
     timestamp: i64,
-    cmd_ch: &str,
-    st_ch: &str,
+    ch: [&str; 3],
     step: &Step,
+    found: &[ArmEstimateT],
     buf: &mut [u8],
 ) -> Result<()> {
     let n = step.cmd.encode_into(buf)?;
-    out.write(timestamp, cmd_ch, &buf[..n])?;
+    out.write(timestamp, ch[0], &buf[..n])?;
     let n = step.status.encode_into(buf)?;
-    out.write(timestamp, st_ch, &buf[..n])?;
-    Ok(())
+    out.write(timestamp, ch[1], &buf[..n])?;
+    write_all(out, timestamp, ch[2], found, buf)
 }
 
 /// Write each of `msgs` on `channel` at `timestamp`.
@@ -350,6 +352,7 @@ pub fn replay_watched(
         cfg.channels.ff_status.as_str(),
         cfg.channels.arm.as_str(),
     );
+    let outputs = [cmd_ch, st_ch, arm_ch];
     let mut last_at = 0;
     let mut stats = ReplayStats::default();
     let mut buf = [0u8; 512];
@@ -366,10 +369,8 @@ pub fn replay_watched(
         };
         stats.events += 1;
         let held_up = hold_ups.see(offset, ev.channel, ev.timestamp, ev.data);
-        if [cmd_ch, st_ch, arm_ch]
-            .iter()
-            .any(|c| ev.channel == c.as_bytes())
-        {
+        let ch = ev.channel;
+        if ch == cmd_ch.as_bytes() || ch == st_ch.as_bytes() || ch == arm_ch.as_bytes() {
             continue;
         }
         out.write_bytes(ev.timestamp, ev.channel, ev.data)?;
@@ -409,10 +410,10 @@ pub fn replay_watched(
             };
             match sup.input(&input) {
                 Some(step) => {
-                    write_step(&mut out, t / 1000, cmd_ch, st_ch, &step, &mut buf)?;
-                    stats.steps += 1;
                     last_at = t / 1000;
-                    write_all(&mut out, last_at, arm_ch, &on_step(Some(&step)), &mut buf)?;
+                    let found = on_step(Some(&step));
+                    write_step(&mut out, last_at, outputs, &step, &found, &mut buf)?;
+                    stats.steps += 1;
                 }
                 None if cfg.trigger.mode == TriggerMode::Sensor => break,
                 None => {}
@@ -433,11 +434,10 @@ pub fn replay_watched(
         };
         if let Some(mut step) = sup.input(&input) {
             step.status.compute_time_us = ((monotonic_ns() - t0) as f64 * 1e-3) as f32;
-            write_step(&mut out, ev.timestamp, cmd_ch, st_ch, &step, &mut buf)?;
-            stats.steps += 1;
             last_at = ev.timestamp;
             let found = on_step(Some(&step));
-            write_all(&mut out, last_at, arm_ch, &found, &mut buf)?;
+            write_step(&mut out, last_at, outputs, &step, &found, &mut buf)?;
+            stats.steps += 1;
         }
     }
     write_all(&mut out, last_at, arm_ch, &on_step(None), &mut buf)?;
