@@ -368,14 +368,21 @@ fn rt_thread_allocates_nothing_in_steady_state_or_on_fault_paths() {
 }
 
 /// Steps and IMU samples caught awake, over `seconds` of paced inputs at
-/// `hz` (rocker, drive, wheel state and IMU each period, as from a rover).
-fn paced(hz: f64, seconds: f64, anticipate_ns: i64) -> (u64, u64) {
+/// `hz` (rocker, drive, wheel state and IMU each period, as from a rover),
+/// with the feeder's timer slack at `slack_ns` (the RT thread starts with
+/// it too, as a thread inherits its creator's).
+fn paced(hz: f64, seconds: f64, anticipate_ns: i64, slack_ns: u64) -> (u64, u64) {
+    let inherited = timer_slack();
+    set_timer_slack(slack_ns);
     let mut cfg = DaemonConfig::default();
     cfg.trigger.max_rate_hz = 1e9;
     let sensor = (TriggerMode::Sensor, Inject::default(), 0, anticipate_ns);
     let (rt, mut f, stop) = rig(&cfg, 1024, 1 << 16, sensor);
     let counters = f.counters.clone();
-    let handle = std::thread::spawn(move || rt.run());
+    let handle = std::thread::spawn(move || {
+        rt.run();
+        timer_slack()
+    });
     let period_ns = (1e9 / hz) as i64;
     let start = truetrack::daemon::os::monotonic_ns();
     let n = (hz * seconds) as i64;
@@ -387,19 +394,47 @@ fn paced(hz: f64, seconds: f64, anticipate_ns: i64) -> (u64, u64) {
     std::thread::sleep(Duration::from_millis(50));
     stop.store(true, Ordering::SeqCst);
     f.wake_rt.notify();
-    handle.join().unwrap();
+    let rt_slack = handle.join().unwrap();
     f.collect();
+    set_timer_slack(inherited);
+    assert!(!counters.slack_failed.load(Ordering::Relaxed));
+    assert_eq!(rt_slack, 1, "the RT thread's timer slack, ns");
     (
         f.seen.published,
         counters.anticipated.load(Ordering::Relaxed),
     )
 }
 
+/// The calling thread's timer slack, ns.
+fn timer_slack() -> u64 {
+    // SAFETY: PR_GET_TIMERSLACK takes no argument and touches no memory.
+    let rc = unsafe { libc::prctl(libc::PR_GET_TIMERSLACK) };
+    assert!(
+        rc > 0,
+        "PR_GET_TIMERSLACK: {}",
+        std::io::Error::last_os_error()
+    );
+    rc as u64
+}
+
+/// Set the calling thread's timer slack, ns.
+fn set_timer_slack(ns: u64) {
+    // SAFETY: PR_SET_TIMERSLACK takes one integer and touches no memory.
+    let rc = unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, ns as libc::c_ulong) };
+    assert_eq!(
+        rc,
+        0,
+        "PR_SET_TIMERSLACK: {}",
+        std::io::Error::last_os_error()
+    );
+    assert_eq!(timer_slack(), ns);
+}
+
 #[test]
 fn at_a_steady_rate_the_rt_thread_is_awake_for_each_imu_sample() {
     let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     // 200 Hz for 2 s. Awake for a sample: the hand-over costs no wake-up.
-    let (steps, caught) = paced(200.0, 2.0, ANTICIPATE_NS);
+    let (steps, caught) = paced(200.0, 2.0, ANTICIPATE_NS, 50_000);
     println!("anticipation on: {caught} of {steps} samples caught awake");
     assert!(steps >= 390, "{steps} steps");
     // The first samples set the period, and the feeder's own timer is as
@@ -409,7 +444,23 @@ fn at_a_steady_rate_the_rt_thread_is_awake_for_each_imu_sample() {
         caught as f64 >= steps as f64 / 3.0,
         "{caught} of {steps} samples caught awake"
     );
-    let (steps, caught) = paced(200.0, 1.0, 0);
+    let (steps, caught) = paced(200.0, 1.0, 0, 50_000);
     assert!(steps >= 190, "{steps} steps");
     assert_eq!(caught, 0, "anticipation off, yet {caught} samples caught");
+}
+
+#[test]
+fn under_a_coarse_timer_slack_the_rt_thread_is_still_awake_for_the_samples() {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    // Half a millisecond of slack, inherited by every thread (as from a
+    // service manager's setting): each timed wake-up may come up to that
+    // late, ten times the window's ±50 µs. The feeder's samples jitter by
+    // it; the RT thread lowers its own and learns what lateness is left.
+    let (steps, caught) = paced(200.0, 2.0, ANTICIPATE_NS, 500_000);
+    println!("0.5 ms of timer slack: {caught} of {steps} samples caught awake");
+    assert!(steps >= 390, "{steps} steps");
+    assert!(
+        caught as f64 >= steps as f64 / 3.0,
+        "{caught} of {steps} samples caught awake"
+    );
 }

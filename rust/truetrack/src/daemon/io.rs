@@ -767,6 +767,12 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
              tried again (rt.pin_while_anticipating)"
         );
     }
+    if counters.slack_failed.load(Ordering::Relaxed) {
+        eprintln!(
+            "truetrack: warning: the RT thread's timer slack could not be lowered: its timed \
+             wake-ups may come late"
+        );
+    }
     match failure {
         Some(why) => bail!("{why}; published zero and stopped"),
         None => Ok(()),

@@ -257,6 +257,21 @@ pub fn set_cpus(tid: libc::pid_t, set: &libc::cpu_set_t) -> io::Result<()> {
     }
 }
 
+/// Make the calling thread's timed waits end on time: a timer slack of
+/// 1 ns (the least Linux allows; 0 would restore the inherited default).
+/// A normal thread inherits its parent's slack, 50 µs by default and more
+/// under some service managers, by which the kernel may delay each timed
+/// wake-up to merge it with others. SCHED_FIFO threads have none already.
+pub fn set_least_timer_slack() -> io::Result<()> {
+    // SAFETY: PR_SET_TIMERSLACK takes one integer argument and touches no
+    // memory of ours.
+    if unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong) } == 0 {
+        Ok(())
+    } else {
+        Err(io::Error::last_os_error())
+    }
+}
+
 /// Apply the real-time settings to the calling thread, once, at start.
 /// Returns one warning per setting that could not be applied.
 pub fn apply_rt(priority: i32, cpu: Option<usize>, lock_memory: bool) -> Vec<String> {

@@ -9,7 +9,7 @@ use std::sync::Arc;
 use crossbeam_channel::{Receiver, Sender, TrySendError};
 
 use super::config::TriggerMode;
-use super::os::{monotonic_ns, one_cpu, set_cpus, sleep_until, Wake};
+use super::os::{self, monotonic_ns, one_cpu, set_cpus, sleep_until, Wake};
 use super::supervisor::{Input, Step, Supervisor};
 
 /// A step on its way to be published, with how long it took.
@@ -40,6 +40,8 @@ pub struct Counters {
     pub pins: AtomicU64,
     /// Pinning them failed (and is no longer tried).
     pub pin_failed: AtomicBool,
+    /// The RT thread's timer slack could not be set to the least.
+    pub slack_failed: AtomicBool,
 }
 
 /// When the next IMU sample should arrive, from the last ones, so that the
@@ -55,9 +57,11 @@ pub struct Counters {
 /// period). An arrival off by more than half a period (a lost sample, a
 /// new rate) restarts the grid on it.
 ///
-/// A timed sleep ends late (timer slack, and a virtual machine's timer:
-/// 150-200 µs here), so the thread also learns by how much its own wake-ups
-/// overshoot and asks for that much earlier.
+/// A timed sleep ends late (a virtual machine's timer: 150-200 µs here;
+/// the RT loop sets its own timer slack to the least at start), so the
+/// thread also learns by how much its own wake-ups overshoot and asks for
+/// that much earlier: from the sleeps its timer ended, and from those a
+/// sample ended after the time asked (see [`Anticipation::waited`]).
 #[derive(Debug, Clone, Copy)]
 pub struct Anticipation {
     max_ns: i64,
@@ -153,8 +157,20 @@ impl Anticipation {
         from - self.late_ns
     }
 
-    /// A timed sleep asked for `asked` ended (by its timeout) at `woke`.
-    pub fn woke(&mut self, asked: i64, woke: i64) {
+    /// A timed sleep asked to end at `asked` ended at `woke`, by an input
+    /// (`by_input`) or by its timeout. A timeout gives the timer's
+    /// lateness; an input after `asked` a lower bound of it (the timer
+    /// had not fired yet). Counting timeouts only would never learn a
+    /// lateness that lets every sample come first: the thread would then
+    /// never be awake for one.
+    pub fn waited(&mut self, asked: i64, woke: i64, by_input: bool) {
+        if !by_input || woke > asked {
+            self.woke(asked, woke);
+        }
+    }
+
+    /// A timed sleep asked for `asked` was late until `woke`.
+    fn woke(&mut self, asked: i64, woke: i64) {
         let cap = self.period_ns / 4;
         let late = (woke - asked).clamp(0, cap);
         self.late_ns = (self.late_ns + (late - self.late_ns) / 8).clamp(0, cap);
@@ -366,6 +382,11 @@ impl RtLoop {
 
     /// Run until stopped.
     pub fn run(mut self) -> Supervisor {
+        // The timed waits (the timer trigger's period, the anticipation's
+        // wake-up) end when asked, not up to the inherited slack later.
+        if os::set_least_timer_slack().is_err() {
+            self.counters.slack_failed.store(true, Ordering::Relaxed);
+        }
         let mut deadline = monotonic_ns() + self.period_ns;
         while !self.stop.load(Ordering::Acquire) {
             match self.mode {
@@ -415,9 +436,7 @@ impl RtLoop {
                         let asked = self.anticipation.sleep_until(from);
                         if now < asked {
                             arrived = self.wake_rt.wait_timeout_ns(asked - now) > 0;
-                            if !arrived {
-                                self.anticipation.woke(asked, monotonic_ns());
-                            }
+                            self.anticipation.waited(asked, monotonic_ns(), arrived);
                         }
                         self.counters.rt_awake.store(true, Ordering::Relaxed);
                         while !arrived && monotonic_ns() < to {
@@ -606,19 +625,61 @@ mod tests {
         );
     }
 
+    /// A timer that always fires `late_ns` after the time asked, samples
+    /// on a 200 Hz grid reaching the thread 60 µs after they arrive, and
+    /// the RT loop's wait: asleep until its timer or the sample, whichever
+    /// is first. Returns how many of `n` samples found it awake.
+    fn awake_for(a: &mut Anticipation, mut t: i64, late_ns: i64, n: usize) -> usize {
+        let mut awake = 0;
+        for _ in 0..n {
+            t += 5_000_000;
+            let (from, to) = a.window().unwrap();
+            let asked = a.sleep_until(from);
+            let timer = asked + late_ns;
+            let input = t + 60_000;
+            a.waited(asked, timer.min(input), input < timer);
+            let caught = timer < input && input <= to;
+            awake += usize::from(caught);
+            a.caught = caught;
+            a.arrived(t, input);
+        }
+        awake
+    }
+
+    #[test]
+    fn a_timer_late_enough_for_every_sample_to_come_first_is_learned() {
+        // 600 µs late: past the window's far end (±50 µs and the 60 µs
+        // hand-over), so at first each sample ends the sleep.
+        let mut a = Anticipation::new(1_000_000);
+        let t = feed(&mut a, 0, 5_000_000, 0, 20);
+        let first = awake_for(&mut a, t, 600_000, 40);
+        let then = awake_for(&mut a, t + 40 * 5_000_000, 600_000, 200);
+        assert!(first < 40, "awake at once: {first}");
+        assert_eq!(then, 200, "learned: awake for every sample");
+        let early = 1_000 - a.sleep_until(1_000);
+        assert!((550_000..=610_000).contains(&early), "{early}");
+        // Samples that always come before the time asked tell nothing.
+        let mut b = Anticipation::new(1_000_000);
+        feed(&mut b, 0, 5_000_000, 0, 20);
+        for _ in 0..100 {
+            b.waited(1_000_000, 900_000, true);
+        }
+        assert_eq!(b.sleep_until(1_000), 1_000);
+    }
+
     #[test]
     fn late_wake_ups_are_asked_for_earlier() {
         let mut a = Anticipation::new(250_000);
         feed(&mut a, 0, 5_000_000, 0, 10);
         assert_eq!(a.sleep_until(1_000), 1_000);
         for _ in 0..100 {
-            a.woke(0, 170_000);
+            a.waited(0, 170_000, false);
         }
         let early = 1_000 - a.sleep_until(1_000);
         assert!((160_000..=170_000).contains(&early), "{early}");
         // Never more than a quarter of the period, however late.
         for _ in 0..100 {
-            a.woke(0, 1_000_000_000);
+            a.waited(0, 1_000_000_000, false);
         }
         let early = 1_000 - a.sleep_until(1_000);
         assert!((1_240_000..=1_250_000).contains(&early), "{early}");
