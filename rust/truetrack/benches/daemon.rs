@@ -15,7 +15,11 @@
 //! defaults with the RT and I/O threads pinned to two cores (`rt.cpu`,
 //! `rt.io_cpu`), and the peers of other defaults ((g)-(h) the status's
 //! delay, (i) pinning while anticipating, (j) the arm's watch), at 20 Hz,
-//! 200 Hz and 1 kHz, in four interleaved rounds per rate.
+//! 200 Hz and 1 kHz, in four interleaved rounds per rate. With
+//! `TRUETRACK_PEER_BIN` naming another build's `truetrack`, (k) runs that
+//! build's defaults among them: a change's peer in the same run.
+//! `TRUETRACK_BENCH_TARGETS` (letters), `TRUETRACK_BENCH_RATES` (Hz) and
+//! `TRUETRACK_BENCH_ROUNDS` narrow or lengthen the run.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -217,10 +221,9 @@ fn latency() {
     // A daemon target: `truetrack run` with the config `toml`, written to
     // `file`. Every one raises the step-rate cap (250 Hz by default, for
     // the CAN bus's sake) above the 1 kHz run's rate.
-    let daemon = |name: &'static str, file: &str, toml: String| -> Target {
+    let daemon_of = |exe: PathBuf, name: &'static str, file: &str, toml: String| -> Target {
         let cfg = tmp.join(file);
         std::fs::write(&cfg, format!("[trigger]\nmax_rate_hz = 5000.0\n{toml}")).unwrap();
-        let exe = truetrack.clone();
         let start = move || {
             spawn(
                 Command::new(&exe)
@@ -230,6 +233,13 @@ fn latency() {
         };
         (name, Box::new(start), "ROVER_WHEEL_CMD", cmd_utime)
     };
+    let daemon = |name: &'static str, file: &str, toml: String| {
+        daemon_of(truetrack.clone(), name, file, toml)
+    };
+    // Another build of truetrack, with the defaults, as the peer of this
+    // one in the same run (`TRUETRACK_PEER_BIN`: a change's figure is then
+    // a paired difference, not two days' medians).
+    let peer_bin = std::env::var_os("TRUETRACK_PEER_BIN").map(PathBuf::from);
     // The defaults with each thread pinned to a core of its own (the RT
     // thread to the last, the I/O thread to the one before): the
     // anticipating RT thread then never holds the core the I/O thread
@@ -240,7 +250,7 @@ fn latency() {
         cpus.saturating_sub(1),
         cpus.saturating_sub(2)
     );
-    let targets: Vec<Target> = vec![
+    let mut targets: Vec<Target> = vec![
         daemon("(a) truetrack run", "plain.toml", String::new()),
         // Both threads busy-waiting for each other's hand-over instead of
         // sleeping (`rt.rt_spin_us`, `rt.io_spin_us`): what an RT thread on
@@ -306,16 +316,44 @@ fn latency() {
             "[watch]\narm = false\n".into(),
         ),
     ];
-    // Where each target is in `targets`, for the summary line.
-    const DEFAULTS: usize = 0;
-    const SPINNING: usize = 1;
-    const SLEEPING: usize = 2;
-    const ECHO: usize = 3;
-    const PINNED: usize = 5;
-    const STATUS_AT_ONCE: usize = 6;
-    const SPINNING_STATUS_AT_ONCE: usize = 7;
-    const NEVER_PINNED: usize = 8;
-    const NO_WATCH: usize = 9;
+    if let Some(bin) = &peer_bin {
+        assert!(bin.exists(), "TRUETRACK_PEER_BIN: no {}", bin.display());
+        targets.push(daemon_of(
+            bin.clone(),
+            "(k) the peer build, defaults",
+            "peer.toml",
+            String::new(),
+        ));
+    }
+    // `TRUETRACK_BENCH_TARGETS=k` (letters, comma-separated): only these,
+    // beside (a) the defaults and (b) the echo, every line's peers. With
+    // `TRUETRACK_BENCH_RATES` (Hz) and `TRUETRACK_BENCH_ROUNDS`, a paired
+    // comparison of two targets can be run longer at one rate.
+    if let Ok(only) = std::env::var("TRUETRACK_BENCH_TARGETS") {
+        let keep: Vec<String> = only
+            .split(',')
+            .map(|l| format!("({})", l.trim()))
+            .chain(["(a)".into(), "(b)".into()])
+            .collect();
+        targets.retain(|t| keep.iter().any(|k| t.0.starts_with(k.as_str())));
+    }
+    let env_list = |name: &str, default: &[i64]| -> Vec<i64> {
+        std::env::var(name).map_or(default.to_vec(), |v| {
+            v.split(',')
+                .map(|x| x.trim().parse().unwrap_or_else(|_| panic!("{name}: {x:?}")))
+                .collect()
+        })
+    };
+    let rates = env_list("TRUETRACK_BENCH_RATES", &[20, 200, 1000]);
+    let rounds = env_list("TRUETRACK_BENCH_ROUNDS", &[4])[0].max(1);
+    // Where each target is in `targets`, for the summary lines.
+    let at = |letter: &str| {
+        let tag = format!("({letter})");
+        targets.iter().position(|t| t.0.starts_with(tag.as_str()))
+    };
+    let (defaults, spinning, sleeping, echo) = (at("a"), at("d"), at("e"), at("b"));
+    let (pinned, status_at_once, spinning_status_at_once) = (at("f"), at("g"), at("h"));
+    let (never_pinned, no_watch, peer_build) = (at("i"), at("j"), at("k"));
     println!("End-to-end latency, IMU publish -> reply receive, udpm on loopback in a network namespace, µs");
     println!(
         "{:<28} {:>7} {:>8} {:>9} {:>9} {:>9} {:>7} {:>7}",
@@ -326,17 +364,18 @@ fn latency() {
     // machine's speed drifts over minutes, and interleaving shares the
     // drift out, so that a difference between two targets is measured
     // round by round (paired), not between two stretches of time.
-    const ROUNDS: i64 = 4;
-    for (rate, n) in [(20u32, 400i64), (200, 2000), (1000, 10_000)] {
+    for rate in rates {
+        // Samples a round: 5 s at 20 Hz, 2.5 s at the faster rates.
+        let per_round = if rate < 100 { 5 * rate } else { 5 * rate / 2 };
         let mut all: Vec<Vec<f64>> = vec![Vec::new(); targets.len()];
         let mut lost = vec![0i64; targets.len()];
         let mut round_medians: Vec<Vec<f64>> = vec![Vec::new(); targets.len()];
         let mut awake = vec![(0u64, 0u64); targets.len()];
-        for _ in 0..ROUNDS {
+        for _ in 0..rounds {
             for (i, (_, start, reply, f)) in targets.iter().enumerate() {
                 let child = start();
                 std::thread::sleep(Duration::from_millis(900));
-                let (lat, sent) = measure(rate, n / ROUNDS, reply, *f);
+                let (lat, sent) = measure(rate as u32, per_round, reply, *f);
                 if let Some((a, s)) = stop_target(child) {
                     awake[i].0 += a;
                     awake[i].1 += s;
@@ -368,9 +407,12 @@ fn latency() {
             );
         }
         // Against a peer, round by round: the median of the rounds'
-        // differences of medians, and their range.
-        let over = |i: usize, peer: usize| {
-            let mut d: Vec<f64> = (0..ROUNDS as usize)
+        // differences of medians, and their range ("-": not run).
+        let over = |i: Option<usize>, peer: Option<usize>| {
+            let (Some(i), Some(peer)) = (i, peer) else {
+                return "-".to_string();
+            };
+            let mut d: Vec<f64> = (0..rounds as usize)
                 .map(|r| round_medians[i][r] - round_medians[peer][r])
                 .collect();
             d.sort_by(f64::total_cmp);
@@ -381,39 +423,55 @@ fn latency() {
                 d[d.len() - 1]
             )
         };
-        let over_echo = |i: usize| over(i, ECHO);
+        let over_echo = |i: Option<usize>| over(i, echo);
         println!(
-            "{:<28} {:>5}Hz  over the C echo, median of {ROUNDS} rounds' differences (range), µs: defaults {}, pinned {}, spinning {}, sleeping {}",
+            "{:<28} {:>5}Hz  over the C echo, median of {rounds} rounds' differences (range), µs: defaults {}, pinned {}, spinning {}, sleeping {}",
             "",
             rate,
-            over_echo(DEFAULTS),
-            over_echo(PINNED),
-            over_echo(SPINNING),
-            over_echo(SLEEPING)
+            over_echo(defaults),
+            over_echo(pinned),
+            over_echo(spinning),
+            over_echo(sleeping)
         );
-        println!(
-            "{:<28} {:>5}Hz  the status right behind its command (rt.status_delay_us = 0), over the C echo: defaults {}, spinning {}; its cost over the defaults' {}, over spinning's {}",
-            "",
-            rate,
-            over_echo(STATUS_AT_ONCE),
-            over_echo(SPINNING_STATUS_AT_ONCE),
-            over(STATUS_AT_ONCE, DEFAULTS),
-            over(SPINNING_STATUS_AT_ONCE, SPINNING)
-        );
-        println!(
-            "{:<28} {:>5}Hz  the threads never pinned (rt.pin_while_anticipating = false), over the C echo: {}; over the defaults' {}",
-            "",
-            rate,
-            over_echo(NEVER_PINNED),
-            over(NEVER_PINNED, DEFAULTS)
-        );
-        println!(
-            "{:<28} {:>5}Hz  without the arm's watch (watch.arm = false), over the C echo: {}; the watch's cost, the defaults over it: {}",
-            "",
-            rate,
-            over_echo(NO_WATCH),
-            over(DEFAULTS, NO_WATCH)
-        );
+        if status_at_once.is_some() || spinning_status_at_once.is_some() {
+            println!(
+                "{:<28} {:>5}Hz  the status right behind its command (rt.status_delay_us = 0), over the C echo: defaults {}, spinning {}; its cost over the defaults' {}, over spinning's {}",
+                "",
+                rate,
+                over_echo(status_at_once),
+                over_echo(spinning_status_at_once),
+                over(status_at_once, defaults),
+                over(spinning_status_at_once, spinning)
+            );
+        }
+        if never_pinned.is_some() {
+            println!(
+                "{:<28} {:>5}Hz  the threads never pinned (rt.pin_while_anticipating = false), over the C echo: {}; over the defaults' {}",
+                "",
+                rate,
+                over_echo(never_pinned),
+                over(never_pinned, defaults)
+            );
+        }
+        if no_watch.is_some() {
+            println!(
+                "{:<28} {:>5}Hz  without the arm's watch (watch.arm = false), over the C echo: {}; the watch's cost, the defaults over it: {}",
+                "",
+                rate,
+                over_echo(no_watch),
+                over(defaults, no_watch)
+            );
+        }
+        if let (Some(bin), Some(_)) = (&peer_bin, peer_build) {
+            println!(
+                "{:<28} {:>5}Hz  the peer build ({}), over the C echo: {}; this build over it: {}",
+                "",
+                rate,
+                bin.display(),
+                over_echo(peer_build),
+                over(defaults, peer_build)
+            );
+        }
     }
 }
 
