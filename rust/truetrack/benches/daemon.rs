@@ -145,6 +145,25 @@ fn spawn(cmd: &mut Command) -> Child {
         .unwrap()
 }
 
+/// CPU time a process has used so far, all its threads, s
+/// (`/proc/PID/stat`'s utime and stime).
+fn cpu_s(pid: u32) -> f64 {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+    // The fields after the command's closing parenthesis: state is the
+    // first, utime the 12th, stime the 13th.
+    let after = stat.rsplit_once(')').map_or("", |(_, a)| a);
+    let ticks: u64 = after
+        .split_whitespace()
+        .skip(11)
+        .take(2)
+        .filter_map(|f| f.parse::<u64>().ok())
+        .sum();
+    // SAFETY: sysconf reads a constant of the system and has no
+    // preconditions.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1);
+    ticks as f64 / hz as f64
+}
+
 /// Stop a target politely (SIGTERM) and read what it said: for the
 /// daemon, its shutdown line's count of IMU samples the RT thread met
 /// awake, as a share of its steps.
@@ -315,6 +334,19 @@ fn latency() {
             "no-watch.toml",
             "[watch]\narm = false\n".into(),
         ),
+        // The peer of the linger (`rt.linger_us`): the defaults' RT thread
+        // asleep as soon as it has made the step.
+        daemon(
+            "(l) defaults, no linger",
+            "no-linger.toml",
+            "[rt]\nlinger_us = 0\n".into(),
+        ),
+        // And a shorter one: a third of the CPU time it costs.
+        daemon(
+            "(m) defaults, linger 300 µs",
+            "linger-300us.toml",
+            "[rt]\nlinger_us = 300\n".into(),
+        ),
     ];
     if let Some(bin) = &peer_bin {
         assert!(bin.exists(), "TRUETRACK_PEER_BIN: no {}", bin.display());
@@ -354,12 +386,13 @@ fn latency() {
     let (defaults, spinning, sleeping, echo) = (at("a"), at("d"), at("e"), at("b"));
     let (pinned, status_at_once, spinning_status_at_once) = (at("f"), at("g"), at("h"));
     let (never_pinned, no_watch, peer_build) = (at("i"), at("j"), at("k"));
+    let (no_linger, linger_300us) = (at("l"), at("m"));
     println!("End-to-end latency, IMU publish -> reply receive, udpm on loopback in a network namespace, µs");
     println!(
-        "{:<28} {:>7} {:>8} {:>9} {:>9} {:>9} {:>7} {:>7}",
-        "target", "rate", "samples", "median", "p99", "p99.9", "lost", "awake"
+        "{:<28} {:>7} {:>8} {:>9} {:>9} {:>9} {:>7} {:>7} {:>6}",
+        "target", "rate", "samples", "median", "p99", "p99.9", "lost", "awake", "cpu"
     );
-    println!("(awake: the steps whose IMU sample the RT thread was busy-waiting for in its anticipation window, rt.anticipate_us, from the daemon's shutdown line; a thread that spins throughout, rt.rt_spin_us, counts none)");
+    println!("(awake: the steps whose IMU sample the RT thread was busy-waiting for in its anticipation window, rt.anticipate_us, from the daemon's shutdown line; a thread that spins throughout, rt.rt_spin_us, counts none. cpu: the target's CPU time while measured, all its threads, as a share of one core)");
     // Each rate runs in rounds, every target once a round, in turn: this
     // machine's speed drifts over minutes, and interleaving shares the
     // drift out, so that a difference between two targets is measured
@@ -371,11 +404,16 @@ fn latency() {
         let mut lost = vec![0i64; targets.len()];
         let mut round_medians: Vec<Vec<f64>> = vec![Vec::new(); targets.len()];
         let mut awake = vec![(0u64, 0u64); targets.len()];
+        // CPU time the target used while measured, and the time, s.
+        let mut cpu = vec![(0.0f64, 0.0f64); targets.len()];
         for _ in 0..rounds {
             for (i, (_, start, reply, f)) in targets.iter().enumerate() {
                 let child = start();
                 std::thread::sleep(Duration::from_millis(900));
+                let (c0, t0) = (cpu_s(child.id()), Instant::now());
                 let (lat, sent) = measure(rate as u32, per_round, reply, *f);
+                cpu[i].0 += cpu_s(child.id()) - c0;
+                cpu[i].1 += t0.elapsed().as_secs_f64();
                 if let Some((a, s)) = stop_target(child) {
                     awake[i].0 += a;
                     awake[i].1 += s;
@@ -395,7 +433,7 @@ fn latency() {
                 "-".to_string()
             };
             println!(
-                "{:<28} {:>5}Hz {:>8} {:>9.1} {:>9.1} {:>9.1} {:>7} {:>7}",
+                "{:<28} {:>5}Hz {:>8} {:>9.1} {:>9.1} {:>9.1} {:>7} {:>7} {:>5.1}%",
                 name,
                 rate,
                 lat.len(),
@@ -403,7 +441,8 @@ fn latency() {
                 percentile(lat, 0.99),
                 percentile(lat, 0.999),
                 lost[i],
-                met
+                met,
+                100.0 * cpu[i].0 / cpu[i].1.max(1e-9)
             );
         }
         // Against a peer, round by round: the median of the rounds'
@@ -460,6 +499,17 @@ fn latency() {
                 rate,
                 over_echo(no_watch),
                 over(defaults, no_watch)
+            );
+        }
+        if no_linger.is_some() || linger_300us.is_some() {
+            println!(
+                "{:<28} {:>5}Hz  the RT thread asleep at once (rt.linger_us = 0), over the C echo: {}; the defaults over it: {}; awake 300 µs (rt.linger_us = 300) over the C echo: {}, over the defaults: {}",
+                "",
+                rate,
+                over_echo(no_linger),
+                over(defaults, no_linger),
+                over_echo(linger_300us),
+                over(linger_300us, defaults)
             );
         }
         if let (Some(bin), Some(_)) = (&peer_bin, peer_build) {

@@ -22,7 +22,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use crossbeam_channel::bounded;
-use truetrack::daemon::config::{DaemonConfig, TriggerMode};
+use truetrack::daemon::config::{DaemonConfig, Rt, TriggerMode};
 use truetrack::daemon::os::{monotonic_ns, Wake};
 use truetrack::daemon::rt::{Anticipation, Counters, Inject, Latest, RtLoop};
 use truetrack::daemon::supervisor::{Input, Supervisor};
@@ -160,6 +160,11 @@ impl Feeder {
 /// The daemon's default anticipation, ns.
 const ANTICIPATE_NS: i64 = 1_000_000;
 
+/// The daemon's default linger after a sample met awake, ns.
+fn linger_ns() -> i64 {
+    i64::from(Rt::default().linger_us) * 1000
+}
+
 /// An RT loop for `cfg` and the feeder that drives it: an input queue of
 /// `cap`, the loop's `mode`, `inject`, `spin_ns` and anticipation; and its
 /// stop flag.
@@ -191,6 +196,8 @@ fn rig(
         spin_ns,
         anticipation: Anticipation::new(anticipate_ns),
         pin: None,
+        linger_ns: if anticipate_ns > 0 { linger_ns() } else { 0 },
+        linger_until: 0,
     };
     let f = Feeder {
         in_tx,
@@ -371,13 +378,16 @@ fn rt_thread_allocates_nothing_in_steady_state_or_on_fault_paths() {
 /// `hz` (rocker, drive, wheel state and IMU each period, as from a rover),
 /// with the feeder's timer slack at `slack_ns` (the RT thread starts with
 /// it too, as a thread inherits its creator's).
-fn paced(hz: f64, seconds: f64, anticipate_ns: i64, slack_ns: u64) -> Paced {
+/// The RT thread lingers `linger_ns` after a sample it met awake
+/// (`rt.linger_us`).
+fn paced(hz: f64, seconds: f64, anticipate_ns: i64, slack_ns: u64, linger_ns: i64) -> Paced {
     let inherited = timer_slack();
     set_timer_slack(slack_ns);
     let mut cfg = DaemonConfig::default();
     cfg.trigger.max_rate_hz = 1e9;
     let sensor = (TriggerMode::Sensor, Inject::default(), 0, anticipate_ns);
-    let (rt, mut f, stop) = rig(&cfg, 1024, 1 << 16, sensor);
+    let (mut rt, mut f, stop) = rig(&cfg, 1024, 1 << 16, sensor);
+    rt.linger_ns = linger_ns;
     let counters = f.counters.clone();
     let handle = std::thread::spawn(move || {
         rt.run();
@@ -387,11 +397,25 @@ fn paced(hz: f64, seconds: f64, anticipate_ns: i64, slack_ns: u64) -> Paced {
     let start = truetrack::daemon::os::monotonic_ns();
     let n = (hz * seconds) as i64;
     let mut late = Vec::with_capacity(n as usize);
+    let mut awake_after = 0;
     for k in 0..n {
         let due = start + k * period_ns;
         truetrack::daemon::os::sleep_until(due);
         late.push(monotonic_ns() - due);
+        let before = f.seen.published;
         f.period(1_000_000 + k * period_ns / 1000, true, true, 0.01);
+        // The step back (within 2 ms), then 100 µs later: is the RT
+        // thread still awake?
+        let give_up = monotonic_ns() + 2_000_000;
+        while f.seen.published == before && monotonic_ns() < give_up {
+            f.collect();
+            std::hint::spin_loop();
+        }
+        let probe = monotonic_ns() + 100_000;
+        while monotonic_ns() < probe {
+            std::hint::spin_loop();
+        }
+        awake_after += u64::from(counters.rt_awake.load(Ordering::Relaxed));
         f.collect();
     }
     late.sort_unstable();
@@ -406,6 +430,7 @@ fn paced(hz: f64, seconds: f64, anticipate_ns: i64, slack_ns: u64) -> Paced {
     Paced {
         steps: f.seen.published,
         caught: counters.anticipated.load(Ordering::Relaxed),
+        awake_after,
         feeder_late_ns: late[late.len() / 2],
     }
 }
@@ -415,6 +440,9 @@ struct Paced {
     steps: u64,
     /// IMU samples the RT thread was awake for.
     caught: u64,
+    /// Steps after which the RT thread was still awake 100 µs after the
+    /// step came back.
+    awake_after: u64,
     /// How late the feeder's own timed wake-ups came, ns (median): this
     /// host's timer, measured beside the RT thread's.
     feeder_late_ns: i64,
@@ -428,6 +456,7 @@ impl Paced {
             steps,
             caught,
             feeder_late_ns,
+            ..
         } = *self;
         println!(
             "{what}: {caught} of {steps} samples caught awake; the feeder's timed wake-ups \
@@ -482,8 +511,8 @@ fn set_timer_slack(ns: u64) {
 fn at_a_steady_rate_the_rt_thread_is_awake_for_each_imu_sample() {
     let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     // 200 Hz for 2 s. Awake for a sample: the hand-over costs no wake-up.
-    paced(200.0, 2.0, ANTICIPATE_NS, 50_000).assert_mostly_caught("anticipation on");
-    let Paced { steps, caught, .. } = paced(200.0, 1.0, 0, 50_000);
+    paced(200.0, 2.0, ANTICIPATE_NS, 50_000, linger_ns()).assert_mostly_caught("anticipation on");
+    let Paced { steps, caught, .. } = paced(200.0, 1.0, 0, 50_000, linger_ns());
     assert!(steps >= 190, "{steps} steps");
     assert_eq!(caught, 0, "anticipation off, yet {caught} samples caught");
 }
@@ -495,5 +524,40 @@ fn under_a_coarse_timer_slack_the_rt_thread_is_still_awake_for_the_samples() {
     // service manager's setting): each timed wake-up may come up to that
     // late, ten times the window's ±50 µs. The feeder's samples jitter by
     // it; the RT thread lowers its own and learns what lateness is left.
-    paced(200.0, 2.0, ANTICIPATE_NS, 500_000).assert_mostly_caught("0.5 ms of timer slack");
+    paced(200.0, 2.0, ANTICIPATE_NS, 500_000, linger_ns())
+        .assert_mostly_caught("0.5 ms of timer slack");
+}
+
+#[test]
+fn after_a_sample_met_awake_the_rt_thread_stays_awake_a_little() {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    // 1 ms (the default): probed 100 µs after each step came back, the
+    // thread is still awake after most samples it met awake, so the
+    // command's consumers wake on a running core.
+    let on = paced(200.0, 2.0, ANTICIPATE_NS, 50_000, linger_ns());
+    on.assert_mostly_caught("linger on");
+    println!(
+        "linger on: awake 100 µs after {} of {} steps ({} samples met awake)",
+        on.awake_after, on.steps, on.caught
+    );
+    // Without it, asleep at once: awake then only if a host's stall put
+    // the probe into the next sample's window.
+    let off = paced(200.0, 2.0, ANTICIPATE_NS, 50_000, 0);
+    println!(
+        "linger off: awake 100 µs after {} of {} steps ({} samples met awake)",
+        off.awake_after, off.steps, off.caught
+    );
+    assert!(
+        off.awake_after * 20 <= off.steps,
+        "linger off, yet awake after {} steps",
+        off.awake_after
+    );
+    if on.feeder_late_ns <= 1_000_000 {
+        assert!(
+            on.awake_after * 3 >= on.caught,
+            "awake after {} steps of {} samples met awake",
+            on.awake_after,
+            on.caught
+        );
+    }
 }

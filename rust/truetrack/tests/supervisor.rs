@@ -426,6 +426,15 @@ fn bad_configs_name_the_file_key_and_reason() {
         e,
         "j.toml: invalid `rt.status_delay_us`: 20000 must be at most 10000"
     );
+    let e = DaemonConfig::parse("[rt]\nlinger_us = 10001\n", "l.toml")
+        .unwrap_err()
+        .to_string();
+    assert_eq!(
+        e,
+        "l.toml: invalid `rt.linger_us`: 10001 must be at most 10000"
+    );
+    let c = DaemonConfig::parse("[rt]\nlinger_us = 10000\n", "l.toml").unwrap();
+    assert_eq!(c.rt.linger_us, 10_000);
     let c = DaemonConfig::parse("[rt]\ncpu = 1\nio_cpu = 0\n", "i.toml").unwrap();
     assert_eq!((c.rt.cpu, c.rt.io_cpu), (Some(1), Some(0)));
     // Called directly, an impossible CPU is an error, not a panic.

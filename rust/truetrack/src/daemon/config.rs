@@ -171,6 +171,12 @@ pub struct Rt {
     /// and would otherwise hold the core the woken I/O thread needs); both
     /// go back to every CPU without anticipation.
     pub pin_while_anticipating: bool,
+    /// After a step whose IMU sample it was awake for, the RT thread stays
+    /// awake this long, µs, busy-waiting for an input before it sleeps (0:
+    /// sleeps at once). Its core is then still running when the step's
+    /// command goes out and its consumers wake, where a core that has just
+    /// gone idle wakes late.
+    pub linger_us: u32,
 }
 
 impl Default for Rt {
@@ -186,6 +192,7 @@ impl Default for Rt {
             rt_spin_us: 0,
             status_delay_us: 300,
             pin_while_anticipating: true,
+            linger_us: 1000,
         }
     }
 }
@@ -520,6 +527,12 @@ impl DaemonConfig {
             return Err(format!(
                 "invalid `rt.anticipate_us`: {} must be at most 100000",
                 self.rt.anticipate_us
+            ));
+        }
+        if self.rt.linger_us > 10_000 {
+            return Err(format!(
+                "invalid `rt.linger_us`: {} must be at most 10000",
+                self.rt.linger_us
             ));
         }
         if self.rt.io_spin_us > 10_000 {

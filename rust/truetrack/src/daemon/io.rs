@@ -528,6 +528,8 @@ pub fn run(mut cfg: DaemonConfig, reload: Option<Reload>) -> Result<()> {
         spin_ns: i64::from(cfg.rt.rt_spin_us) * 1000,
         anticipation: Anticipation::new(i64::from(cfg.rt.anticipate_us) * 1000),
         pin,
+        linger_ns: i64::from(cfg.rt.linger_us) * 1000,
+        linger_until: 0,
     };
     let rtc = cfg.rt;
     // The RT thread never writes to stderr (its lock could contend with

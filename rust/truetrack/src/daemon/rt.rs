@@ -278,6 +278,11 @@ pub struct RtLoop {
     pub anticipation: Anticipation,
     /// Sensor trigger: each thread on a CPU of its own while anticipating.
     pub pin: Option<PinWhileAnticipating>,
+    /// Sensor trigger: stay awake this long after a sample the thread was
+    /// awake for, ns (`rt.linger_us`).
+    pub linger_ns: i64,
+    /// Until when to stay awake, ns on CLOCK_MONOTONIC (see `linger_ns`).
+    pub linger_until: i64,
 }
 
 /// Faults a test can inject into the RT thread: a panic (the fault
@@ -361,6 +366,7 @@ impl RtLoop {
             let t0 = monotonic_ns();
             if let Input::Imu(at, _) = input {
                 if self.anticipation.arrived(at, t0) {
+                    self.linger_until = t0 + self.linger_ns;
                     self.counters.anticipated.fetch_add(1, Ordering::Relaxed);
                 }
             }
@@ -431,7 +437,23 @@ impl RtLoop {
                             }
                         }
                     }
-                    if let Some((from, to)) = window {
+                    // After a sample met awake, awake a little longer (never
+                    // past the watchdog's deadline): the step's command goes
+                    // out now, and its consumers wake on a core that is
+                    // still running.
+                    let linger_to = self
+                        .sup
+                        .watchdog_due()
+                        .map_or(self.linger_until, |due| due.min(self.linger_until));
+                    if now < linger_to {
+                        self.counters.rt_awake.store(true, Ordering::Relaxed);
+                        while !arrived && monotonic_ns() < linger_to {
+                            arrived = !self.rx.is_empty();
+                            std::hint::spin_loop();
+                        }
+                        self.counters.rt_awake.store(false, Ordering::Relaxed);
+                    }
+                    if let Some((from, to)) = window.filter(|_| !arrived) {
                         let to = self.sup.watchdog_due().map_or(to, |due| due.min(to));
                         let asked = self.anticipation.sleep_until(from);
                         if now < asked {
