@@ -379,8 +379,15 @@ fn rt_thread_allocates_nothing_in_steady_state_or_on_fault_paths() {
 /// with the feeder's timer slack at `slack_ns` (the RT thread starts with
 /// it too, as a thread inherits its creator's).
 /// The RT thread lingers `linger_ns` after a sample it met awake
-/// (`rt.linger_us`).
-fn paced(hz: f64, seconds: f64, anticipate_ns: i64, slack_ns: u64, linger_ns: i64) -> Paced {
+/// (`rt.linger_us`); whether it is awake is probed `probe_ns` after each
+/// step comes back.
+fn paced(
+    hz: f64,
+    seconds: f64,
+    anticipate_ns: i64,
+    slack_ns: u64,
+    (linger_ns, probe_ns): (i64, i64),
+) -> Paced {
     let inherited = timer_slack();
     set_timer_slack(slack_ns);
     let mut cfg = DaemonConfig::default();
@@ -404,14 +411,14 @@ fn paced(hz: f64, seconds: f64, anticipate_ns: i64, slack_ns: u64, linger_ns: i6
         late.push(monotonic_ns() - due);
         let before = f.seen.published;
         f.period(1_000_000 + k * period_ns / 1000, true, true, 0.01);
-        // The step back (within 2 ms), then 100 µs later: is the RT
+        // The step back (within 2 ms), then `probe_ns` later: is the RT
         // thread still awake?
         let give_up = monotonic_ns() + 2_000_000;
         while f.seen.published == before && monotonic_ns() < give_up {
             f.collect();
             std::hint::spin_loop();
         }
-        let probe = monotonic_ns() + 100_000;
+        let probe = monotonic_ns() + probe_ns;
         while monotonic_ns() < probe {
             std::hint::spin_loop();
         }
@@ -440,8 +447,7 @@ struct Paced {
     steps: u64,
     /// IMU samples the RT thread was awake for.
     caught: u64,
-    /// Steps after which the RT thread was still awake 100 µs after the
-    /// step came back.
+    /// Steps after which the RT thread was still awake when probed.
     awake_after: u64,
     /// How late the feeder's own timed wake-ups came, ns (median): this
     /// host's timer, measured beside the RT thread's.
@@ -511,8 +517,9 @@ fn set_timer_slack(ns: u64) {
 fn at_a_steady_rate_the_rt_thread_is_awake_for_each_imu_sample() {
     let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     // 200 Hz for 2 s. Awake for a sample: the hand-over costs no wake-up.
-    paced(200.0, 2.0, ANTICIPATE_NS, 50_000, linger_ns()).assert_mostly_caught("anticipation on");
-    let Paced { steps, caught, .. } = paced(200.0, 1.0, 0, 50_000, linger_ns());
+    paced(200.0, 2.0, ANTICIPATE_NS, 50_000, (linger_ns(), 100_000))
+        .assert_mostly_caught("anticipation on");
+    let Paced { steps, caught, .. } = paced(200.0, 1.0, 0, 50_000, (linger_ns(), 100_000));
     assert!(steps >= 190, "{steps} steps");
     assert_eq!(caught, 0, "anticipation off, yet {caught} samples caught");
 }
@@ -524,7 +531,7 @@ fn under_a_coarse_timer_slack_the_rt_thread_is_still_awake_for_the_samples() {
     // service manager's setting): each timed wake-up may come up to that
     // late, ten times the window's ±50 µs. The feeder's samples jitter by
     // it; the RT thread lowers its own and learns what lateness is left.
-    paced(200.0, 2.0, ANTICIPATE_NS, 500_000, linger_ns())
+    paced(200.0, 2.0, ANTICIPATE_NS, 500_000, (linger_ns(), 100_000))
         .assert_mostly_caught("0.5 ms of timer slack");
 }
 
@@ -534,7 +541,7 @@ fn after_a_sample_met_awake_the_rt_thread_stays_awake_a_little() {
     // 1 ms (the default): probed 100 µs after each step came back, the
     // thread is still awake after most samples it met awake, so the
     // command's consumers wake on a running core.
-    let on = paced(200.0, 2.0, ANTICIPATE_NS, 50_000, linger_ns());
+    let on = paced(200.0, 2.0, ANTICIPATE_NS, 50_000, (linger_ns(), 100_000));
     on.assert_mostly_caught("linger on");
     println!(
         "linger on: awake 100 µs after {} of {} steps ({} samples met awake)",
@@ -542,7 +549,7 @@ fn after_a_sample_met_awake_the_rt_thread_stays_awake_a_little() {
     );
     // Without it, asleep at once: awake then only if a host's stall put
     // the probe into the next sample's window.
-    let off = paced(200.0, 2.0, ANTICIPATE_NS, 50_000, 0);
+    let off = paced(200.0, 2.0, ANTICIPATE_NS, 50_000, (0, 100_000));
     println!(
         "linger off: awake 100 µs after {} of {} steps ({} samples met awake)",
         off.awake_after, off.steps, off.caught
@@ -560,4 +567,20 @@ fn after_a_sample_met_awake_the_rt_thread_stays_awake_a_little() {
             on.caught
         );
     }
+    // At most a quarter period: at 400 Hz a 2 ms linger ends 625 µs after
+    // the sample, so a probe 900 µs after the step finds the thread
+    // asleep, before the next window opens (at most 312 µs, and the
+    // timer's lateness, ahead of the sample 2.5 ms on).
+    let capped = paced(400.0, 1.0, ANTICIPATE_NS, 50_000, (2_000_000, 900_000));
+    println!(
+        "2 ms linger at 400 Hz: awake 900 µs after {} of {} steps ({} samples met awake)",
+        capped.awake_after, capped.steps, capped.caught
+    );
+    assert!(capped.caught * 3 >= capped.steps || capped.feeder_late_ns > 1_000_000);
+    assert!(
+        capped.awake_after * 20 <= capped.steps,
+        "a 2 ms linger at 400 Hz, yet awake 900 µs after {} of {} steps",
+        capped.awake_after,
+        capped.steps
+    );
 }

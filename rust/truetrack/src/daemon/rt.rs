@@ -115,6 +115,11 @@ impl Anticipation {
         self.caught
     }
 
+    /// The samples' period as followed, ns (0: not known yet).
+    pub fn period_ns(&self) -> i64 {
+        self.period_ns
+    }
+
     /// Follow the samples' grid with one more arrival.
     fn follow(&mut self, at_ns: i64) {
         let Some(last) = self.last_ns.replace(at_ns) else {
@@ -279,7 +284,7 @@ pub struct RtLoop {
     /// Sensor trigger: each thread on a CPU of its own while anticipating.
     pub pin: Option<PinWhileAnticipating>,
     /// Sensor trigger: stay awake this long after a sample the thread was
-    /// awake for, ns (`rt.linger_us`).
+    /// awake for, ns (`rt.linger_us`), and at most a quarter period.
     pub linger_ns: i64,
     /// Until when to stay awake, ns on CLOCK_MONOTONIC (see `linger_ns`).
     pub linger_until: i64,
@@ -366,7 +371,10 @@ impl RtLoop {
             let t0 = monotonic_ns();
             if let Input::Imu(at, _) = input {
                 if self.anticipation.arrived(at, t0) {
-                    self.linger_until = t0 + self.linger_ns;
+                    // At most a quarter period: with the window (an
+                    // eighth either side), awake for half of it at most.
+                    let cap = self.anticipation.period_ns() / 4;
+                    self.linger_until = t0 + self.linger_ns.min(cap);
                     self.counters.anticipated.fetch_add(1, Ordering::Relaxed);
                 }
             }
