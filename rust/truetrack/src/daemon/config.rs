@@ -173,9 +173,9 @@ pub struct Rt {
     pub pin_while_anticipating: bool,
     /// After a step whose IMU sample it was awake for, the RT thread stays
     /// awake this long, µs, and at most a quarter of the samples' period,
-    /// busy-waiting for an input before it sleeps (0: sleeps at once). Its core is then still running when the step's
-    /// command goes out and its consumers wake, where a core that has just
-    /// gone idle wakes late.
+    /// busy-waiting for an input before it sleeps (0: sleeps at once). Its
+    /// core is then still running when the step's command goes out and its
+    /// consumers wake, where a core that has just gone idle wakes late.
     pub linger_us: u32,
 }
 
