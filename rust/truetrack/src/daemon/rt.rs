@@ -361,6 +361,24 @@ impl RtLoop {
         self.wake_io.notify();
     }
 
+    /// Busy-wait for an input until `to` (ns on CLOCK_MONOTONIC), and
+    /// never past the watchdog's deadline, saying so in
+    /// [`Counters::rt_awake`] meanwhile. Returns whether one came.
+    fn awake_until(&self, to: i64) -> bool {
+        let to = self.sup.watchdog_due().map_or(to, |due| due.min(to));
+        if monotonic_ns() >= to {
+            return false;
+        }
+        self.counters.rt_awake.store(true, Ordering::Relaxed);
+        let mut arrived = false;
+        while !arrived && monotonic_ns() < to {
+            arrived = !self.rx.is_empty();
+            std::hint::spin_loop();
+        }
+        self.counters.rt_awake.store(false, Ordering::Relaxed);
+        arrived
+    }
+
     /// Drain every waiting input through the supervisor, in arrival
     /// order, then the newest drive command and wheel state that found the
     /// queue full.
@@ -412,16 +430,6 @@ impl RtLoop {
                     let timeout_ms = self.sup.watchdog_due().map_or(100, |due| {
                         ((due.saturating_sub(now)) / 1_000_000).clamp(0, 100) as i32
                     });
-                    // With a core of its own, look for an input before
-                    // sleeping (the wake-up is most of the hand-over's
-                    // latency); the eventfd's count is read at the next
-                    // wait, which then returns at once. Never past the
-                    // watchdog's deadline.
-                    let until = self
-                        .sup
-                        .watchdog_due()
-                        .map_or(now + self.spin_ns, |due| due.min(now + self.spin_ns));
-                    let mut arrived = false;
                     // Asleep until shortly before the next IMU sample is
                     // due (woken early by any input), then awake for it.
                     // (A thread that spins anyway, `rt.rt_spin_us`, does
@@ -445,50 +453,31 @@ impl RtLoop {
                             }
                         }
                     }
-                    // After a sample met awake, awake a little longer (never
-                    // past the watchdog's deadline): the step's command goes
-                    // out now, and its consumers wake on a core that is
-                    // still running.
-                    let linger_to = self
-                        .sup
-                        .watchdog_due()
-                        .map_or(self.linger_until, |due| due.min(self.linger_until));
-                    if now < linger_to {
-                        self.counters.rt_awake.store(true, Ordering::Relaxed);
-                        while !arrived && monotonic_ns() < linger_to {
-                            arrived = !self.rx.is_empty();
-                            std::hint::spin_loop();
-                        }
-                        self.counters.rt_awake.store(false, Ordering::Relaxed);
-                    }
+                    // After a sample met awake, awake a little longer: the
+                    // step's command goes out now, and its consumers wake
+                    // on a core that is still running.
+                    let mut arrived = self.awake_until(self.linger_until);
                     if let Some((from, to)) = window.filter(|_| !arrived) {
-                        let to = self.sup.watchdog_due().map_or(to, |due| due.min(to));
                         let asked = self.anticipation.sleep_until(from);
+                        // Timed from now: after a linger, the loop's `now`
+                        // is up to a millisecond old.
+                        let now = monotonic_ns();
                         if now < asked {
                             arrived = self.wake_rt.wait_timeout_ns(asked - now) > 0;
                             self.anticipation.waited(asked, monotonic_ns(), arrived);
                         }
-                        self.counters.rt_awake.store(true, Ordering::Relaxed);
-                        while !arrived && monotonic_ns() < to {
-                            if !self.rx.is_empty() {
-                                arrived = true;
-                                self.anticipation.caught = true;
-                            }
-                            std::hint::spin_loop();
-                        }
-                        self.counters.rt_awake.store(false, Ordering::Relaxed);
-                    }
-                    self.counters
-                        .rt_awake
-                        .store(self.spin_ns > 0, Ordering::Relaxed);
-                    while !arrived && self.spin_ns > 0 && monotonic_ns() < until {
-                        if !self.rx.is_empty() {
+                        if !arrived && self.awake_until(to) {
                             arrived = true;
-                            break;
+                            self.anticipation.caught = true;
                         }
-                        std::hint::spin_loop();
                     }
-                    self.counters.rt_awake.store(false, Ordering::Relaxed);
+                    // With a core of its own, look for an input before
+                    // sleeping (the wake-up is most of the hand-over's
+                    // latency); the eventfd's count is read at the next
+                    // wait, which then returns at once.
+                    if !arrived && self.spin_ns > 0 {
+                        arrived = self.awake_until(now + self.spin_ns);
+                    }
                     if !arrived {
                         self.wake_rt.wait_timeout(timeout_ms);
                     }
