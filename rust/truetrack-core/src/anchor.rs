@@ -69,7 +69,7 @@ impl Anchor {
             };
             let x_trail = preview.odometry_m[side] + ax[trail];
             let half = 0.5 * cfg.baseline_m;
-            if let Some(m) = preview.memory[side].slope(0, x_trail, half) {
+            if let Some(m) = preview.memory[side].slope(x_trail, half) {
                 let v_trail = progress.last(side).unwrap_or(base[trail]) + axr[trail];
                 err[side] = vz[trail] - m * v_trail;
                 leads[side] = Some(lead);

@@ -37,6 +37,25 @@ pub fn eq5(vz: f64, base: f64, tan_max: f64) -> (f64, bool) {
     (v.copysign(base), clamped)
 }
 
+/// [`eq5`] for each wheel, `vz` and `base` in m/s: the speeds, and
+/// whether the clamp acted on any. The same bits as four calls, in
+/// selects instead of `eq5`'s early return, so that the four run as one
+/// in a vector unit.
+#[inline(always)]
+pub fn eq5_each(vz: &[f64; WHEELS], base: &[f64; WHEELS], tan_max: f64) -> ([f64; WHEELS], bool) {
+    let mut v = [0.0; WHEELS];
+    let mut clamped = [false; WHEELS];
+    for i in 0..WHEELS {
+        let lim = base[i].abs() * tan_max;
+        let c = clamp_sym(vz[i], lim);
+        let s = (c * c + base[i] * base[i]).sqrt().copysign(base[i]);
+        let moving = base[i] != 0.0;
+        v[i] = if moving { s } else { 0.0 };
+        clamped[i] = moving & (vz[i].abs() > lim);
+    }
+    (v, clamped[0] | clamped[1] | clamped[2] | clamped[3])
+}
+
 /// `x.clamp(-lim, lim)` for `lim ≥ 0` (infinite: no clamp), in plain
 /// comparisons: a min and a max instruction, without `clamp`'s check of
 /// its bounds. NaN stays NaN, as with `clamp`.
@@ -67,14 +86,15 @@ pub(crate) fn same_sign(a: f64, b: f64) -> bool {
 /// the noise floor.
 #[inline]
 pub fn debias(vz: f64, var: f64) -> f64 {
-    if var == 0.0 {
-        return vz;
-    }
+    // In selects, without a branch (the root of a negative `m` is
+    // computed and not used), so that a loop over the wheels runs in a
+    // vector unit.
     let m = vz * vz - var;
-    if m <= 0.0 {
-        0.0
+    let d = if m <= 0.0 { 0.0 } else { m.sqrt().copysign(vz) };
+    if var == 0.0 {
+        vz
     } else {
-        m.sqrt().copysign(vz)
+        d
     }
 }
 
@@ -105,15 +125,25 @@ pub fn limit(v: f64, prev: f64, max_speed: f64, max_step: f64) -> (f64, bool) {
         };
         return (held, true);
     }
-    // All finite (or an infinite step): plain comparisons, one at a time,
-    // which compile to single min and max instructions (`lo ≤ hi`, so the
-    // order of the two does not matter).
+    let b = limit_finite(v, prev, max_speed, max_step);
+    (b, b != v)
+}
+
+/// [`limit`] for finite `v` and `prev` and bounds `≥ 0` (the step may be
+/// infinite): plain comparisons, one at a time, which compile to single
+/// min and max instructions (`lo ≤ hi`, so the order of the two does not
+/// matter).
+#[inline(always)]
+pub(crate) fn limit_finite(v: f64, prev: f64, max_speed: f64, max_step: f64) -> f64 {
     let (lo, hi) = (prev - max_step, prev + max_step);
     let a = if v < lo { lo } else { v };
     let a = if a > hi { hi } else { a };
     let b = if a < -max_speed { -max_speed } else { a };
-    let b = if b > max_speed { max_speed } else { b };
-    (b, b != v)
+    if b > max_speed {
+        max_speed
+    } else {
+        b
+    }
 }
 
 #[cfg(test)]

@@ -5,7 +5,7 @@ use thiserror::Error;
 
 use crate::anchor::Anchor;
 use crate::attitude::AttitudeFilter;
-use crate::compensation::{base_speeds, debias, eq5, height_noise_var, same_sign};
+use crate::compensation::{base_speeds, debias, eq5_each, height_noise_var, same_sign};
 use crate::config::{
     CompensationMode, ConfigError, ControllerConfig, REFERENCE_NOISE_DEG, REFERENCE_PERIOD_S,
 };
@@ -674,29 +674,35 @@ impl Controller {
                 raised |= flags::PREVIEW;
             }
         }
-        // Stage 7: compensation.
-        let mut any_clamped = false;
+        // Stage 7: compensation. The four wheels in step, in selects: each
+        // wheel's arithmetic is `eq5`'s, so that a vector unit runs them
+        // as one.
+        let keep_vz = paper_mode && !prediction.enabled;
+        let mut b = [0.0; WHEELS];
+        let mut vz_used = [0.0; WHEELS];
         for i in 0..WHEELS {
             // The speed this wheel's centre must move along x for its pivot
             // to move at the base speed: the rocker swings it fore and aft.
-            let b = if swing && base[i] != 0.0 {
-                let b = base[i] + axr[i];
-                if same_sign(b, base[i]) {
-                    b
-                } else {
-                    0.0
-                }
+            let swung = base[i] + axr[i];
+            let swung = if same_sign(swung, base[i]) {
+                swung
+            } else {
+                0.0
+            };
+            b[i] = if swing && base[i] != 0.0 {
+                swung
             } else {
                 base[i]
             };
-            let vz_used = if paper_mode && !prediction.enabled && !previewed[i] {
+            vz_used[i] = if keep_vz && !previewed[i] {
                 vz[i]
             } else {
-                used[i] * b
+                used[i] * b[i]
             };
-            let (v, clamped) = eq5(vz_used, b, self.tan_max);
-            cmd[i] = if base[i] == 0.0 { 0.0 } else { v };
-            any_clamped |= clamped;
+        }
+        let (v, any_clamped) = eq5_each(&vz_used, &b, self.tan_max);
+        for i in 0..WHEELS {
+            cmd[i] = if base[i] == 0.0 { 0.0 } else { v[i] };
         }
         if any_clamped {
             raised |= flags::SLOPE_CLAMPED;

@@ -323,9 +323,7 @@ impl Arm {
             return model.heights_and_x(&self.geometry, roll, pitch, rocker);
         }
         let (l, sf, cf) = (self.l, self.sin_phi, self.cos_phi);
-        let (sg, cg) = crate::trig::sin_cos(roll);
-        let (sb, cb) = crate::trig::sin_cos(pitch);
-        let (st, ct) = crate::trig::sin_cos(rocker);
+        let [(sg, cg), (sb, cb), (st, ct)] = crate::trig::sin_cos3([roll, pitch, rocker]);
         let plus = (st * cf + ct * sf, ct * cf - st * sf); // θ + φ
         let minus = (st * cf - ct * sf, ct * cf + st * sf); // θ - φ
         exact_rows(l, self.wheel_y * sg, cg, (sb, cb), plus, minus)

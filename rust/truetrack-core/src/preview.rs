@@ -10,7 +10,7 @@
 //! with neither the lag nor the smoothing of differencing its own height.
 //! It works in reverse as well: then the rear wheel leads.
 
-pub use crate::terrain_memory::{seed_plane, TerrainMemory, CELLS, SEED_OBSTACLE_M, TRACKED_FITS};
+pub use crate::terrain_memory::{seed_plane, TerrainMemory, CELLS, DIRECT_CELLS, SEED_OBSTACLE_M};
 
 use crate::compensation::clamp_sym;
 use crate::config::{ControllerConfig, PreviewConfig};
@@ -128,7 +128,7 @@ impl Preview {
             let v = pivot[side] + axr[trail];
             let x_mid = self.odometry_m[side] + ax[trail] + v * (preview.lead_s + 0.5 * dt);
             let half = (0.5 * preview.baseline_m).max((0.5 * v * dt).abs());
-            if let Some(sx) = self.memory[side].slope(1, x_mid, half) {
+            if let Some(sx) = self.memory[side].slope(x_mid, half) {
                 used[trail] = clamp_sym(sx, tan_max);
                 previewed[trail] = true;
                 any = true;

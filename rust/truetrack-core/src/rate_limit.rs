@@ -1,7 +1,7 @@
 //! The output limits: a speed limit, and a rate limit over the time since
 //! the last command (the per-value rule is [`crate::compensation::limit`]).
 
-use crate::compensation::limit;
+use crate::compensation::{limit, limit_finite};
 use crate::geometry::WHEELS;
 
 /// The last command and when it was sent, for the rate limit.
@@ -54,10 +54,24 @@ impl RateLimit {
             self.max_rate * dt
         };
         let mut hit = false;
-        for (i, c) in cmd.iter_mut().enumerate() {
-            let (v, h) = limit(*c, self.prev[i], max_speed, step);
-            *c = v;
-            hit |= h;
+        // The usual case, tested once for all four: every value finite and
+        // the bounds not negative. Then the four wheels are limited in
+        // step (a vector unit runs them as one), else one at a time.
+        let finite = |x: &[f64; WHEELS]| x.iter().fold(true, |ok, v| ok & v.is_finite());
+        if finite(cmd) & finite(&self.prev) & (max_speed >= 0.0) & (step >= 0.0) {
+            let mut changed = [false; WHEELS];
+            for i in 0..WHEELS {
+                let v = limit_finite(cmd[i], self.prev[i], max_speed, step);
+                changed[i] = v != cmd[i];
+                cmd[i] = v;
+            }
+            hit = changed[0] | changed[1] | changed[2] | changed[3];
+        } else {
+            for (i, c) in cmd.iter_mut().enumerate() {
+                let (v, h) = limit(*c, self.prev[i], max_speed, step);
+                *c = v;
+                hit |= h;
+            }
         }
         self.sync(*cmd, utime);
         hit

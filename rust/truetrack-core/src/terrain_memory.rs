@@ -5,9 +5,11 @@
 //! Each side keeps the height profile its leading wheel measured (its
 //! pseudo-global height, anchored), indexed by distance travelled along
 //! the track (odometry from the wheel speeds), in a fixed ring of cells.
-//! Least-squares slopes over a window of it slide with the window
-//! ([`TerrainMemory::slope`]). It works in reverse as well: then the rear
-//! wheel leads.
+//! Least-squares slopes over a window of it ([`TerrainMemory::slope`]) are
+//! fitted directly: a window of up to 16 cells (the default's is 9) is a
+//! fixed sequence of vector operations over the cells' contiguous slots,
+//! with no state, no loop and no branch on its data. It works in reverse
+//! as well: then the rear wheel leads.
 
 use crate::geometry::WHEELS;
 
@@ -15,77 +17,14 @@ use crate::geometry::WHEELS;
 pub const CELLS: usize = 512;
 const _: () = assert!(CELLS.is_power_of_two());
 
-/// Fits a [`TerrainMemory`] keeps up to date as their windows slide, one per
-/// caller ([`TerrainMemory::slope`]'s `which`).
-pub const TRACKED_FITS: usize = 2;
+/// Windows of up to this many cells are fitted in a fixed sequence of
+/// vector operations ([`TerrainMemory::slope`]); longer ones cell by cell.
+pub const DIRECT_CELLS: usize = 16;
+const _: () = assert!(DIRECT_CELLS.is_multiple_of(4) && DIRECT_CELLS <= CELLS / 2);
 
-/// Slides between full recomputations of a tracked fit: each slide adds
-/// and subtracts, so its rounding error walks; a recomputation resets it.
-const REFIT_EVERY: u32 = 256;
-
-/// A least-squares fit's running sums over the cells `lo..=hi`: `Σ y'` and
-/// `Σ (c - lo) y'`, with `y' = y - base` (a height from the window at the
-/// last refit: the slope is the same, and the sums stay the size of the
-/// window's relief, which keeps their difference from cancelling).
-#[derive(Debug, Clone, Copy)]
-struct Fit {
-    lo: i64,
-    hi: i64,
-    base: f64,
-    sy: f64,
-    sk: f64,
-    /// Slides since the sums were last computed from scratch; [`STALE`]
-    /// once they are not those of the cells as they are now (a write to a
-    /// slot in `lo..=hi`, or a clear). From `REFIT_EVERY` on, the next
-    /// call refits.
-    slides: u32,
-}
-
-/// [`Fit::slides`] of sums that no longer hold.
-const STALE: u32 = u32::MAX;
-
-impl Fit {
-    const NONE: Fit = Fit {
-        lo: 0,
-        hi: -1,
-        base: 0.0,
-        sy: 0.0,
-        sk: 0.0,
-        slides: STALE,
-    };
-
-    #[inline]
-    fn push_back(&mut self, y: f64) {
-        let y = y - self.base;
-        self.hi += 1;
-        self.sk += (self.hi - self.lo) as f64 * y;
-        self.sy += y;
-    }
-
-    #[inline]
-    fn pop_back(&mut self, y: f64) {
-        let y = y - self.base;
-        self.sk -= (self.hi - self.lo) as f64 * y;
-        self.sy -= y;
-        self.hi -= 1;
-    }
-
-    #[inline]
-    fn push_front(&mut self, y: f64) {
-        let y = y - self.base;
-        self.lo -= 1;
-        self.sk += self.sy;
-        self.sy += y;
-    }
-
-    #[inline]
-    fn pop_front(&mut self, y: f64) {
-        let y = y - self.base;
-        self.sy -= y;
-        self.lo += 1;
-        self.sk -= self.sy;
-    }
-}
+/// Slots past the ring's end that mirror its first ones, so that the
+/// slots of any window of up to [`DIRECT_CELLS`] cells are contiguous.
+const PAD: usize = DIRECT_CELLS;
 
 /// Height memory for one side, indexed by terrain coordinate.
 #[derive(Debug, Clone)]
@@ -93,30 +32,50 @@ pub struct TerrainMemory {
     cell_m: f64,
     /// `1 / cell_m`, per metre (a multiply where a divide would cost more).
     per_m: f64,
+    /// The cell each slot was last written for (`i64::MIN`: none).
     id: [i64; CELLS],
-    value: [f64; CELLS],
+    /// Each slot's value, m; slots `CELLS..` repeat slots `..PAD`.
+    value: [f64; CELLS + PAD],
     /// The last point written, to fill the cells in between.
     last: Option<(f64, f64)>,
+    /// Cells `run.0..=run.1` (none if `run.1 < run.0`) are all known:
+    /// the run the writes of this pass extended. A window within it needs
+    /// no check of its cells; others (after a jump or a reversal onto old
+    /// ground) are checked cell by cell.
+    run: (i64, i64),
+    /// The least-squares slope's weight of each cell of a window of `n ≤
+    /// DIRECT_CELLS` cells, `12 (k - (n-1)/2) / (n (n² - 1) cell_m)` for
+    /// `k < n`, 0 beyond: 1/m.
+    weights: [[f64; DIRECT_CELLS]; DIRECT_CELLS + 1],
     /// `12 / (n (n² - 1) cell_m)` for a fit over `n` cells, 1/m (a table,
     /// so that a fit takes no division).
     fit_scale: [f64; CELLS / 2 + 1],
-    fits: [Fit; TRACKED_FITS],
 }
 
 impl TerrainMemory {
     /// An empty memory with cells of `cell_m` metres.
     pub fn new(cell_m: f64) -> Self {
+        let fit_scale: [f64; CELLS / 2 + 1] = std::array::from_fn(|n| {
+            let n = n as f64;
+            12.0 / (n * (n * n - 1.0) * cell_m)
+        });
         Self {
             cell_m,
             per_m: 1.0 / cell_m,
             id: [i64::MIN; CELLS],
-            value: [0.0; CELLS],
+            value: [0.0; CELLS + PAD],
             last: None,
-            fit_scale: std::array::from_fn(|n| {
-                let n = n as f64;
-                12.0 / (n * (n * n - 1.0) * cell_m)
+            run: (0, -1),
+            weights: std::array::from_fn(|n| {
+                std::array::from_fn(|k| {
+                    if k < n && n >= 2 {
+                        (k as f64 - 0.5 * (n - 1) as f64) * fit_scale[n]
+                    } else {
+                        0.0
+                    }
+                })
             }),
-            fits: [Fit::NONE; TRACKED_FITS],
+            fit_scale,
         }
     }
 
@@ -129,9 +88,7 @@ impl TerrainMemory {
     pub fn clear(&mut self) {
         self.id = [i64::MIN; CELLS];
         self.last = None;
-        for f in self.fits.iter_mut() {
-            f.slides = STALE;
-        }
+        self.run = (0, -1);
     }
 
     /// Ring slot of a cell: `CELLS` is a power of two, so masking the two's
@@ -145,9 +102,13 @@ impl TerrainMemory {
     /// Each cell holds the value at its centre, interpolated along the
     /// segment from the previous point written, so a wheel moving more than
     /// a cell per step leaves no holes (a segment longer than a quarter of
-    /// the memory restarts it instead).
+    /// the memory restarts it instead). A point that is not finite is not
+    /// recorded: every value held is finite.
     #[inline(always)]
     pub fn write(&mut self, x_m: f64, value: f64) {
+        if !(x_m.is_finite() & value.is_finite()) {
+            return;
+        }
         if let Some((x0, v0)) = self.last {
             let dx = x_m - x0;
             if dx.abs() < 1e-12 {
@@ -157,19 +118,13 @@ impl TerrainMemory {
             let first = floor_i64(lo * self.per_m - 0.5) + 1;
             let last = floor_i64(hi * self.per_m - 0.5);
             if last - first < (CELLS / 4) as i64 {
-                if first <= last {
-                    // The sums of a fit whose cells share a slot with
-                    // those set here no longer hold.
-                    for f in self.fits.iter_mut() {
-                        if aliases((first, last), f.lo, f.hi) {
-                            f.slides = STALE;
-                        }
-                    }
-                }
                 let grad = (value - v0) / dx;
                 for c in first..=last {
                     let xc = (c as f64 + 0.5) * self.cell_m;
                     self.set(c, v0 + grad * (xc - x0));
+                }
+                if first <= last {
+                    self.run = extend_run(self.run, first, last);
                 }
             }
         }
@@ -192,10 +147,14 @@ impl TerrainMemory {
         }
     }
 
+    #[inline]
     fn set(&mut self, c: i64, value: f64) {
         let k = Self::slot(c);
         self.id[k] = c;
         self.value[k] = value;
+        if k < PAD {
+            self.value[k + CELLS] = value;
+        }
     }
 
     /// The secant slope of the recorded profile from `x0` to `x1` (m), if
@@ -208,73 +167,68 @@ impl TerrainMemory {
     }
 
     /// The least-squares slope of the recorded profile over the cells within
-    /// `half_m` of `x_m`, if every one of them is known. Centred, so across
-    /// a kink it errs equally on both sides and the distance rolled still
-    /// comes out right; its noise falls as `half_m^-1.5`.
+    /// `half_m` of `x_m`, if every one of them is known (2 to `CELLS / 2`
+    /// of them). Centred, so across a kink it errs equally on both sides
+    /// and the distance rolled still comes out right; its noise falls as
+    /// `half_m^-1.5`.
     ///
-    /// The fit is kept up to date as its window slides: a caller that asks
-    /// for about the same window every step (`which`, below
-    /// [`TRACKED_FITS`], names its fit) pays for the cells that entered and
-    /// left it, not for the whole window. The sums are recomputed every 256
-    /// slides; `tests/terrain_fit.rs` finds the slope within 5e-13 of a
-    /// fit from scratch.
+    /// A window of up to [`DIRECT_CELLS`] cells is the weighted sum of
+    /// its cells' heights (from the first cell's, so that the sum keeps
+    /// the digits of the window's relief): four lanes at a time over its
+    /// contiguous slots, the lanes past the window weighted 0. That costs
+    /// less than keeping sums up to date as the window slides, and has no
+    /// loop whose count changes from step to step. `tests/terrain_fit.rs`
+    /// holds it to a textbook fit within 1e-12.
     #[inline(always)]
-    pub fn slope(&mut self, which: usize, x_m: f64, half_m: f64) -> Option<f64> {
+    pub fn slope(&self, x_m: f64, half_m: f64) -> Option<f64> {
         let lo = floor_i64((x_m - half_m) * self.per_m - 0.5) + 1;
         let hi = floor_i64((x_m + half_m) * self.per_m - 0.5);
         if hi - lo < 1 || hi - lo >= (CELLS / 2) as i64 {
             return None;
         }
-        let mut f = self.fits[which];
-        let slide = f.slides < REFIT_EVERY
-            && lo <= f.hi
-            && hi >= f.lo
-            // Cells that enter must be known; those that stay are.
-            && (lo >= f.lo || self.known_cells(lo, f.lo - 1))
-            && (hi <= f.hi || self.known_cells(f.hi + 1, hi));
-        if slide {
-            while f.lo < lo {
-                f.pop_front(self.value[Self::slot(f.lo)]);
-            }
-            while f.hi > hi {
-                f.pop_back(self.value[Self::slot(f.hi)]);
-            }
-            while f.lo > lo {
-                f.push_front(self.value[Self::slot(f.lo - 1)]);
-            }
-            while f.hi < hi {
-                f.push_back(self.value[Self::slot(f.hi + 1)]);
-            }
-            f.slides += 1;
-        } else {
-            if !self.known_cells(lo, hi) {
-                self.fits[which] = Fit::NONE;
-                return None;
-            }
-            f = Fit {
-                lo,
-                hi: lo - 1,
-                base: self.value[Self::slot(lo)],
-                sy: 0.0,
-                sk: 0.0,
-                slides: 0,
-            };
-            for c in lo..=hi {
-                f.push_back(self.value[Self::slot(c)]);
-            }
+        let within = (self.run.0 <= lo) & (hi <= self.run.1);
+        if !within && !self.known_cells(lo, hi) {
+            return None;
         }
-        self.fits[which] = f;
         let n = (hi - lo + 1) as usize;
-        Some((f.sk - 0.5 * (n - 1) as f64 * f.sy) * self.fit_scale[n])
+        let s = Self::slot(lo);
+        if n > DIRECT_CELLS {
+            return Some(self.fit_each(s, n));
+        }
+        // Slots `s..s + DIRECT_CELLS` are in the array (`s < CELLS`), and
+        // the window's `n` are contiguous there (the mirror past the end).
+        let v: &[f64; DIRECT_CELLS] = self.value[s..s + DIRECT_CELLS]
+            .try_into()
+            .expect("a window's slots are in the array");
+        let w = &self.weights[n];
+        let base = v[0];
+        // Every value is finite, so a lane past the window adds 0·y = 0.
+        let p: [f64; DIRECT_CELLS] = std::array::from_fn(|k| w[k] * (v[k] - base));
+        // Four lanes, each the sum of every fourth product, then the lanes.
+        // Summed as a tree of pairs: four additions deep, not sixteen.
+        let q: [f64; 8] = std::array::from_fn(|k| p[k] + p[k + 8]);
+        let r: [f64; 4] = std::array::from_fn(|k| q[k] + q[k + 4]);
+        Some((r[0] + r[2]) + (r[1] + r[3]))
+    }
+
+    /// The slope over the `n` cells from slot `s`, one by one (a window
+    /// longer than [`DIRECT_CELLS`]): `Σ (k - (n-1)/2) y_k` with the
+    /// heights from the first cell's.
+    #[cold]
+    fn fit_each(&self, s: usize, n: usize) -> f64 {
+        let base = self.value[s];
+        let (mut sy, mut sk) = (0.0, 0.0);
+        for k in 0..n {
+            let y = self.value[(s + k) & (CELLS - 1)] - base;
+            sy += y;
+            sk += k as f64 * y;
+        }
+        (sk - 0.5 * (n - 1) as f64 * sy) * self.fit_scale[n]
     }
 
     /// Whether every cell of `lo..=hi` (fewer than `CELLS`) is known.
     #[inline]
     fn known_cells(&self, lo: i64, hi: i64) -> bool {
-        // One or two cells (those a sliding window takes in): directly.
-        if hi - lo < 2 {
-            return self.id[Self::slot(lo)] == lo && self.id[Self::slot(hi)] == hi;
-        }
         let n = (hi - lo + 1) as usize;
         let start = Self::slot(lo);
         if start + n <= CELLS {
@@ -301,6 +255,25 @@ impl TerrainMemory {
             (None, Some(b)) => (f >= 0.5).then_some(b),
             (None, None) => None,
         }
+    }
+}
+
+/// The known run `run` after cells `first..=last` (fewer than `CELLS /
+/// 4`) were written: extended by them where they touch or overlap it
+/// (and cut to the `CELLS` the ring holds: those written displaced the
+/// cells a ring away), else replaced by them.
+#[inline]
+fn extend_run(run: (i64, i64), first: i64, last: i64) -> (i64, i64) {
+    let (a, b) = run;
+    if b < a || first > b + 1 || last + 1 < a {
+        return (first, last);
+    }
+    let (lo, hi) = (a.min(first), b.max(last));
+    let ring = CELLS as i64;
+    if last > b {
+        (lo.max(last - ring + 1), hi)
+    } else {
+        (lo, hi.min(first + ring - 1))
     }
 }
 
@@ -351,19 +324,6 @@ pub fn seed_plane(ax: &[f64; WHEELS], h: &[f64; WHEELS], track_m: f64) -> [f64; 
     plane
 }
 
-/// Whether cells `set.0..=set.1` (fewer than `CELLS / 4`) share a ring
-/// slot with any of `lo..=hi` (fewer than `CELLS / 2`, or none if
-/// `hi < lo`): the distance from either range's first cell to the other's,
-/// around the ring, falls within the other.
-#[inline]
-fn aliases(set: (i64, i64), lo: i64, hi: i64) -> bool {
-    const MASK: u64 = CELLS as u64 - 1;
-    let (a, b) = set;
-    hi >= lo
-        && ((a.wrapping_sub(lo) as u64 & MASK) <= (hi - lo) as u64
-            || (lo.wrapping_sub(a) as u64 & MASK) <= (b - a) as u64)
-}
-
 /// Whether `ids` are the cells `c0, c0 + 1, ...` (each slot holds the cell
 /// it was last written for).
 #[inline]
@@ -394,6 +354,56 @@ fn floor_i64(x: f64) -> i64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Every cell of the known run holds its own value, and the mirror
+    /// past the ring's end repeats its first slots, through writes forward
+    /// and back, jumps that alias the ring, straight lines and clears.
+    #[test]
+    fn the_known_run_is_known_and_the_mirror_holds() {
+        let mut u = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            u ^= u << 13;
+            u ^= u >> 7;
+            u ^= u << 17;
+            (u >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let cell = 0.005;
+        let mut m = TerrainMemory::new(cell);
+        let (mut x, mut dir) = (0.3, 1.0);
+        let mut longest = 0;
+        for step in 0..100_000 {
+            let r = next();
+            if r < 0.0005 {
+                m.clear();
+            } else if r < 0.002 {
+                x += dir * CELLS as f64 * cell * (0.2 + next());
+                m.write_line((x - 0.2, 0.1 * next()), (x, 0.1 * next()));
+            } else if r < 0.004 {
+                dir = -dir;
+            }
+            x += dir * cell * (3.0 * next() - 0.3);
+            m.write(x, (7.0 * x).sin() * 0.05);
+            let (a, b) = m.run;
+            assert!(b < a || b - a < CELLS as i64, "step {step}: run {a}..={b}");
+            for c in a..=b {
+                assert_eq!(
+                    m.id[TerrainMemory::slot(c)],
+                    c,
+                    "step {step}: cell {c} of {a}..={b}"
+                );
+            }
+            for k in 0..PAD {
+                assert_eq!(
+                    m.value[k].to_bits(),
+                    m.value[k + CELLS].to_bits(),
+                    "step {step}"
+                );
+            }
+            longest = longest.max(b - a + 1);
+        }
+        // The run reached the ring's length (and was cut to it).
+        assert_eq!(longest, CELLS as i64);
+    }
 
     /// The shifted floor against libm's, over integers, halves, values an
     /// ulp either side of them, and a deterministic sweep, both signs.

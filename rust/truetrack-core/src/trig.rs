@@ -4,10 +4,13 @@
 //! The angles a step accepts are within ±45° (`limits.max_*_deg`), where
 //! the Taylor series of both converge fast: to x¹⁷ for the sine and x¹⁶
 //! for the cosine, the first term left out is below 7·10⁻¹⁷ of the value,
-//! under an ulp. One pair of Horner chains in x² gives both, against
-//! libm's table-driven `sin_cos` and its argument reduction, at a third of
-//! the instructions. Each result is within one ulp of libm's (the unit
-//! tests sweep the range). Beyond ±π/4, libm's `sin_cos`.
+//! under an ulp. One pair of polynomials in x² gives both, against libm's
+//! table-driven `sin_cos` and its argument reduction, at a third of the
+//! instructions; each is evaluated in Estrin's scheme, whose chain of
+//! dependent operations is three multiply-adds long where Horner's is
+//! seven (every later stage of the step waits on these). Each result is
+//! within one ulp of libm's (the unit tests sweep the range). Beyond
+//! ±π/4, libm's `sin_cos`.
 
 /// `x^(2k+3)` coefficients of the sine after `x`: `(-1)^(k+1) / (2k+3)!`.
 const SIN: [f64; 8] = [
@@ -45,12 +48,8 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
         return (x, 1.0);
     }
     let z = x * x;
-    let mut p = SIN[7];
-    let mut q = COS[7];
-    for k in (0..7).rev() {
-        p = p * z + SIN[k];
-        q = q * z + COS[k];
-    }
+    let p = estrin(&SIN, z);
+    let q = estrin(&COS, z);
     let s = x + x * z * p;
     // 1 - z/2 rounded, with what the rounding took off added back, so
     // that the cosine near 1 keeps its last bits.
@@ -58,6 +57,53 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     let w = 1.0 - h;
     let c = w + (((1.0 - w) - h) + z * z * q);
     (s, c)
+}
+
+/// `c[0] + c[1] z + ... + c[7] z⁷` in Estrin's scheme: pairs, then pairs
+/// of pairs, so that the chain of dependent operations is three
+/// multiply-adds long instead of Horner's seven.
+#[inline(always)]
+fn estrin(c: &[f64; 8], z: f64) -> f64 {
+    let z2 = z * z;
+    let z4 = z2 * z2;
+    let a = (c[0] + c[1] * z) + (c[2] + c[3] * z) * z2;
+    let b = (c[4] + c[5] * z) + (c[6] + c[7] * z) * z2;
+    a + b * z4
+}
+
+/// [`sin_cos`] of three angles at once (the kinematics' roll, pitch and
+/// rocker), the same bits as three calls: the same operations on each,
+/// lane by lane, so that a vector unit runs the three Horner chains as
+/// one (four lanes, the fourth idle). An angle beyond ±π/4, or NaN, sends
+/// all three to [`sin_cos`].
+#[inline(always)]
+pub fn sin_cos3(x: [f64; 3]) -> [(f64, f64); 3] {
+    // Not within ±π/4, NaN included: one comparison.
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
+    let far = |v: f64| !(v.abs() <= std::f64::consts::FRAC_PI_4);
+    if far(x[0]) | far(x[1]) | far(x[2]) {
+        return x.map(sin_cos);
+    }
+    let x = [x[0], x[1], x[2], 0.0];
+    let z: [f64; 4] = std::array::from_fn(|i| x[i] * x[i]);
+    let p: [f64; 4] = std::array::from_fn(|i| estrin(&SIN, z[i]));
+    let q: [f64; 4] = std::array::from_fn(|i| estrin(&COS, z[i]));
+    let mut s = [0.0; 4];
+    let mut c = [0.0; 4];
+    for i in 0..4 {
+        s[i] = x[i] + x[i] * z[i] * p[i];
+        let h = 0.5 * z[i];
+        let w = 1.0 - h;
+        c[i] = w + (((1.0 - w) - h) + z[i] * z[i] * q[i]);
+    }
+    // As `sin_cos` for a tiny angle: x and 1 (the series gives the same,
+    // but this keeps the two equal by construction).
+    for i in 0..4 {
+        let tiny = x[i].abs() < 1e-9;
+        s[i] = if tiny { x[i] } else { s[i] };
+        c[i] = if tiny { 1.0 } else { c[i] };
+    }
+    [(s[0], c[0]), (s[1], c[1]), (s[2], c[2])]
 }
 
 #[cfg(test)]
@@ -86,6 +132,48 @@ mod tests {
         for x in [0.0, -0.0, 1e-300, -1e-12, 1e-8] {
             let (s, c) = sin_cos(x);
             assert_eq!((s.to_bits(), c), (x.to_bits(), 1.0), "{x}");
+        }
+    }
+
+    #[test]
+    fn three_at_once_are_three_calls_bit_for_bit() {
+        let mut u = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            u ^= u << 13;
+            u ^= u >> 7;
+            u ^= u << 17;
+            (u >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let special = [
+            0.0,
+            -0.0,
+            1e-300,
+            -1e-12,
+            1e-8,
+            0.785,
+            -0.786,
+            3.0,
+            f64::NAN,
+        ];
+        for k in 0..200_000 {
+            let mut x = [0.0; 3];
+            for v in x.iter_mut() {
+                *v = if k % 7 == 0 {
+                    special[(next() * special.len() as f64) as usize]
+                } else {
+                    (2.0 * next() - 1.0) * std::f64::consts::FRAC_PI_4
+                };
+            }
+            let got = sin_cos3(x);
+            for i in 0..3 {
+                let want = sin_cos(x[i]);
+                assert!(
+                    got[i].0.to_bits() == want.0.to_bits()
+                        && got[i].1.to_bits() == want.1.to_bits(),
+                    "{x:?} lane {i}: {:?} against {want:?}",
+                    got[i]
+                );
+            }
         }
     }
 
