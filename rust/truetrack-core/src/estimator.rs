@@ -356,17 +356,23 @@ impl Estimator {
         // next used (a no-op unless they were used last).
         self.hypotheses.reset();
         let mut idx = [0usize, 1, 2, 3];
-        // Sort four indices by d: a fixed network, no allocation.
-        // Branch-free: on noisy data each comparison is a coin toss.
+        // Sort four indices by d, and the values with them (`v[k]` is
+        // `d[idx[k]]`, without a load through the index): a fixed
+        // network, no allocation. Branch-free: on noisy data each
+        // comparison is a coin toss.
+        let mut v = d;
         for (a, b) in [(0, 1), (2, 3), (0, 2), (1, 3), (1, 2)] {
             let (x, y) = (idx[a], idx[b]);
-            let swap = d[y] < d[x];
+            let (vx, vy) = (v[a], v[b]);
+            let swap = vy < vx;
             idx[a] = if swap { y } else { x };
             idx[b] = if swap { x } else { y };
+            v[a] = if swap { vy } else { vx };
+            v[b] = if swap { vx } else { vy };
         }
         let tol = self.cfg.agreement_mps * dt.max(0.0);
-        let (c, ground) = if d[idx[2]] - d[idx[1]] <= tol {
-            let c = 0.5 * (d[idx[1]] + d[idx[2]]);
+        let (c, ground) = if v[2] - v[1] <= tol {
+            let c = 0.5 * (v[1] + v[2]);
             let mut g = 0u8;
             for (i, di) in d.iter().enumerate() {
                 if (di - c).abs() <= tol {
@@ -392,9 +398,9 @@ impl Estimator {
                 lo_h <= hi_h
             };
             if low_wins {
-                (0.5 * (d[idx[0]] + d[idx[1]]), low)
+                (0.5 * (v[0] + v[1]), low)
             } else {
-                (0.5 * (d[idx[2]] + d[idx[3]]), high)
+                (0.5 * (v[2] + v[3]), high)
             }
         };
         self.ground_step(&d, c, ground)

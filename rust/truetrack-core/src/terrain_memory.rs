@@ -8,7 +8,7 @@
 //! Least-squares slopes over a window of it ([`TerrainMemory::slope`]) are
 //! fitted directly: a window of up to 16 cells (the default's is 9) is a
 //! fixed sequence of vector operations over the cells' contiguous slots,
-//! with no state, no loop and no branch on its data. It works in reverse
+//! with no state kept from step to step and no loop. It works in reverse
 //! as well: then the rear wheel leads.
 
 use crate::geometry::WHEELS;
@@ -204,8 +204,8 @@ impl TerrainMemory {
         let base = v[0];
         // Every value is finite, so a lane past the window adds 0·y = 0.
         let p: [f64; DIRECT_CELLS] = std::array::from_fn(|k| w[k] * (v[k] - base));
-        // Four lanes, each the sum of every fourth product, then the lanes.
-        // Summed as a tree of pairs: four additions deep, not sixteen.
+        // Summed as a tree (eight apart, then four, then the last four):
+        // four additions deep, where a running sum is fifteen.
         let q: [f64; 8] = std::array::from_fn(|k| p[k] + p[k + 8]);
         let r: [f64; 4] = std::array::from_fn(|k| q[k] + q[k + 4]);
         Some((r[0] + r[2]) + (r[1] + r[3]))
