@@ -229,6 +229,62 @@ mod tests {
         }
     }
 
+    /// `eq5_each` is four `eq5` calls to the bit, clamp flags included,
+    /// over every pair of edge values and slope limits of 0, 1 and none.
+    #[test]
+    fn eq5_each_is_four_calls_to_the_bit() {
+        let xs = edges();
+        for tan_max in [0.0, 1.0, f64::INFINITY] {
+            for quad in xs.chunks(WHEELS).filter(|c| c.len() == WHEELS) {
+                for &b in &xs {
+                    let vz: [f64; WHEELS] = quad.try_into().unwrap();
+                    let base = [b, -b, 0.5 * b, 0.13];
+                    let (v, any) = eq5_each(&vz, &base, tan_max);
+                    let mut want_any = false;
+                    for i in 0..WHEELS {
+                        let (w, c) = eq5(vz[i], base[i], tan_max);
+                        assert!(
+                            v[i].to_bits() == w.to_bits() || (v[i].is_nan() && w.is_nan()),
+                            "eq5({:e}, {:e}, {tan_max}): {:e} against {w:e}",
+                            vz[i],
+                            base[i],
+                            v[i]
+                        );
+                        want_any |= c;
+                    }
+                    assert_eq!(any, want_any, "{vz:?} {base:?} {tan_max}");
+                }
+            }
+        }
+    }
+
+    /// The bias correction in selects is the one with early returns to
+    /// the bit, over every pair of edge values.
+    #[test]
+    fn debias_in_selects_is_the_branching_form() {
+        let reference = |vz: f64, var: f64| {
+            if var == 0.0 {
+                return vz;
+            }
+            let m = vz * vz - var;
+            if m <= 0.0 {
+                0.0
+            } else {
+                m.sqrt().copysign(vz)
+            }
+        };
+        let xs = edges();
+        for &vz in &xs {
+            for &var in &xs {
+                let (got, want) = (debias(vz, var), reference(vz, var));
+                assert!(
+                    got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan()),
+                    "debias({vz:e}, {var:e}) = {got:e}, {want:e} before"
+                );
+            }
+        }
+    }
+
     #[test]
     fn eq5_clamps_to_the_slope_limit_with_the_sign_of_vz() {
         let tan_max = 1.0;

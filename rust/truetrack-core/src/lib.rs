@@ -54,6 +54,8 @@ pub mod rate_limit;
 pub mod rocker_zero;
 pub mod slope;
 pub mod terrain_memory;
+#[cfg(test)]
+mod test_rng;
 pub mod trig;
 
 pub use config::{CompensationMode, ConfigError, ControllerConfig, Profile};

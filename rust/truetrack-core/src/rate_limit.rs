@@ -77,3 +77,62 @@ impl RateLimit {
         hit
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The four wheels limited in step give what `limit` gives one wheel
+    /// at a time, to the bit, with the same flag: over finite commands,
+    /// NaN and infinite ones, with and without a rate limit, and negative
+    /// and NaN speed limits (the path one at a time).
+    #[test]
+    fn in_step_is_one_at_a_time() {
+        let mut rng = crate::test_rng::XorShift(0x2545_f491_4f6c_dd1d);
+        let mut next = move || rng.unit();
+        let odd = [f64::NAN, f64::INFINITY, -f64::INFINITY, 0.0, -0.0];
+        let (mut fast, mut slow) = (0, 0);
+        for k in 0..20_000 {
+            let accel = if k % 3 == 0 { 0.0 } else { 4.0 * next() };
+            let mut lim = RateLimit::new(accel);
+            let max_speed = match k % 50 {
+                0 => -1.0,
+                1 => f64::NAN,
+                _ => 1.5 * next(),
+            };
+            let prev: [f64; WHEELS] = std::array::from_fn(|_| 2.0 * next() - 1.0);
+            lim.sync(prev, 1_000_000);
+            let mut cmd: [f64; WHEELS] = std::array::from_fn(|_| 2.0 * next() - 1.0);
+            if k % 7 == 0 {
+                cmd[k % WHEELS] = odd[k % odd.len()];
+            }
+            let utime = 1_000_000 + (next() * 100_000.0) as i64;
+            let step = if accel > 0.0 {
+                accel * ((utime - 1_000_000) as f64 * 1e-6)
+            } else {
+                f64::INFINITY
+            };
+            let mut want = cmd;
+            let mut want_hit = false;
+            for i in 0..WHEELS {
+                let (v, h) = limit(cmd[i], prev[i], max_speed, step);
+                want[i] = v;
+                want_hit |= h;
+            }
+            let all_finite = cmd.iter().all(|v| v.is_finite()) && max_speed >= 0.0;
+            if all_finite {
+                fast += 1;
+            } else {
+                slow += 1;
+            }
+            let hit = lim.apply(&mut cmd, utime, max_speed);
+            assert_eq!(cmd.map(f64::to_bits), want.map(f64::to_bits), "step {k}");
+            assert_eq!(hit, want_hit, "step {k}");
+            assert_eq!(lim.last().map(f64::to_bits), want.map(f64::to_bits));
+        }
+        assert!(
+            fast > 10_000 && slow > 1_000,
+            "{fast} in step, {slow} one at a time"
+        );
+    }
+}

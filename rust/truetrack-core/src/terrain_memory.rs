@@ -360,13 +360,8 @@ mod tests {
     /// and back, jumps that alias the ring, straight lines and clears.
     #[test]
     fn the_known_run_is_known_and_the_mirror_holds() {
-        let mut u = 0x2545_f491_4f6c_dd1du64;
-        let mut next = move || {
-            u ^= u << 13;
-            u ^= u >> 7;
-            u ^= u << 17;
-            (u >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rng = crate::test_rng::XorShift(0x2545_f491_4f6c_dd1d);
+        let mut next = move || rng.unit();
         let cell = 0.005;
         let mut m = TerrainMemory::new(cell);
         let (mut x, mut dir) = (0.3, 1.0);

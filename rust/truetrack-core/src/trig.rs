@@ -137,13 +137,8 @@ mod tests {
 
     #[test]
     fn three_at_once_are_three_calls_bit_for_bit() {
-        let mut u = 0x9e37_79b9_7f4a_7c15u64;
-        let mut next = move || {
-            u ^= u << 13;
-            u ^= u >> 7;
-            u ^= u << 17;
-            (u >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rng = crate::test_rng::XorShift(0x9e37_79b9_7f4a_7c15);
+        let mut next = move || rng.unit();
         let special = [
             0.0,
             -0.0,
