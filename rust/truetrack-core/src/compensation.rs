@@ -24,34 +24,26 @@ pub fn base_speeds(g: &Geometry, forward: f64, yaw_rate: f64) -> [f64; WHEELS] {
 /// Eq. 5, signed and slope-clamped. `vz` and `base` in m/s; `tan_max` is
 /// `tan(max_slope)` (infinite for no clamp). Returns the speed and whether
 /// the clamp acted.
-#[inline]
+#[inline(always)]
 pub fn eq5(vz: f64, base: f64, tan_max: f64) -> (f64, bool) {
-    if base == 0.0 {
-        return (0.0, false);
-    }
+    // In selects, without a branch for `base = 0` (its root is computed
+    // and not used), so that `eq5_each` runs four in a vector unit.
     let lim = base.abs() * tan_max;
-    let clamped = vz.abs() > lim;
     // Exactly `lim.copysign(vz)` where the clamp acts.
-    let vz = clamp_sym(vz, lim);
-    let v = (vz * vz + base * base).sqrt();
-    (v.copysign(base), clamped)
+    let c = clamp_sym(vz, lim);
+    let v = (c * c + base * base).sqrt().copysign(base);
+    let moving = base != 0.0;
+    (if moving { v } else { 0.0 }, moving & (vz.abs() > lim))
 }
 
 /// [`eq5`] for each wheel, `vz` and `base` in m/s: the speeds, and
-/// whether the clamp acted on any. The same bits as four calls, in
-/// selects instead of `eq5`'s early return, so that the four run as one
-/// in a vector unit.
+/// whether the clamp acted on any; the four side by side in a vector unit.
 #[inline(always)]
 pub fn eq5_each(vz: &[f64; WHEELS], base: &[f64; WHEELS], tan_max: f64) -> ([f64; WHEELS], bool) {
     let mut v = [0.0; WHEELS];
     let mut clamped = [false; WHEELS];
     for i in 0..WHEELS {
-        let lim = base[i].abs() * tan_max;
-        let c = clamp_sym(vz[i], lim);
-        let s = (c * c + base[i] * base[i]).sqrt().copysign(base[i]);
-        let moving = base[i] != 0.0;
-        v[i] = if moving { s } else { 0.0 };
-        clamped[i] = moving & (vz[i].abs() > lim);
+        (v[i], clamped[i]) = eq5(vz[i], base[i], tan_max);
     }
     (v, clamped[0] | clamped[1] | clamped[2] | clamped[3])
 }
@@ -230,9 +222,20 @@ mod tests {
     }
 
     /// `eq5_each` is four `eq5` calls to the bit, clamp flags included,
-    /// over every pair of edge values and slope limits of 0, 1 and none.
+    /// and `eq5` in selects is the form with an early return for `base =
+    /// 0`, over every pair of edge values and slope limits of 0, 1 and
+    /// none.
     #[test]
     fn eq5_each_is_four_calls_to_the_bit() {
+        let branching = |vz: f64, base: f64, tan_max: f64| {
+            if base == 0.0 {
+                return (0.0, false);
+            }
+            let lim = base.abs() * tan_max;
+            let clamped = vz.abs() > lim;
+            let vz = clamp_sym(vz, lim);
+            ((vz * vz + base * base).sqrt().copysign(base), clamped)
+        };
         let xs = edges();
         for tan_max in [0.0, 1.0, f64::INFINITY] {
             for quad in xs.chunks(WHEELS).filter(|c| c.len() == WHEELS) {
@@ -243,6 +246,13 @@ mod tests {
                     let mut want_any = false;
                     for i in 0..WHEELS {
                         let (w, c) = eq5(vz[i], base[i], tan_max);
+                        let (r, rc) = branching(vz[i], base[i], tan_max);
+                        assert!(
+                            (w.to_bits() == r.to_bits() || (w.is_nan() && r.is_nan())) && c == rc,
+                            "eq5({:e}, {:e}, {tan_max}): {w:e} against {r:e} branching",
+                            vz[i],
+                            base[i]
+                        );
                         assert!(
                             v[i].to_bits() == w.to_bits() || (v[i].is_nan() && w.is_nan()),
                             "eq5({:e}, {:e}, {tan_max}): {:e} against {w:e}",

@@ -279,7 +279,7 @@ pub fn heights_roll_after_pitch(g: &Geometry, roll: f64, pitch: f64, rocker: f64
 }
 
 /// The arm's constants a controller step needs, computed once from the
-/// geometry, so that the exact model's step takes three `sin_cos` calls
+/// geometry, so that the exact model's step takes one `sin_cos3` call
 /// (roll, pitch, rocker): `θ ± φ` come from the angle-addition identities.
 /// Equal to [`KinematicModel::heights_and_x`] to rounding (a few ulps) for
 /// the exact model, and bit for bit for the paper's, which is computed as

@@ -43,20 +43,8 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     if x.is_nan() || x.abs() > std::f64::consts::FRAC_PI_4 {
         return x.sin_cos();
     }
-    if x.abs() < 1e-9 {
-        // sin x = x and cos x = 1 to the last bit (and -0 stays -0).
-        return (x, 1.0);
-    }
-    let z = x * x;
-    let p = estrin(&SIN, z);
-    let q = estrin(&COS, z);
-    let s = x + x * z * p;
-    // 1 - z/2 rounded, with what the rounding took off added back, so
-    // that the cosine near 1 keeps its last bits.
-    let h = 0.5 * z;
-    let w = 1.0 - h;
-    let c = w + (((1.0 - w) - h) + z * z * q);
-    (s, c)
+    let (s, c) = series([x, 0.0, 0.0, 0.0]);
+    (s[0], c[0])
 }
 
 /// `c[0] + c[1] z + ... + c[7] z⁷` in Estrin's scheme: pairs, then pairs
@@ -72,9 +60,9 @@ fn estrin(c: &[f64; 8], z: f64) -> f64 {
 }
 
 /// [`sin_cos`] of three angles at once (the kinematics' roll, pitch and
-/// rocker), the same bits as three calls: the same operations on each,
-/// lane by lane, so that a vector unit runs the three Horner chains as
-/// one (four lanes, the fourth idle). An angle beyond ±π/4, or NaN, sends
+/// rocker), the same bits as three calls: the same series, lane by lane,
+/// so that a vector unit runs the three as one (four lanes, the fourth
+/// idle). An angle beyond ±π/4, or NaN, sends
 /// all three to [`sin_cos`].
 #[inline(always)]
 pub fn sin_cos3(x: [f64; 3]) -> [(f64, f64); 3] {
@@ -84,7 +72,15 @@ pub fn sin_cos3(x: [f64; 3]) -> [(f64, f64); 3] {
     if far(x[0]) | far(x[1]) | far(x[2]) {
         return x.map(sin_cos);
     }
-    let x = [x[0], x[1], x[2], 0.0];
+    let (s, c) = series([x[0], x[1], x[2], 0.0]);
+    [(s[0], c[0]), (s[1], c[1]), (s[2], c[2])]
+}
+
+/// The series' sines and cosines of four angles within ±π/4, lane by
+/// lane in selects (no branch), so that a vector unit runs the four as
+/// one; [`sin_cos`] takes one lane of it.
+#[inline(always)]
+fn series(x: [f64; 4]) -> ([f64; 4], [f64; 4]) {
     let z: [f64; 4] = std::array::from_fn(|i| x[i] * x[i]);
     let p: [f64; 4] = std::array::from_fn(|i| estrin(&SIN, z[i]));
     let q: [f64; 4] = std::array::from_fn(|i| estrin(&COS, z[i]));
@@ -92,18 +88,21 @@ pub fn sin_cos3(x: [f64; 3]) -> [(f64, f64); 3] {
     let mut c = [0.0; 4];
     for i in 0..4 {
         s[i] = x[i] + x[i] * z[i] * p[i];
+        // 1 - z/2 rounded, with what the rounding took off added back, so
+        // that the cosine near 1 keeps its last bits.
         let h = 0.5 * z[i];
         let w = 1.0 - h;
         c[i] = w + (((1.0 - w) - h) + z[i] * z[i] * q[i]);
     }
-    // As `sin_cos` for a tiny angle: x and 1 (the series gives the same,
-    // but this keeps the two equal by construction).
+    // sin x = x and cos x = 1 to the last bit for a tiny angle (and -0
+    // stays -0): the series gives the same; this keeps it so by
+    // construction.
     for i in 0..4 {
         let tiny = x[i].abs() < 1e-9;
         s[i] = if tiny { x[i] } else { s[i] };
         c[i] = if tiny { 1.0 } else { c[i] };
     }
-    [(s[0], c[0]), (s[1], c[1]), (s[2], c[2])]
+    (s, c)
 }
 
 #[cfg(test)]
