@@ -9,9 +9,10 @@
 //! speed) measures the estimator's common error, which is then taken off
 //! the leading wheels.
 
+use crate::avx::Avx;
 use crate::config::PreviewConfig;
 use crate::geometry::WHEELS;
-use crate::preview::{lead_trail, Preview};
+use crate::preview::{Preview, Sides};
 use crate::slope::Progress;
 
 /// The anchor's state: the estimator's common error, smoothed.
@@ -49,7 +50,7 @@ impl Anchor {
     /// difference of the two wheels.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    pub fn apply(
+    pub(crate) fn apply<S: Sides>(
         &mut self,
         cfg: &PreviewConfig,
         preview: &mut Preview,
@@ -58,20 +59,21 @@ impl Anchor {
         ax: &[f64; WHEELS],
         axr: &[f64; WHEELS],
         base: &[f64; WHEELS],
+        avx: Option<Avx>,
         vz: &mut [f64; WHEELS],
     ) {
+        // Each side's call is written out, so that it is compiled with its
+        // side (and, for `Forward` and `Reverse`, its wheels) as constants.
+        let sides = [
+            side_error::<S>(cfg, preview, progress, 0, ax, axr, base, avx, vz),
+            side_error::<S>(cfg, preview, progress, 1, ax, axr, base, avx, vz),
+        ];
         let mut err = [0.0; 2];
         let mut n = 0.0;
         let mut leads = [None; 2];
         for side in 0..2 {
-            let Some((lead, trail)) = lead_trail(side, base) else {
-                continue;
-            };
-            let x_trail = preview.odometry_m[side] + ax[trail];
-            let half = 0.5 * cfg.baseline_m;
-            if let Some(m) = preview.memory[side].slope(x_trail, half) {
-                let v_trail = progress.last(side).unwrap_or(base[trail]) + axr[trail];
-                err[side] = vz[trail] - m * v_trail;
+            if let Some((e, lead)) = sides[side] {
+                err[side] = e;
                 leads[side] = Some(lead);
                 n += 1.0;
             }
@@ -99,4 +101,28 @@ impl Anchor {
             vz[lead] -= self.err;
         }
     }
+}
+
+/// One side's reading of the estimator's error (m/s) and its leading
+/// wheel, if its trailing wheel is on recorded ground: the trailing
+/// wheel's vertical velocity against its true one, the recorded slope
+/// times its speed.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn side_error<S: Sides>(
+    cfg: &PreviewConfig,
+    preview: &Preview,
+    progress: &Progress,
+    side: usize,
+    ax: &[f64; WHEELS],
+    axr: &[f64; WHEELS],
+    base: &[f64; WHEELS],
+    avx: Option<Avx>,
+    vz: &[f64; WHEELS],
+) -> Option<(f64, usize)> {
+    let (lead, trail) = S::lead_trail(side, base)?;
+    let x_trail = preview.odometry_m[side] + ax[trail];
+    let m = preview.memory[side].slope_with(x_trail, 0.5 * cfg.baseline_m, avx)?;
+    let v_trail = progress.last(side).unwrap_or(base[trail]) + axr[trail];
+    Some((vz[trail] - m * v_trail, lead))
 }

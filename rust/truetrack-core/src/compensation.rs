@@ -224,9 +224,12 @@ mod tests {
     /// `eq5_each` is four `eq5` calls to the bit, clamp flags included,
     /// and `eq5` in selects is the form with an early return for `base =
     /// 0`, over every pair of edge values and slope limits of 0, 1 and
-    /// none.
+    /// none; where this CPU has AVX, its kernel gives `eq5_each`'s bits
+    /// too, NaN included.
     #[test]
     fn eq5_each_is_four_calls_to_the_bit() {
+        let avx = crate::avx::Avx::detect();
+        let mut kernel_checks = 0;
         let branching = |vz: f64, base: f64, tan_max: f64| {
             if base == 0.0 {
                 return (0.0, false);
@@ -263,9 +266,16 @@ mod tests {
                         want_any |= c;
                     }
                     assert_eq!(any, want_any, "{vz:?} {base:?} {tan_max}");
+                    if let Some(avx) = avx {
+                        let (k, k_any) = avx.eq5_each(&vz, &base, tan_max);
+                        assert_eq!(k.map(f64::to_bits), v.map(f64::to_bits), "{vz:?} {base:?}");
+                        assert_eq!(k_any, any, "{vz:?} {base:?} {tan_max}");
+                        kernel_checks += 1;
+                    }
                 }
             }
         }
+        assert!(avx.is_none() || kernel_checks > 10_000, "{kernel_checks}");
     }
 
     /// The bias correction in selects is the one with early returns to

@@ -5,6 +5,7 @@ use thiserror::Error;
 
 use crate::anchor::Anchor;
 use crate::attitude::AttitudeFilter;
+use crate::avx::Avx;
 use crate::compensation::{base_speeds, debias, eq5_each, height_noise_var, same_sign};
 use crate::config::{
     CompensationMode, ConfigError, ControllerConfig, REFERENCE_NOISE_DEG, REFERENCE_PERIOD_S,
@@ -19,7 +20,7 @@ use crate::instruction_set::InstructionSet;
 use crate::kinematics::Arm;
 use crate::noise::NoiseEstimator;
 use crate::prediction::Prediction;
-use crate::preview::Preview;
+use crate::preview::{travel, EachSide, Forward, Preview, Reverse};
 use crate::rate_limit::RateLimit;
 use crate::rocker_zero::RockerZero;
 use crate::slope::{paper_slopes, Progress};
@@ -423,7 +424,7 @@ impl Controller {
     /// The step compiled for the baseline.
     #[inline(never)]
     fn step_baseline(&mut self, s: &Sample) -> Result<Output, StepError> {
-        self.step_in_place(s)
+        self.step_in_place(s, None)
     }
 
     /// The step compiled with AVX.
@@ -434,13 +435,15 @@ impl Controller {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx")]
     unsafe fn step_avx(&mut self, s: &Sample) -> Result<Output, StepError> {
-        self.step_in_place(s)
+        // SAFETY: the caller's contract: the CPU has AVX.
+        let avx = unsafe { Avx::new_unchecked() };
+        self.step_in_place(s, Some(avx))
     }
 
     /// The step's body, compiled into each caller: into `step_avx` with
-    /// AVX, into `step_baseline` without.
+    /// AVX (and its kernels, `avx`), into `step_baseline` without.
     #[inline(always)]
-    fn step_in_place(&mut self, s: &Sample) -> Result<Output, StepError> {
+    fn step_in_place(&mut self, s: &Sample, avx: Option<Avx>) -> Result<Output, StepError> {
         let dt = self.validate(s)?;
         // The sensors' zeros (0 unless calibrated: then exactly the sample).
         let z = self.zeros;
@@ -510,7 +513,7 @@ impl Controller {
             None => raised |= flags::FIRST_STEP,
             Some(slope) => {
                 let var = self.height_gain * used_noise * used_noise;
-                comp = self.compensate(&slope, var, &est.track, &ax, &base, t, dt, &mut cmd);
+                comp = self.compensate(&slope, var, &est.track, &ax, &base, t, dt, avx, &mut cmd);
                 raised |= comp.flags;
             }
         }
@@ -600,6 +603,7 @@ impl Controller {
         base: &[f64; WHEELS],
         t: f64,
         dt: f64,
+        avx: Option<Avx>,
         cmd: &mut [f64; WHEELS],
     ) -> Compensated {
         // The parts of the config this uses (not all of it: a step copies
@@ -630,16 +634,12 @@ impl Controller {
         // Stage 6a: the anchor corrects the leading wheels' rates.
         if preview.enabled && preview.anchor {
             let (cfg, progress) = (&self.cfg.preview, &self.progress);
-            self.anchor.apply(
-                cfg,
-                &mut self.preview,
-                progress,
-                dt,
-                ax,
-                &axr,
-                base,
-                &mut vz,
-            );
+            let (a, p) = (&mut self.anchor, &mut self.preview);
+            match travel(base) {
+                1 => a.apply::<Forward>(cfg, p, progress, dt, ax, &axr, base, avx, &mut vz),
+                -1 => a.apply::<Reverse>(cfg, p, progress, dt, ax, &axr, base, avx, &mut vz),
+                _ => a.apply::<EachSide>(cfg, p, progress, dt, ax, &axr, base, avx, &mut vz),
+            }
         }
         // Stage 4: the slope of each wheel's path, dz/dx, from its vertical
         // velocity and its ground speed along x; and each side's pivot
@@ -658,18 +658,13 @@ impl Controller {
         // Stage 6b: preview.
         let mut previewed = [false; WHEELS];
         if preview.enabled {
-            let any = self.preview.apply(
-                &self.cfg,
-                self.tan_max,
-                base,
-                pivot,
-                ax,
-                &axr,
-                track,
-                dt,
-                &mut used,
-                &mut previewed,
-            );
+            let (cfg, t_max, p) = (&self.cfg, self.tan_max, &mut self.preview);
+            let (u, pv) = (&mut used, &mut previewed);
+            let any = match travel(base) {
+                1 => p.apply::<Forward>(cfg, t_max, base, pivot, ax, &axr, track, dt, avx, u, pv),
+                -1 => p.apply::<Reverse>(cfg, t_max, base, pivot, ax, &axr, track, dt, avx, u, pv),
+                _ => p.apply::<EachSide>(cfg, t_max, base, pivot, ax, &axr, track, dt, avx, u, pv),
+            };
             if any {
                 raised |= flags::PREVIEW;
             }
@@ -678,29 +673,35 @@ impl Controller {
         // wheel's arithmetic is `eq5`'s, so that a vector unit runs them
         // as one.
         let keep_vz = paper_mode && !prediction.enabled;
-        let mut b = [0.0; WHEELS];
-        let mut vz_used = [0.0; WHEELS];
-        for i in 0..WHEELS {
-            // The speed this wheel's centre must move along x for its pivot
-            // to move at the base speed: the rocker swings it fore and aft.
-            let swung = base[i] + axr[i];
-            let swung = if same_sign(swung, base[i]) {
-                swung
-            } else {
-                0.0
-            };
-            b[i] = if swing && base[i] != 0.0 {
-                swung
-            } else {
-                base[i]
-            };
-            vz_used[i] = if keep_vz && !previewed[i] {
-                vz[i]
-            } else {
-                used[i] * b[i]
-            };
-        }
-        let (v, any_clamped) = eq5_each(&vz_used, &b, self.tan_max);
+        // The speed each wheel's centre must move along x for its pivot to
+        // move at the base speed: the rocker swings it fore and aft. (The
+        // config's choices are made once, outside the wheels' lanes.)
+        let b: [f64; WHEELS] = if swing {
+            std::array::from_fn(|i| {
+                let swung = base[i] + axr[i];
+                let swung = if same_sign(swung, base[i]) {
+                    swung
+                } else {
+                    0.0
+                };
+                if base[i] != 0.0 {
+                    swung
+                } else {
+                    base[i]
+                }
+            })
+        } else {
+            *base
+        };
+        let vz_used: [f64; WHEELS] = if keep_vz {
+            std::array::from_fn(|i| if previewed[i] { used[i] * b[i] } else { vz[i] })
+        } else {
+            std::array::from_fn(|i| used[i] * b[i])
+        };
+        let (v, any_clamped) = match avx {
+            Some(avx) => avx.eq5_each(&vz_used, &b, self.tan_max),
+            None => eq5_each(&vz_used, &b, self.tan_max),
+        };
         for i in 0..WHEELS {
             cmd[i] = if base[i] == 0.0 { 0.0 } else { v[i] };
         }

@@ -373,11 +373,10 @@ impl Estimator {
         let tol = self.cfg.agreement_mps * dt.max(0.0);
         let (c, ground) = if v[2] - v[1] <= tol {
             let c = 0.5 * (v[1] + v[2]);
+            // Each wheel's bit, without a branch.
             let mut g = 0u8;
             for (i, di) in d.iter().enumerate() {
-                if (di - c).abs() <= tol {
-                    g |= 1 << i;
-                }
+                g |= u8::from((di - c).abs() <= tol) << i;
             }
             let g = g | (1 << idx[1]) | (1 << idx[2]);
             // Keep the ground set continuous: when all wheels move together
@@ -414,19 +413,8 @@ impl Estimator {
         for i in 0..WHEELS {
             track[i] = self.prev_track[i] + d[i] - c;
         }
-        // Reference: the ground wheel whose motion is closest to c.
-        let mut r = ground.trailing_zeros() as usize;
-        for i in 0..WHEELS {
-            if ground & (1 << i) != 0 && (d[i] - c).abs() < (d[r] - c).abs() {
-                r = i;
-            }
-        }
-        let mut base = 0.0;
-        for (i, t) in track.iter().enumerate() {
-            if ground & (1 << i) != 0 {
-                base += t;
-            }
-        }
+        let r = reference_wheel(d, c, ground);
+        let mut base = ground_sum(&track, ground);
         // The mean over the ground set, by a reciprocal (exact for one, two
         // and four wheels; within an ulp for three): a division here held
         // up the whole step.
@@ -437,6 +425,98 @@ impl Estimator {
             display: track.map(|t| t - base),
             reference: r as u8,
             ground_set: ground,
+        }
+    }
+}
+
+/// The ground wheel whose height change `d` (m) is closest to the
+/// ground's `c` (m), the first of them on a tie. In selects, not
+/// branches: with noise, which wheel that is changes from step to step.
+#[inline(always)]
+fn reference_wheel(d: &[f64; WHEELS], c: f64, ground: u8) -> usize {
+    let e: [f64; WHEELS] = std::array::from_fn(|i| (d[i] - c).abs());
+    let mut r = ground.trailing_zeros() as usize;
+    let mut er = e[r];
+    for i in 0..WHEELS {
+        let closer = (ground & (1 << i) != 0) & (e[i] < er);
+        r = if closer { i } else { r };
+        er = if closer { e[i] } else { er };
+    }
+    r
+}
+
+/// The sum of the ground set's `track` heights (m), in wheel order:
+/// adding 0 for the others changes no bit (a sum from +0 is never -0).
+#[inline(always)]
+fn ground_sum(track: &[f64; WHEELS], ground: u8) -> f64 {
+    let mut sum = 0.0;
+    for (i, t) in track.iter().enumerate() {
+        sum += if ground & (1 << i) != 0 { *t } else { 0.0 };
+    }
+    sum
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The reference wheel and the ground sum in selects are the branching
+    /// forms (the first closest ground wheel; the ground tracks added in
+    /// order) to the bit, over every nonempty ground set and changes with
+    /// ties, signed zeros, NaN and infinities.
+    #[test]
+    fn the_selects_are_the_branching_forms() {
+        let branching_reference = |d: &[f64; WHEELS], c: f64, ground: u8| {
+            let mut r = ground.trailing_zeros() as usize;
+            for i in 0..WHEELS {
+                if ground & (1 << i) != 0 && (d[i] - c).abs() < (d[r] - c).abs() {
+                    r = i;
+                }
+            }
+            r
+        };
+        let branching_sum = |t: &[f64; WHEELS], ground: u8| {
+            let mut s = 0.0;
+            for (i, x) in t.iter().enumerate() {
+                if ground & (1 << i) != 0 {
+                    s += x;
+                }
+            }
+            s
+        };
+        let odd = [
+            0.0,
+            -0.0,
+            1e-3,
+            -1e-3,
+            f64::NAN,
+            f64::INFINITY,
+            -f64::INFINITY,
+        ];
+        let mut rng = crate::test_rng::XorShift(0x2545_f491_4f6c_dd1d);
+        for k in 0..200_000 {
+            let mut pick = |i: usize| {
+                if k % 3 == 0 {
+                    odd[(k / 3 + 5 * i) % odd.len()]
+                } else {
+                    // Few distinct values: ties are common.
+                    0.001 * (rng.unit() * 5.0).floor() - 0.002
+                }
+            };
+            let d: [f64; WHEELS] = std::array::from_fn(&mut pick);
+            let t: [f64; WHEELS] = std::array::from_fn(&mut pick);
+            let c = pick(7);
+            let ground = (1 + k % 15) as u8;
+            assert_eq!(
+                reference_wheel(&d, c, ground),
+                branching_reference(&d, c, ground),
+                "{d:?} {c} {ground:04b}"
+            );
+            assert_eq!(
+                ground_sum(&t, ground).to_bits(),
+                branching_sum(&t, ground).to_bits(),
+                "{t:?} {ground:04b}"
+            );
         }
     }
 }

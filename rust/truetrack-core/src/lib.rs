@@ -35,6 +35,7 @@
 
 pub mod anchor;
 pub mod attitude;
+mod avx;
 pub mod compensation;
 pub mod config;
 pub mod controller;

@@ -12,6 +12,7 @@
 
 pub use crate::terrain_memory::{seed_plane, TerrainMemory, CELLS, DIRECT_CELLS, SEED_OBSTACLE_M};
 
+use crate::avx::Avx;
 use crate::compensation::clamp_sym;
 use crate::config::{ControllerConfig, PreviewConfig};
 use crate::geometry::WHEELS;
@@ -27,6 +28,60 @@ pub(crate) fn lead_trail(side: usize, base: &[f64; WHEELS]) -> Option<(usize, us
         v if v > 0.0 => Some((f, r)),
         v if v < 0.0 => Some((r, f)),
         _ => None,
+    }
+}
+
+/// Which wheel leads on each side ([`lead_trail`]), known before the
+/// preview and the anchor run, so that the usual case, both sides
+/// driving the same way, is compiled with its wheels as constants.
+pub(crate) trait Sides {
+    /// [`lead_trail`] for the base speeds `base`.
+    fn lead_trail(side: usize, base: &[f64; WHEELS]) -> Option<(usize, usize)>;
+}
+
+/// Both sides forward: the front wheels lead.
+pub(crate) struct Forward;
+
+/// Both sides in reverse: the rear wheels lead.
+pub(crate) struct Reverse;
+
+/// Any other case (turning on the spot, a side standing): each side's
+/// from its base speed.
+pub(crate) struct EachSide;
+
+impl Sides for Forward {
+    #[inline(always)]
+    fn lead_trail(side: usize, _: &[f64; WHEELS]) -> Option<(usize, usize)> {
+        Some(SIDES[side])
+    }
+}
+
+impl Sides for Reverse {
+    #[inline(always)]
+    fn lead_trail(side: usize, _: &[f64; WHEELS]) -> Option<(usize, usize)> {
+        let (f, r) = SIDES[side];
+        Some((r, f))
+    }
+}
+
+impl Sides for EachSide {
+    #[inline(always)]
+    fn lead_trail(side: usize, base: &[f64; WHEELS]) -> Option<(usize, usize)> {
+        lead_trail(side, base)
+    }
+}
+
+/// How the sides drive, for [`Sides`]: 1 both forward, -1 both in
+/// reverse, 0 otherwise.
+#[inline(always)]
+pub(crate) fn travel(base: &[f64; WHEELS]) -> i8 {
+    let (l, r) = (base[SIDES[0].0], base[SIDES[1].0]);
+    if (l > 0.0) & (r > 0.0) {
+        1
+    } else if (l < 0.0) & (r < 0.0) {
+        -1
+    } else {
+        0
     }
 }
 
@@ -75,7 +130,7 @@ impl Preview {
     /// previewed.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    pub fn apply(
+    pub(crate) fn apply<S: Sides>(
         &mut self,
         cfg: &ControllerConfig,
         tan_max: f64,
@@ -85,56 +140,91 @@ impl Preview {
         axr: &[f64; WHEELS],
         track: &[f64; WHEELS],
         dt: f64,
+        avx: Option<Avx>,
         used: &mut [f64; WHEELS],
         previewed: &mut [bool; WHEELS],
     ) -> bool {
         let preview: PreviewConfig = cfg.preview;
-        let mut any = false;
         // The two sides' memories are independent: each phase runs for
         // both before the next, so that their chains of reads, writes
         // and fits overlap (the arithmetic is that of one side alone).
-        let sides = [lead_trail(0, base), lead_trail(1, base)];
-        let mut z = [0.0; 2];
-        for side in 0..2 {
-            let Some((lead, trail)) = sides[side] else {
-                continue;
-            };
-            // The leading wheel's height, where it is now: anchored to
-            // the recorded ground under the trailing wheel (plus the
-            // exact height difference of the two wheels) when known.
-            if preview.anchor && self.memory[side].is_empty() {
-                self.seed(cfg, side, lead, trail, ax, track);
-            }
-            z[side] = if preview.anchor {
-                self.memory[side]
-                    .read(self.odometry_m[side] + ax[trail])
-                    .map_or(track[lead], |m| m + track[lead] - track[trail])
-            } else {
-                track[lead]
-            };
-        }
+        // Each side's call is written out, so that it is compiled with
+        // its side (and, for [`Forward`] and [`Reverse`], its wheels) as
+        // constants.
+        let sides = [S::lead_trail(0, base), S::lead_trail(1, base)];
+        let z = [
+            self.lead_height(cfg, 0, sides[0], ax, track),
+            self.lead_height(cfg, 1, sides[1], ax, track),
+        ];
         for side in 0..2 {
             if let Some((lead, _)) = sides[side] {
                 self.memory[side].write(self.odometry_m[side] + ax[lead], z[side]);
             }
         }
+        let fits = [
+            self.trail_slope(&preview, 0, sides[0], pivot, ax, axr, dt, avx),
+            self.trail_slope(&preview, 1, sides[1], pivot, ax, axr, dt, avx),
+        ];
+        let mut any = false;
         for side in 0..2 {
-            let Some((_, trail)) = sides[side] else {
-                continue;
-            };
-            // The slope under the trailing wheel over the next step,
-            // after the drives' lead time: a centred fit over the
-            // baseline (or the step, if longer).
-            let v = pivot[side] + axr[trail];
-            let x_mid = self.odometry_m[side] + ax[trail] + v * (preview.lead_s + 0.5 * dt);
-            let half = (0.5 * preview.baseline_m).max((0.5 * v * dt).abs());
-            if let Some(sx) = self.memory[side].slope(x_mid, half) {
+            if let (Some((_, trail)), Some(sx)) = (sides[side], fits[side]) {
                 used[trail] = clamp_sym(sx, tan_max);
                 previewed[trail] = true;
                 any = true;
             }
         }
         any
+    }
+
+    /// The leading wheel's height on `side` (leading and trailing wheel
+    /// `wheels`), where it is now: anchored to the recorded ground under
+    /// the trailing wheel (plus the exact height difference of the two
+    /// wheels) when known.
+    #[inline(always)]
+    fn lead_height(
+        &mut self,
+        cfg: &ControllerConfig,
+        side: usize,
+        wheels: Option<(usize, usize)>,
+        ax: &[f64; WHEELS],
+        track: &[f64; WHEELS],
+    ) -> f64 {
+        let Some((lead, trail)) = wheels else {
+            return 0.0;
+        };
+        if !cfg.preview.anchor {
+            return track[lead];
+        }
+        if self.memory[side].is_empty() {
+            self.seed(cfg, side, lead, trail, ax, track);
+        }
+        match self.memory[side].read(self.odometry_m[side] + ax[trail]) {
+            Some(m) => m + track[lead] - track[trail],
+            None => track[lead],
+        }
+    }
+
+    /// The slope under the trailing wheel on `side` over the next step,
+    /// after the drives' lead time: a centred fit over the baseline (or
+    /// the step, if longer).
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn trail_slope(
+        &self,
+        preview: &PreviewConfig,
+        side: usize,
+        wheels: Option<(usize, usize)>,
+        pivot: [f64; 2],
+        ax: &[f64; WHEELS],
+        axr: &[f64; WHEELS],
+        dt: f64,
+        avx: Option<Avx>,
+    ) -> Option<f64> {
+        let (_, trail) = wheels?;
+        let v = pivot[side] + axr[trail];
+        let x_mid = self.odometry_m[side] + ax[trail] + v * (preview.lead_s + 0.5 * dt);
+        let half = (0.5 * preview.baseline_m).max((0.5 * v * dt).abs());
+        self.memory[side].slope_with(x_mid, half, avx)
     }
 
     /// Start a side's memory, so that anchoring holds from the first step
@@ -146,6 +236,8 @@ impl Preview {
     /// height over the distance a wheel of radius r rolls to climb a step
     /// of that height, `sqrt(2 r p)` (on both sides of a trailing wheel,
     /// which may be on either flank).
+    #[cold]
+    #[inline(never)]
     pub fn seed(
         &mut self,
         cfg: &ControllerConfig,
@@ -198,5 +290,50 @@ impl Preview {
         for w in pts[..n].windows(2) {
             self.memory[side].write_line(w[0], w[1]);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The copy of the preview and the anchor that `travel` picks has each
+    /// side's wheels exactly as `lead_trail` gives them, over base speeds
+    /// of every sign, zeros, signed zeros and NaN included.
+    #[test]
+    fn the_copy_for_the_travel_has_the_same_wheels() {
+        let speeds = [
+            0.3,
+            -0.3,
+            1e-300,
+            -1e-300,
+            0.0,
+            -0.0,
+            f64::NAN,
+            f64::INFINITY,
+        ];
+        let mut seen = [0; 3];
+        for &l in &speeds {
+            for &r in &speeds {
+                for &rear in &[0.2, -0.2, 0.0] {
+                    let base = [l, r, rear, rear];
+                    let picked: [Option<(usize, usize)>; 2] = match travel(&base) {
+                        1 => [Forward::lead_trail(0, &base), Forward::lead_trail(1, &base)],
+                        -1 => [Reverse::lead_trail(0, &base), Reverse::lead_trail(1, &base)],
+                        _ => [
+                            EachSide::lead_trail(0, &base),
+                            EachSide::lead_trail(1, &base),
+                        ],
+                    };
+                    seen[(travel(&base) + 1) as usize] += 1;
+                    assert_eq!(
+                        picked,
+                        [lead_trail(0, &base), lead_trail(1, &base)],
+                        "{base:?}"
+                    );
+                }
+            }
+        }
+        assert!(seen.iter().all(|&n| n > 0), "{seen:?}");
     }
 }

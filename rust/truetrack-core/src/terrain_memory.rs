@@ -11,6 +11,7 @@
 //! with no state kept from step to step and no loop. It works in reverse
 //! as well: then the rear wheel leads.
 
+use crate::avx::Avx;
 use crate::geometry::WHEELS;
 
 /// Cells in one side's memory. With the default 5 mm cell, 2.56 m of track.
@@ -36,8 +37,10 @@ pub struct TerrainMemory {
     id: [i64; CELLS],
     /// Each slot's value, m; slots `CELLS..` repeat slots `..PAD`.
     value: [f64; CELLS + PAD],
-    /// The last point written, to fill the cells in between.
-    last: Option<(f64, f64)>,
+    /// The last point written, to fill the cells in between: x (m), its
+    /// value, and the cell whose centre is at or below it (`floor(x /
+    /// cell_m - 1/2)`, kept so that a write takes one floor, not two).
+    last: Option<(f64, f64, i64)>,
     /// Cells `run.0..=run.1` (none if `run.1 < run.0`) are all known:
     /// the run the writes of this pass extended. A window within it needs
     /// no check of its cells; others (after a jump or a reversal onto old
@@ -109,26 +112,27 @@ impl TerrainMemory {
         if !(x_m.is_finite() & value.is_finite()) {
             return;
         }
-        if let Some((x0, v0)) = self.last {
+        let c = floor_i64(x_m * self.per_m - 0.5);
+        if let Some((x0, v0, c0)) = self.last {
             let dx = x_m - x0;
             if dx.abs() < 1e-12 {
                 return;
             }
-            let (lo, hi) = if dx > 0.0 { (x0, x_m) } else { (x_m, x0) };
-            let first = floor_i64(lo * self.per_m - 0.5) + 1;
-            let last = floor_i64(hi * self.per_m - 0.5);
+            // The cells whose centres lie between the two points: after
+            // the last one's cell up to this one's (or the reverse).
+            let (first, last) = if dx > 0.0 { (c0 + 1, c) } else { (c + 1, c0) };
             if last - first < (CELLS / 4) as i64 {
                 let grad = (value - v0) / dx;
-                for c in first..=last {
-                    let xc = (c as f64 + 0.5) * self.cell_m;
-                    self.set(c, v0 + grad * (xc - x0));
+                for k in first..=last {
+                    let xc = (k as f64 + 0.5) * self.cell_m;
+                    self.set(k, v0 + grad * (xc - x0));
                 }
                 if first <= last {
                     self.run = extend_run(self.run, first, last);
                 }
             }
         }
-        self.last = Some((x_m, value));
+        self.last = Some((x_m, value, c));
     }
 
     /// Record a straight profile from `a` to `b` ((x m, height m)), of any
@@ -181,6 +185,13 @@ impl TerrainMemory {
     /// holds it to a textbook fit within 1e-12.
     #[inline(always)]
     pub fn slope(&self, x_m: f64, half_m: f64) -> Option<f64> {
+        self.slope_with(x_m, half_m, None)
+    }
+
+    /// [`Self::slope`], with the AVX form of its sums where `avx` says the
+    /// CPU has it (the same bits).
+    #[inline(always)]
+    pub(crate) fn slope_with(&self, x_m: f64, half_m: f64, avx: Option<Avx>) -> Option<f64> {
         let lo = floor_i64((x_m - half_m) * self.per_m - 0.5) + 1;
         let hi = floor_i64((x_m + half_m) * self.per_m - 0.5);
         if hi - lo < 1 || hi - lo >= (CELLS / 2) as i64 {
@@ -201,14 +212,10 @@ impl TerrainMemory {
             .try_into()
             .expect("a window's slots are in the array");
         let w = &self.weights[n];
-        let base = v[0];
-        // Every value is finite, so a lane past the window adds 0·y = 0.
-        let p: [f64; DIRECT_CELLS] = std::array::from_fn(|k| w[k] * (v[k] - base));
-        // Summed as a tree (eight apart, then four, then the last four):
-        // four additions deep, where a running sum is fifteen.
-        let q: [f64; 8] = std::array::from_fn(|k| p[k] + p[k + 8]);
-        let r: [f64; 4] = std::array::from_fn(|k| q[k] + q[k + 4]);
-        Some((r[0] + r[2]) + (r[1] + r[3]))
+        Some(match avx {
+            Some(avx) => avx.fit16(v, w),
+            None => fit16(v, w),
+        })
     }
 
     /// The slope over the `n` cells from slot `s`, one by one (a window
@@ -241,6 +248,7 @@ impl TerrainMemory {
 
     /// The value recorded at `x_m`, if that cell was written during the
     /// current pass (interpolated with its neighbour when both are known).
+    #[inline(always)]
     pub fn read(&self, x_m: f64) -> Option<f64> {
         let u = x_m * self.per_m - 0.5;
         let c0 = floor_i64(u);
@@ -258,12 +266,45 @@ impl TerrainMemory {
     }
 }
 
+/// A window's fit from the values `v` (m) of its slots and their weights
+/// `w` (1/m, 0 past the window): `Σ w_k (v_k - v_0)`, from the first
+/// cell's height so that the sum keeps the digits of the window's relief.
+/// Every value is finite, so a lane past the window adds 0·y = 0. Summed
+/// as a tree (eight apart, then four, then the last four): four additions
+/// deep, where a running sum is fifteen.
+#[inline(always)]
+pub(crate) fn fit16(v: &[f64; DIRECT_CELLS], w: &[f64; DIRECT_CELLS]) -> f64 {
+    let base = v[0];
+    let p: [f64; DIRECT_CELLS] = std::array::from_fn(|k| w[k] * (v[k] - base));
+    let q: [f64; 8] = std::array::from_fn(|k| p[k] + p[k + 8]);
+    let r: [f64; 4] = std::array::from_fn(|k| q[k] + q[k + 4]);
+    (r[0] + r[2]) + (r[1] + r[3])
+}
+
 /// The known run `run` after cells `first..=last` (fewer than `CELLS /
 /// 4`) were written: extended by them where they touch or overlap it
 /// (and cut to the `CELLS` the ring holds: those written displaced the
-/// cells a ring away), else replaced by them.
+/// cells a ring away), else replaced by them. The usual cases first,
+/// cells that continue the run forward or backward, in the general
+/// rule's arithmetic ([`extend_run_any`]; a test holds the two equal).
 #[inline]
 fn extend_run(run: (i64, i64), first: i64, last: i64) -> (i64, i64) {
+    let (a, b) = run;
+    let ring = CELLS as i64;
+    if a <= b {
+        if first == b + 1 {
+            return (a.max(last - ring + 1), last);
+        }
+        if last + 1 == a {
+            return (first, b.min(first + ring - 1));
+        }
+    }
+    extend_run_any(run, first, last)
+}
+
+/// [`extend_run`] for any cells.
+#[inline]
+fn extend_run_any(run: (i64, i64), first: i64, last: i64) -> (i64, i64) {
     let (a, b) = run;
     if b < a || first > b + 1 || last + 1 < a {
         return (first, last);
@@ -398,6 +439,108 @@ mod tests {
         }
         // The run reached the ring's length (and was cut to it).
         assert_eq!(longest, CELLS as i64);
+    }
+
+    /// The usual cases of `extend_run` (cells continuing the run forward
+    /// or backward) give what the general rule gives, over runs of every
+    /// length up to the ring's and writes of up to a quarter of it, on
+    /// either side of zero; the other cases are the general rule itself.
+    #[test]
+    fn extending_a_run_takes_the_general_rule() {
+        let mut rng = crate::test_rng::XorShift(0x853c_49e6_748f_ea9b);
+        let mut int = move |n: i64| (rng.unit() * n as f64) as i64;
+        let (mut forward, mut backward) = (0, 0);
+        for _ in 0..200_000 {
+            let a = int(4 * CELLS as i64) - 2 * CELLS as i64;
+            let b = a + int(CELLS as i64 + 2) - 1;
+            let n = int(CELLS as i64 / 4);
+            let (first, last) = match int(3) {
+                0 => (b + 1, b + 1 + n),
+                1 => (a - 1 - n, a - 1),
+                _ => {
+                    let f = a + int(CELLS as i64) - CELLS as i64 / 2;
+                    (f, f + n)
+                }
+            };
+            if a <= b && first == b + 1 {
+                forward += 1;
+            }
+            if a <= b && last + 1 == a {
+                backward += 1;
+            }
+            assert_eq!(
+                extend_run((a, b), first, last),
+                extend_run_any((a, b), first, last),
+                "run {a}..={b}, cells {first}..={last}"
+            );
+        }
+        assert!(
+            forward > 50_000 && backward > 50_000,
+            "{forward} {backward}"
+        );
+    }
+
+    /// A write keeps the cell below its point (`floor(x / cell - 1/2)`)
+    /// with the point, and the next write's cells start after it: every
+    /// cell a write fills has its centre between the two points.
+    #[test]
+    fn a_write_keeps_its_points_cell() {
+        let mut rng = crate::test_rng::XorShift(0x2545_f491_4f6c_dd1d);
+        let cell = 0.005;
+        let mut m = TerrainMemory::new(cell);
+        let mut x = -0.4;
+        for step in 0..50_000 {
+            let before = m.last;
+            let dx = cell * (4.0 * rng.unit() - 1.5);
+            x += dx;
+            m.write(x, 0.01 * (x * 9.0).sin());
+            let Some((x1, _, c1)) = m.last else {
+                panic!("step {step}: nothing written");
+            };
+            assert_eq!(c1, (x1 * m.per_m - 0.5).floor() as i64, "step {step}");
+            if let Some((x0, _, _)) = before {
+                let (lo, hi) = (x0.min(x1), x0.max(x1));
+                // Cells whose centres lie in (lo, hi] hold this write's
+                // values: each known, centre within the segment.
+                let first = (lo * m.per_m - 0.5).floor() as i64 + 1;
+                let last = (hi * m.per_m - 0.5).floor() as i64;
+                for c in first..=last {
+                    assert_eq!(m.id[TerrainMemory::slot(c)], c, "step {step}");
+                    let xc = (c as f64 + 0.5) * cell;
+                    assert!(lo < xc + 1e-12 && xc <= hi + 1e-12, "step {step}: {xc}");
+                }
+            }
+        }
+    }
+
+    /// Where this CPU has AVX, the fit's kernel gives the portable sums'
+    /// bits, over windows of every length with heights of every size
+    /// and sign (zeros, signed zeros and huge ones included).
+    #[test]
+    fn the_fits_avx_kernel_is_the_portable_sum() {
+        let Some(avx) = crate::avx::Avx::detect() else {
+            return;
+        };
+        let m = TerrainMemory::new(0.005);
+        let mut rng = crate::test_rng::XorShift(0x9e37_79b9_7f4a_7c15);
+        let odd = [0.0, -0.0, 1e300, -1e300, 5e-324, 1e-12];
+        for k in 0..100_000 {
+            let n = 2 + k % (DIRECT_CELLS - 1);
+            let scale = [1e-3, 1.0, 1e3, 1e12][k % 4];
+            let v: [f64; DIRECT_CELLS] = std::array::from_fn(|i| {
+                if k % 7 == 0 && i % 5 == 0 {
+                    odd[(k + i) % odd.len()]
+                } else {
+                    scale * (rng.unit() - 0.5)
+                }
+            });
+            let w = &m.weights[n];
+            assert_eq!(
+                avx.fit16(&v, w).to_bits(),
+                fit16(&v, w).to_bits(),
+                "{n} cells: {v:?}"
+            );
+        }
     }
 
     /// The shifted floor against libm's, over integers, halves, values an

@@ -1,0 +1,115 @@
+//! The step's AVX kernels: the few places where the compiler, left to
+//! itself, splits the four wheels (or a terrain fit's sixteen cells) into
+//! 128-bit halves although the AVX copy of the step
+//! ([`crate::instruction_set`]) has 256-bit registers. Each kernel is the
+//! same arithmetic as its portable form, operation for operation, so the
+//! two give the same bits (the tests compare them).
+
+use crate::geometry::WHEELS;
+use crate::terrain_memory::DIRECT_CELLS;
+
+const _: () = assert!(DIRECT_CELLS == 16, "`fit16` takes four lanes of four");
+
+/// Proof that this CPU runs AVX: a kernel given one runs its AVX form.
+/// Only [`Avx::detect`] and the AVX copy of the step make one.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Avx(());
+
+impl Avx {
+    /// One, if this CPU has AVX (the tests' way to run the kernels).
+    #[cfg(test)]
+    pub(crate) fn detect() -> Option<Self> {
+        crate::instruction_set::InstructionSet::Avx
+            .available()
+            .then_some(Self(()))
+    }
+
+    /// One, unchecked.
+    ///
+    /// # Safety
+    ///
+    /// The CPU must have AVX.
+    pub(crate) unsafe fn new_unchecked() -> Self {
+        Self(())
+    }
+
+    /// [`crate::terrain_memory::fit16`].
+    #[inline(always)]
+    pub(crate) fn fit16(self, v: &[f64; DIRECT_CELLS], w: &[f64; DIRECT_CELLS]) -> f64 {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: an `Avx` exists only where the CPU has AVX.
+        return unsafe { fit16(v, w) };
+        #[cfg(not(target_arch = "x86_64"))]
+        crate::terrain_memory::fit16(v, w)
+    }
+
+    /// [`crate::compensation::eq5_each`].
+    #[inline(always)]
+    pub(crate) fn eq5_each(
+        self,
+        vz: &[f64; WHEELS],
+        base: &[f64; WHEELS],
+        tan_max: f64,
+    ) -> ([f64; WHEELS], bool) {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: an `Avx` exists only where the CPU has AVX.
+        return unsafe { eq5_each(vz, base, tan_max) };
+        #[cfg(not(target_arch = "x86_64"))]
+        crate::compensation::eq5_each(vz, base, tan_max)
+    }
+}
+
+/// [`crate::terrain_memory::fit16`] in four 256-bit lanes of four cells.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+#[inline]
+unsafe fn fit16(v: &[f64; DIRECT_CELLS], w: &[f64; DIRECT_CELLS]) -> f64 {
+    use std::arch::x86_64::*;
+    let (vp, wp) = (v.as_ptr(), w.as_ptr());
+    let base = _mm256_set1_pd(v[0]);
+    // SAFETY: lanes `4 j..4 j + 4` of both sixteen-lane arrays (j < 4).
+    let p = |j: usize| unsafe {
+        _mm256_mul_pd(
+            _mm256_loadu_pd(wp.add(4 * j)),
+            _mm256_sub_pd(_mm256_loadu_pd(vp.add(4 * j)), base),
+        )
+    };
+    let (p0, p1, p2, p3) = (p(0), p(1), p(2), p(3));
+    // The portable form's tree: eight apart, four apart, then the last
+    // four as (r0 + r2) + (r1 + r3).
+    let r = _mm256_add_pd(_mm256_add_pd(p0, p2), _mm256_add_pd(p1, p3));
+    let t = _mm_add_pd(_mm256_castpd256_pd128(r), _mm256_extractf128_pd(r, 1));
+    _mm_cvtsd_f64(_mm_add_sd(t, _mm_unpackhi_pd(t, t)))
+}
+
+/// [`crate::compensation::eq5_each`] in one 256-bit register: each lane is
+/// [`crate::compensation::eq5`]'s arithmetic.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+#[inline]
+unsafe fn eq5_each(
+    vz: &[f64; WHEELS],
+    base: &[f64; WHEELS],
+    tan_max: f64,
+) -> ([f64; WHEELS], bool) {
+    use std::arch::x86_64::*;
+    // SAFETY: four lanes of four-wheel arrays.
+    let (z, b) = unsafe { (_mm256_loadu_pd(vz.as_ptr()), _mm256_loadu_pd(base.as_ptr())) };
+    let sign = _mm256_set1_pd(-0.0);
+    let lim = _mm256_mul_pd(_mm256_andnot_pd(sign, b), _mm256_set1_pd(tan_max));
+    // `clamp_sym`: above `lim` is `lim`, then below `-lim` is `-lim` (NaN
+    // stays).
+    let x = _mm256_blendv_pd(z, lim, _mm256_cmp_pd::<_CMP_GT_OQ>(z, lim));
+    let nlim = _mm256_xor_pd(lim, sign);
+    let c = _mm256_blendv_pd(x, nlim, _mm256_cmp_pd::<_CMP_LT_OQ>(x, nlim));
+    let r = _mm256_sqrt_pd(_mm256_add_pd(_mm256_mul_pd(c, c), _mm256_mul_pd(b, b)));
+    let v = _mm256_or_pd(_mm256_andnot_pd(sign, r), _mm256_and_pd(sign, b));
+    // `base != 0` (NaN counts as moving), and 0 where not.
+    let moving = _mm256_cmp_pd::<_CMP_NEQ_UQ>(b, _mm256_setzero_pd());
+    let v = _mm256_and_pd(v, moving);
+    let over = _mm256_cmp_pd::<_CMP_GT_OQ>(_mm256_andnot_pd(sign, z), lim);
+    let mut out = [0.0; WHEELS];
+    // SAFETY: four lanes into a four-wheel array.
+    unsafe { _mm256_storeu_pd(out.as_mut_ptr(), v) };
+    (out, _mm256_movemask_pd(_mm256_and_pd(moving, over)) != 0)
+}
