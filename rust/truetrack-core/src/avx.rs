@@ -43,6 +43,33 @@ impl Avx {
         crate::terrain_memory::fit16(v, w)
     }
 
+    /// [`crate::slope::Progress::pivot_speeds`]'s two rounds and its
+    /// speeds now, where every round takes the path cosines' usual case
+    /// (every wheel moving, none clamped), else None: the sides' speeds
+    /// (m/s) after the rounds, the wheels' ground speeds then (m/s), and
+    /// the sides' speeds now.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    pub(crate) fn pivot_rounds(
+        self,
+        vz: &[f64; WHEELS],
+        axr: &[f64; WHEELS],
+        w: &[f64; WHEELS],
+        now: &[f64; WHEELS],
+        p: [f64; 2],
+        swing: [f64; 2],
+        tan_max: f64,
+    ) -> Option<([f64; 2], [f64; WHEELS], [f64; 2])> {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: an `Avx` exists only where the CPU has AVX.
+        return unsafe { pivot_rounds(vz, axr, w, now, p, swing, tan_max) };
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            let _ = (vz, axr, w, now, p, swing, tan_max);
+            None
+        }
+    }
+
     /// [`crate::compensation::eq5_each`].
     #[inline(always)]
     pub(crate) fn eq5_each(
@@ -112,4 +139,74 @@ unsafe fn eq5_each(
     // SAFETY: four lanes into a four-wheel array.
     unsafe { _mm256_storeu_pd(out.as_mut_ptr(), v) };
     (out, _mm256_movemask_pd(_mm256_and_pd(moving, over)) != 0)
+}
+
+/// [`Avx::pivot_rounds`]: each side's speed held in both its wheels'
+/// lanes (lane i holds side i & 1's), so that a round's sum of a side's
+/// two wheels is one exchange of the register's halves; each lane's
+/// arithmetic is the portable form's (`0.5 (w c + w' c') - swing`, the sum
+/// in either order).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+#[inline]
+#[allow(clippy::too_many_arguments)]
+unsafe fn pivot_rounds(
+    vz: &[f64; WHEELS],
+    axr: &[f64; WHEELS],
+    w: &[f64; WHEELS],
+    now: &[f64; WHEELS],
+    p: [f64; 2],
+    swing: [f64; 2],
+    tan_max: f64,
+) -> Option<([f64; 2], [f64; WHEELS], [f64; 2])> {
+    use std::arch::x86_64::*;
+    // SAFETY: four lanes of four-wheel arrays.
+    let (z, axr, w, now) = unsafe {
+        (
+            _mm256_loadu_pd(vz.as_ptr()),
+            _mm256_loadu_pd(axr.as_ptr()),
+            _mm256_loadu_pd(w.as_ptr()),
+            _mm256_loadu_pd(now.as_ptr()),
+        )
+    };
+    let sign = _mm256_set1_pd(-0.0);
+    let tiny = _mm256_set1_pd(1e-6);
+    let tan = _mm256_set1_pd(tan_max);
+    let half = _mm256_set1_pd(0.5);
+    let swing = _mm256_setr_pd(swing[0], swing[1], swing[0], swing[1]);
+    let zz = _mm256_mul_pd(z, z);
+    let za = _mm256_andnot_pd(sign, z);
+    // `path_cos`'s usual case at ground speeds `g`, or None.
+    let cosines = |g: __m256d| -> Option<__m256d> {
+        let ga = _mm256_andnot_pd(sign, g);
+        let moving = _mm256_cmp_pd::<_CMP_GT_OQ>(ga, tiny);
+        let clamped = _mm256_cmp_pd::<_CMP_GT_OQ>(za, _mm256_mul_pd(tan, ga));
+        if _mm256_movemask_pd(_mm256_andnot_pd(clamped, moving)) != 0b1111 {
+            return None;
+        }
+        Some(_mm256_div_pd(
+            ga,
+            _mm256_sqrt_pd(_mm256_add_pd(_mm256_mul_pd(g, g), zz)),
+        ))
+    };
+    // `side_speed`: lane i's wheel and its partner two lanes away.
+    let side_speed = |w: __m256d, c: __m256d| -> __m256d {
+        let a = _mm256_mul_pd(w, c);
+        let pair = _mm256_add_pd(a, _mm256_permute2f128_pd::<1>(a, a));
+        _mm256_sub_pd(_mm256_mul_pd(half, pair), swing)
+    };
+    let mut p4 = _mm256_setr_pd(p[0], p[1], p[0], p[1]);
+    for _ in 0..2 {
+        p4 = side_speed(w, cosines(_mm256_add_pd(p4, axr))?);
+    }
+    let g = _mm256_add_pd(p4, axr);
+    let speeds_now = side_speed(now, cosines(g)?);
+    let mut out = ([0.0; 4], [0.0; WHEELS], [0.0; 4]);
+    // SAFETY: four lanes into four-element arrays.
+    unsafe {
+        _mm256_storeu_pd(out.0.as_mut_ptr(), p4);
+        _mm256_storeu_pd(out.1.as_mut_ptr(), g);
+        _mm256_storeu_pd(out.2.as_mut_ptr(), speeds_now);
+    }
+    Some(([out.0[0], out.0[1]], out.1, [out.2[0], out.2[1]]))
 }

@@ -650,7 +650,7 @@ impl Controller {
         } else {
             let w = self.drives.speeds();
             self.progress
-                .pivot_speeds(&vz, &axr, &slope.mean, w, &mut s)
+                .pivot_speeds(&vz, &axr, &slope.mean, w, avx, &mut s)
         };
         self.preview.advance(pivot, dt);
         // Stage 5: prediction.

@@ -11,7 +11,11 @@
 //! Both copies are the same arithmetic, to the bit: Rust never fuses a
 //! multiply and an add on its own, and AVX's operations round as SSE2's
 //! do (a test compares the two over every variant of the step benchmark's
-//! inputs).
+//! inputs). Where the compiler would still split four wheels (or a terrain
+//! fit's sixteen cells) into 128-bit halves, the AVX copy runs a kernel
+//! written for 256-bit registers (`avx.rs`), operation for operation its
+//! portable form's, so that the bits stay the same (unit tests compare
+//! each pair).
 
 /// Which copy of the step runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -30,7 +30,9 @@
 //! step fewer than as calls; docs/benchmarks.md). It is compiled twice,
 //! for the x86-64 baseline and with AVX, and runs the AVX copy where the
 //! CPU has it, to the same bits ([`instruction_set`]: 13 % fewer
-//! instructions).
+//! instructions). The AVX copy also runs a few kernels written for its
+//! 256-bit registers (`avx.rs`: the terrain fits' sums, eq. 5, the path
+//! cosines), each the same arithmetic as its portable form.
 #![warn(missing_docs)]
 
 pub mod anchor;

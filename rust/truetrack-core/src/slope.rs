@@ -6,6 +6,7 @@
 //! only over several steps, since an under-compensated wheel climbs slower
 //! and so measures a smaller `vz`.
 
+use crate::avx::Avx;
 use crate::compensation::clamp_sym;
 use crate::geometry::WHEELS;
 
@@ -52,6 +53,13 @@ fn select(c: bool, a: f64, b: f64) -> f64 {
 /// arithmetic as [`path_cos_each`] without its selects.
 #[inline(always)]
 fn path_cos(vz: &[f64; WHEELS], g: &[f64; WHEELS], tan_max: f64, cos_max: f64) -> [f64; WHEELS] {
+    path_cos_plain(vz, g, tan_max).unwrap_or_else(|| path_cos_each(vz, g, tan_max, cos_max))
+}
+
+/// [`path_cos`] where every wheel moves within the clamp, the usual case,
+/// else None.
+#[inline(always)]
+fn path_cos_plain(vz: &[f64; WHEELS], g: &[f64; WHEELS], tan_max: f64) -> Option<[f64; WHEELS]> {
     let mut plain = true;
     for i in 0..WHEELS {
         let ga = g[i].abs();
@@ -60,10 +68,7 @@ fn path_cos(vz: &[f64; WHEELS], g: &[f64; WHEELS], tan_max: f64, cos_max: f64) -
         // `&`, not `&&`: one test of all four, no branch per wheel.
         plain &= (ga > 1e-6) & !clamped;
     }
-    if plain {
-        return std::array::from_fn(|i| g[i].abs() / (g[i] * g[i] + vz[i] * vz[i]).sqrt());
-    }
-    path_cos_each(vz, g, tan_max, cos_max)
+    plain.then(|| std::array::from_fn(|i| g[i].abs() / (g[i] * g[i] + vz[i] * vz[i]).sqrt()))
 }
 
 /// [`path_cos`] for any wheels, moving or not, clamped or not.
@@ -140,12 +145,13 @@ impl Progress {
     /// (from the newest speeds), for the odometry; the window's pivot speed
     /// is kept for the anchor.
     #[inline(always)]
-    pub fn pivot_speeds(
+    pub(crate) fn pivot_speeds(
         &mut self,
         vz: &[f64; WHEELS],
         axr: &[f64; WHEELS],
         mean: &[f64; 12],
         wheel_speed: [f64; WHEELS],
+        avx: Option<Avx>,
         s: &mut [f64; WHEELS],
     ) -> [f64; 2] {
         // All four wheels at once (FL, FR, RL, RR; side = index & 1): the
@@ -161,6 +167,14 @@ impl Progress {
                 Some(p) => p,
                 None => 0.5 * (w[k] + w[k + 2]) - swing[k],
             };
+        }
+        // The AVX copy's kernel, where the rounds take their usual case.
+        if let Some((p, g, now)) =
+            avx.and_then(|a| a.pivot_rounds(vz, axr, &w, &wheel_speed, p, swing, t))
+        {
+            *s = path_slopes(vz, &g, t);
+            self.last = [Some(p[0]), Some(p[1])];
+            return now;
         }
         let cos_max = self.cos_max;
         let ground = |p: [f64; 2]| -> [f64; WHEELS] { std::array::from_fn(|i| p[i & 1] + axr[i]) };
@@ -238,5 +252,58 @@ mod tests {
         }
         // Both paths were taken, many times.
         assert!(plain > 1000 && mixed > 1000, "{plain} plain, {mixed} mixed");
+    }
+
+    /// Where this CPU has AVX, the pivot speeds' kernel gives the portable
+    /// rounds' bits (the speeds now, the slopes and the warm start), from
+    /// a cold start and a warm one, on slopes within the clamp and past
+    /// it and wheels that barely move (where the kernel leaves the step to
+    /// the portable rounds).
+    #[test]
+    fn the_pivots_avx_kernel_is_the_portable_rounds() {
+        let Some(avx) = crate::avx::Avx::detect() else {
+            return;
+        };
+        let mut rng = crate::test_rng::XorShift(0x9e37_79b9_7f4a_7c15);
+        let mut next = move || rng.unit() - 0.5;
+        let (mut plain, mut other) = (0, 0);
+        for k in 0..50_000 {
+            let tan_max = [1.0, 0.4, f64::INFINITY][k % 3];
+            let mut a = Progress::new(tan_max);
+            if k % 4 != 0 {
+                a.last = [Some(0.3 * next()), Some(0.3 * next())];
+            }
+            let mut b = a.clone();
+            let speed = if k % 11 == 0 { 1e-7 } else { 0.4 };
+            let vz: [f64; WHEELS] = std::array::from_fn(|_| 0.2 * next());
+            let axr: [f64; WHEELS] = std::array::from_fn(|_| 0.05 * next());
+            let mut mean = [0.0; 12];
+            for m in mean.iter_mut() {
+                *m = speed * next();
+            }
+            let now: [f64; WHEELS] = std::array::from_fn(|_| speed * next());
+            // Whether the kernel takes this case, from the rounds' start.
+            let w: [f64; WHEELS] = std::array::from_fn(|i| mean[2 * WHEELS + i]);
+            let swing = [0.5 * (axr[0] + axr[2]), 0.5 * (axr[1] + axr[3])];
+            let p0 = [0, 1].map(|s| a.last[s].unwrap_or(0.5 * (w[s] + w[s + 2]) - swing[s]));
+            if avx
+                .pivot_rounds(&vz, &axr, &w, &now, p0, swing, tan_max)
+                .is_some()
+            {
+                plain += 1;
+            } else {
+                other += 1;
+            }
+            let (mut sa, mut sb) = ([0.0; WHEELS], [0.0; WHEELS]);
+            let pa = a.pivot_speeds(&vz, &axr, &mean, now, Some(avx), &mut sa);
+            let pb = b.pivot_speeds(&vz, &axr, &mean, now, None, &mut sb);
+            let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&pa), bits(&pb), "speeds now, case {k}");
+            assert_eq!(bits(&sa), bits(&sb), "slopes, case {k}");
+            let last = |p: &Progress| p.last.map(|l| l.map(f64::to_bits));
+            assert_eq!(last(&a), last(&b), "warm start, case {k}");
+        }
+        // Both the kernel's case and the others, many times.
+        assert!(plain > 5_000 && other > 5_000, "{plain} {other}");
     }
 }
