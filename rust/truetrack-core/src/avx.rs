@@ -70,6 +70,29 @@ impl Avx {
         }
     }
 
+    /// [`crate::kinematics::Arm::heights_and_x`]'s exact model, where
+    /// roll, pitch and rocker (`angles`, rad) are all within ±π/4 (the
+    /// sines' series, [`crate::trig::sin_cos3`]), else None: `l` the arm
+    /// (m), `y` the wheels' lateral offset (m), `phi` (sin, cos) of the
+    /// arm's angle.
+    #[inline(always)]
+    pub(crate) fn exact_heights(
+        self,
+        l: f64,
+        y: f64,
+        phi: (f64, f64),
+        angles: [f64; 3],
+    ) -> Option<([f64; WHEELS], [f64; WHEELS])> {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: an `Avx` exists only where the CPU has AVX.
+        return unsafe { exact_heights(l, y, phi, angles) };
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            let _ = (l, y, phi, angles);
+            None
+        }
+    }
+
     /// [`crate::compensation::eq5_each`].
     #[inline(always)]
     pub(crate) fn eq5_each(
@@ -209,4 +232,90 @@ unsafe fn pivot_rounds(
         _mm256_storeu_pd(out.2.as_mut_ptr(), speeds_now);
     }
     Some(([out.0[0], out.0[1]], out.1, [out.2[0], out.2[1]]))
+}
+
+/// [`Avx::exact_heights`]: the three angles' series in one register
+/// (`crate::trig`'s `series`, lane by lane), then the four wheels' rows in
+/// one register each (`crate::kinematics`'s `exact_rows`), each lane the
+/// portable form's arithmetic (`(-a) b` is `-(a b)`, `(-t) + u` is `u -
+/// t`, `a - (-b)` is `a + b`, exactly).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+#[inline]
+unsafe fn exact_heights(
+    l: f64,
+    y: f64,
+    (sf, cf): (f64, f64),
+    angles: [f64; 3],
+) -> Option<([f64; WHEELS], [f64; WHEELS])> {
+    use crate::trig::{COS, SIN};
+    use std::arch::x86_64::*;
+    let x = _mm256_setr_pd(angles[0], angles[1], angles[2], 0.0);
+    let sign = _mm256_set1_pd(-0.0);
+    let ax = _mm256_andnot_pd(sign, x);
+    // Within ±π/4 (NaN is not).
+    let near = _mm256_cmp_pd::<_CMP_LE_OQ>(ax, _mm256_set1_pd(std::f64::consts::FRAC_PI_4));
+    if _mm256_movemask_pd(near) != 0b1111 {
+        return None;
+    }
+    let z = _mm256_mul_pd(x, x);
+    let estrin = |c: &[f64; 8]| -> __m256d {
+        let k = |i: usize| _mm256_set1_pd(c[i]);
+        let z2 = _mm256_mul_pd(z, z);
+        let z4 = _mm256_mul_pd(z2, z2);
+        let pair = |i: usize| _mm256_add_pd(k(i), _mm256_mul_pd(k(i + 1), z));
+        let a = _mm256_add_pd(pair(0), _mm256_mul_pd(pair(2), z2));
+        let b = _mm256_add_pd(pair(4), _mm256_mul_pd(pair(6), z2));
+        _mm256_add_pd(a, _mm256_mul_pd(b, z4))
+    };
+    let (p, q) = (estrin(&SIN), estrin(&COS));
+    let s = _mm256_add_pd(x, _mm256_mul_pd(_mm256_mul_pd(x, z), p));
+    let one = _mm256_set1_pd(1.0);
+    let h = _mm256_mul_pd(_mm256_set1_pd(0.5), z);
+    let w = _mm256_sub_pd(one, h);
+    let tail = _mm256_add_pd(
+        _mm256_sub_pd(_mm256_sub_pd(one, w), h),
+        _mm256_mul_pd(_mm256_mul_pd(z, z), q),
+    );
+    let c = _mm256_add_pd(w, tail);
+    let tiny = _mm256_cmp_pd::<_CMP_LT_OQ>(ax, _mm256_set1_pd(1e-9));
+    let s = _mm256_blendv_pd(s, x, tiny);
+    let c = _mm256_blendv_pd(c, one, tiny);
+    let (mut sv, mut cv) = ([0.0; 4], [0.0; 4]);
+    // SAFETY: four lanes into four-element arrays.
+    unsafe {
+        _mm256_storeu_pd(sv.as_mut_ptr(), s);
+        _mm256_storeu_pd(cv.as_mut_ptr(), c);
+    }
+    let [sg, sb, st, _] = sv;
+    let [cg, cb, ct, _] = cv;
+    // θ + φ and θ - φ: (st cf ± ct sf, ct cf ∓ st sf).
+    let a = _mm_setr_pd(st * cf, ct * cf);
+    let b = _mm_setr_pd(ct * sf, st * sf);
+    let plus = _mm_addsub_pd(a, _mm_xor_pd(b, _mm_set1_pd(-0.0)));
+    let minus = _mm_addsub_pd(a, b);
+    let (sp, cp) = (
+        _mm_cvtsd_f64(plus),
+        _mm_cvtsd_f64(_mm_unpackhi_pd(plus, plus)),
+    );
+    let (sm, cm) = (
+        _mm_cvtsd_f64(minus),
+        _mm_cvtsd_f64(_mm_unpackhi_pd(minus, minus)),
+    );
+    let ys = y * sg;
+    // (body x, body y sin γ, body z) per wheel, FL, FR, RL, RR.
+    let xb = _mm256_mul_pd(_mm256_setr_pd(l, l, -l, -l), _mm256_setr_pd(cp, cm, cm, cp));
+    let yb = _mm256_setr_pd(ys, -ys, ys, -ys);
+    let zb = _mm256_mul_pd(_mm256_setr_pd(-l, l, l, -l), _mm256_setr_pd(sp, sm, sm, sp));
+    let (sb4, cb4) = (_mm256_set1_pd(sb), _mm256_set1_pd(cb));
+    let q = _mm256_add_pd(yb, _mm256_mul_pd(zb, _mm256_set1_pd(cg)));
+    let z = _mm256_sub_pd(_mm256_mul_pd(cb4, q), _mm256_mul_pd(xb, sb4));
+    let x = _mm256_add_pd(_mm256_mul_pd(cb4, xb), _mm256_mul_pd(sb4, q));
+    let mut out = ([0.0; WHEELS], [0.0; WHEELS]);
+    // SAFETY: four lanes into four-wheel arrays.
+    unsafe {
+        _mm256_storeu_pd(out.0.as_mut_ptr(), z);
+        _mm256_storeu_pd(out.1.as_mut_ptr(), x);
+    }
+    Some(out)
 }

@@ -475,7 +475,7 @@ impl Controller {
         let hold = self.heading.update(s.forward, s.yaw_rate, yaw, yaw_dot, dt);
         let (h, ax) = self
             .arm
-            .heights_and_x(self.cfg.kinematics, roll, pitch, s.rocker);
+            .heights_and_x_with(self.cfg.kinematics, roll, pitch, s.rocker, avx);
         if self.cfg.sensors.learn_rocker_zero
             && dt > 0.0
             && self

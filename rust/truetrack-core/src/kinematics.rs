@@ -43,6 +43,7 @@
 use nalgebra::{Rotation3, Vector3};
 use serde::{Deserialize, Serialize};
 
+use crate::avx::Avx;
 use crate::geometry::{Geometry, WHEELS};
 
 /// Which form of the kinematic model the controller uses.
@@ -319,13 +320,96 @@ impl Arm {
         pitch: f64,
         rocker: f64,
     ) -> ([f64; WHEELS], [f64; WHEELS]) {
+        self.heights_and_x_with(model, roll, pitch, rocker, None)
+    }
+
+    /// [`Self::heights_and_x`], with the AVX form of the exact model's
+    /// rows where `avx` says the CPU has it (the same bits).
+    #[inline(always)]
+    pub(crate) fn heights_and_x_with(
+        &self,
+        model: KinematicModel,
+        roll: f64,
+        pitch: f64,
+        rocker: f64,
+        avx: Option<Avx>,
+    ) -> ([f64; WHEELS], [f64; WHEELS]) {
         if model == KinematicModel::Paper {
             return model.heights_and_x(&self.geometry, roll, pitch, rocker);
         }
-        let (l, sf, cf) = (self.l, self.sin_phi, self.cos_phi);
-        let [(sg, cg), (sb, cb), (st, ct)] = crate::trig::sin_cos3([roll, pitch, rocker]);
-        let plus = (st * cf + ct * sf, ct * cf - st * sf); // θ + φ
-        let minus = (st * cf - ct * sf, ct * cf + st * sf); // θ - φ
-        exact_rows(l, self.wheel_y * sg, cg, (sb, cb), plus, minus)
+        let phi = (self.sin_phi, self.cos_phi);
+        if let Some(rows) =
+            avx.and_then(|a| a.exact_heights(self.l, self.wheel_y, phi, [roll, pitch, rocker]))
+        {
+            return rows;
+        }
+        let trig = crate::trig::sin_cos3([roll, pitch, rocker]);
+        exact_from_trig(self.l, self.wheel_y, phi, trig)
+    }
+}
+
+/// The exact model's heights and along-track x from the trigonometry: `l`
+/// the arm (m), `y` the wheels' lateral offset (m), `phi` (sin, cos) of
+/// the arm's angle, `trig` (sin, cos) of roll, pitch and rocker.
+#[inline(always)]
+fn exact_from_trig(
+    l: f64,
+    y: f64,
+    (sf, cf): (f64, f64),
+    [(sg, cg), (sb, cb), (st, ct)]: [(f64, f64); 3],
+) -> ([f64; WHEELS], [f64; WHEELS]) {
+    let plus = (st * cf + ct * sf, ct * cf - st * sf); // θ + φ
+    let minus = (st * cf - ct * sf, ct * cf + st * sf); // θ - φ
+    exact_rows(l, y * sg, cg, (sb, cb), plus, minus)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Where this CPU has AVX, the exact model's kernel gives the portable
+    /// form's heights and x to the bit, over angles within ±π/4 (tiny
+    /// ones, signed zeros and the edge included), and leaves angles beyond
+    /// it, or NaN, to the portable form.
+    #[test]
+    fn the_exact_models_avx_kernel_is_the_portable_form() {
+        let Some(avx) = crate::avx::Avx::detect() else {
+            return;
+        };
+        let arm = Arm::new(&Geometry::default());
+        let quarter = std::f64::consts::FRAC_PI_4;
+        let odd = [
+            0.0,
+            -0.0,
+            1e-12,
+            -1e-10,
+            5e-324,
+            quarter,
+            -quarter,
+            quarter.next_up(),
+        ];
+        let mut rng = crate::test_rng::XorShift(0x853c_49e6_748f_ea9b);
+        let (mut kernel, mut portable) = (0, 0);
+        for k in 0..100_000 {
+            let mut angle = |i: usize| {
+                if k % 5 == 0 {
+                    odd[(k / 5 + 3 * i) % odd.len()]
+                } else {
+                    1.7 * (rng.unit() - 0.5)
+                }
+            };
+            let (r, p, t) = (angle(0), angle(1), angle(2));
+            let want = arm.heights_and_x_with(KinematicModel::Exact, r, p, t, None);
+            let got = arm.heights_and_x_with(KinematicModel::Exact, r, p, t, Some(avx));
+            let bits = |a: [f64; WHEELS]| a.map(f64::to_bits);
+            assert_eq!(bits(got.0), bits(want.0), "heights at {r:e}, {p:e}, {t:e}");
+            assert_eq!(bits(got.1), bits(want.1), "x at {r:e}, {p:e}, {t:e}");
+            let phi = (arm.sin_phi, arm.cos_phi);
+            match avx.exact_heights(arm.l, arm.wheel_y, phi, [r, p, t]) {
+                Some(_) => kernel += 1,
+                None => portable += 1,
+            }
+        }
+        assert!(kernel > 50_000 && portable > 10_000, "{kernel} {portable}");
     }
 }

@@ -13,7 +13,7 @@
 //! ±π/4, libm's `sin_cos`.
 
 /// `x^(2k+3)` coefficients of the sine after `x`: `(-1)^(k+1) / (2k+3)!`.
-const SIN: [f64; 8] = [
+pub(crate) const SIN: [f64; 8] = [
     -1.0 / 6.0,
     1.0 / 120.0,
     -1.0 / 5_040.0,
@@ -25,7 +25,7 @@ const SIN: [f64; 8] = [
 ];
 
 /// `x^(2k+4)` coefficients of the cosine after `1 - x²/2`: `(-1)^k / (2k+4)!`.
-const COS: [f64; 8] = [
+pub(crate) const COS: [f64; 8] = [
     1.0 / 24.0,
     -1.0 / 720.0,
     1.0 / 40_320.0,
