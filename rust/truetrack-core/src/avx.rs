@@ -93,6 +93,16 @@ impl Avx {
         }
     }
 
+    /// [`crate::estimator::agreeing`].
+    #[inline(always)]
+    pub(crate) fn agreeing(self, d: &[f64; WHEELS], c: f64, tol: f64) -> u8 {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: an `Avx` exists only where the CPU has AVX.
+        return unsafe { agreeing(d, c, tol) };
+        #[cfg(not(target_arch = "x86_64"))]
+        crate::estimator::agreeing(d, c, tol)
+    }
+
     /// [`crate::compensation::eq5_each`].
     #[inline(always)]
     pub(crate) fn eq5_each(
@@ -318,4 +328,17 @@ unsafe fn exact_heights(
         _mm256_storeu_pd(out.1.as_mut_ptr(), x);
     }
     Some(out)
+}
+
+/// [`crate::estimator::agreeing`]: the four tests in one register, bit i
+/// lane i's.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+#[inline]
+unsafe fn agreeing(d: &[f64; WHEELS], c: f64, tol: f64) -> u8 {
+    use std::arch::x86_64::*;
+    // SAFETY: four lanes of a four-wheel array.
+    let d = unsafe { _mm256_loadu_pd(d.as_ptr()) };
+    let e = _mm256_andnot_pd(_mm256_set1_pd(-0.0), _mm256_sub_pd(d, _mm256_set1_pd(c)));
+    _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LE_OQ>(e, _mm256_set1_pd(tol))) as u8
 }

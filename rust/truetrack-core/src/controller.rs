@@ -492,7 +492,7 @@ impl Controller {
         } else {
             noise
         };
-        let est = self.estimator.update_with_noise(&h, dt, used_noise);
+        let est = self.estimator.update_with(&h, dt, used_noise, avx);
         self.drives.update(dt);
         let mut series = [0.0; 12];
         series[..WHEELS].copy_from_slice(&est.track);

@@ -15,6 +15,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::avx::Avx;
 use crate::geometry::WHEELS;
 use crate::hypotheses::{Hypotheses, HypothesesConfig};
 
@@ -247,6 +248,19 @@ impl Estimator {
     /// sample, measured).
     #[inline(always)]
     pub fn update_with_noise(&mut self, h: &[f64; WHEELS], dt: f64, noise_rad: f64) -> Estimate {
+        self.update_with(h, dt, noise_rad, None)
+    }
+
+    /// [`Self::update_with_noise`], with the AVX form of the consensus's
+    /// agreement test where `avx` says the CPU has it (the same bits).
+    #[inline(always)]
+    pub(crate) fn update_with(
+        &mut self,
+        h: &[f64; WHEELS],
+        dt: f64,
+        noise_rad: f64,
+        avx: Option<Avx>,
+    ) -> Estimate {
         self.noise_scale = None;
         let est = if !self.started {
             self.first(h)
@@ -255,7 +269,7 @@ impl Estimator {
                 EstimatorKind::Paper => self.paper(h),
                 EstimatorKind::Lowest => self.switching(h, false),
                 EstimatorKind::Hysteresis => self.switching(h, true),
-                EstimatorKind::Consensus => self.consensus(h, dt, noise_rad),
+                EstimatorKind::Consensus => self.consensus(h, dt, noise_rad, avx),
             }
         };
         self.started = true;
@@ -342,7 +356,7 @@ impl Estimator {
     /// With a noisy attitude no two wheels agree, and the ground set is
     /// followed over time instead ([`crate::hypotheses`]).
     #[inline(always)]
-    fn consensus(&mut self, h: &[f64; WHEELS], dt: f64, noise_rad: f64) -> Estimate {
+    fn consensus(&mut self, h: &[f64; WHEELS], dt: f64, noise_rad: f64, avx: Option<Avx>) -> Estimate {
         let mut d = [0.0; WHEELS];
         for i in 0..WHEELS {
             d[i] = h[i] - self.prev_h[i];
@@ -373,11 +387,10 @@ impl Estimator {
         let tol = self.cfg.agreement_mps * dt.max(0.0);
         let (c, ground) = if v[2] - v[1] <= tol {
             let c = 0.5 * (v[1] + v[2]);
-            // Each wheel's bit, without a branch.
-            let mut g = 0u8;
-            for (i, di) in d.iter().enumerate() {
-                g |= u8::from((di - c).abs() <= tol) << i;
-            }
+            let g = match avx {
+                Some(avx) => avx.agreeing(&d, c, tol),
+                None => agreeing(&d, c, tol),
+            };
             let g = g | (1 << idx[1]) | (1 << idx[2]);
             // Keep the ground set continuous: when all wheels move together
             // again after an obstacle, the ground is still the wheels that
@@ -429,6 +442,17 @@ impl Estimator {
     }
 }
 
+/// The wheels whose height change `d` (m) is within `tol` (m) of the
+/// ground's `c` (m), as a bitmask; each wheel's bit without a branch.
+#[inline(always)]
+pub(crate) fn agreeing(d: &[f64; WHEELS], c: f64, tol: f64) -> u8 {
+    let mut g = 0u8;
+    for (i, di) in d.iter().enumerate() {
+        g |= u8::from((di - c).abs() <= tol) << i;
+    }
+    g
+}
+
 /// The ground wheel whose height change `d` (m) is closest to the
 /// ground's `c` (m), the first of them on a tie. In selects, not
 /// branches: with noise, which wheel that is changes from step to step.
@@ -463,7 +487,8 @@ mod tests {
     /// The reference wheel and the ground sum in selects are the branching
     /// forms (the first closest ground wheel; the ground tracks added in
     /// order) to the bit, over every nonempty ground set and changes with
-    /// ties, signed zeros, NaN and infinities.
+    /// ties, signed zeros, NaN and infinities; and the agreeing wheels'
+    /// mask (in AVX too, where this CPU has it) is each wheel's test.
     #[test]
     fn the_selects_are_the_branching_forms() {
         let branching_reference = |d: &[f64; WHEELS], c: f64, ground: u8| {
@@ -517,6 +542,14 @@ mod tests {
                 branching_sum(&t, ground).to_bits(),
                 "{t:?} {ground:04b}"
             );
+            let tol = [0.0, 0.001, 0.0015, f64::NAN][k % 4];
+            let want: u8 = (0..WHEELS)
+                .map(|i| u8::from((d[i] - c).abs() <= tol) << i)
+                .sum();
+            assert_eq!(agreeing(&d, c, tol), want, "{d:?} {c} {tol}");
+            if let Some(avx) = crate::avx::Avx::detect() {
+                assert_eq!(avx.agreeing(&d, c, tol), want, "{d:?} {c} {tol}");
+            }
         }
     }
 }
