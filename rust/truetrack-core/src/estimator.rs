@@ -356,7 +356,13 @@ impl Estimator {
     /// With a noisy attitude no two wheels agree, and the ground set is
     /// followed over time instead ([`crate::hypotheses`]).
     #[inline(always)]
-    fn consensus(&mut self, h: &[f64; WHEELS], dt: f64, noise_rad: f64, avx: Option<Avx>) -> Estimate {
+    fn consensus(
+        &mut self,
+        h: &[f64; WHEELS],
+        dt: f64,
+        noise_rad: f64,
+        avx: Option<Avx>,
+    ) -> Estimate {
         let mut d = [0.0; WHEELS];
         for i in 0..WHEELS {
             d[i] = h[i] - self.prev_h[i];
