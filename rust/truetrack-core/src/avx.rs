@@ -103,6 +103,28 @@ impl Avx {
         crate::estimator::agreeing(d, c, tol)
     }
 
+    /// [`crate::rate_limit::RateLimit::apply`]'s usual case, where every
+    /// command and last command is finite and neither bound negative:
+    /// the four wheels limited (`limit_finite`'s arithmetic), and whether
+    /// a limit acted; else None.
+    #[inline(always)]
+    pub(crate) fn limit_finite(
+        self,
+        cmd: &[f64; WHEELS],
+        prev: &[f64; WHEELS],
+        max_speed: f64,
+        step: f64,
+    ) -> Option<([f64; WHEELS], bool)> {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: an `Avx` exists only where the CPU has AVX.
+        return unsafe { limit_finite(cmd, prev, max_speed, step) };
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            let _ = (cmd, prev, max_speed, step);
+            None
+        }
+    }
+
     /// [`crate::compensation::eq5_each`].
     #[inline(always)]
     pub(crate) fn eq5_each(
@@ -341,4 +363,45 @@ unsafe fn agreeing(d: &[f64; WHEELS], c: f64, tol: f64) -> u8 {
     let d = unsafe { _mm256_loadu_pd(d.as_ptr()) };
     let e = _mm256_andnot_pd(_mm256_set1_pd(-0.0), _mm256_sub_pd(d, _mm256_set1_pd(c)));
     _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LE_OQ>(e, _mm256_set1_pd(tol))) as u8
+}
+
+/// [`Avx::limit_finite`]: each comparison of `limit_finite` as a blend.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+#[inline]
+unsafe fn limit_finite(
+    cmd: &[f64; WHEELS],
+    prev: &[f64; WHEELS],
+    max_speed: f64,
+    step: f64,
+) -> Option<([f64; WHEELS], bool)> {
+    use std::arch::x86_64::*;
+    // SAFETY: four lanes of four-wheel arrays.
+    let (v, p) = unsafe {
+        (
+            _mm256_loadu_pd(cmd.as_ptr()),
+            _mm256_loadu_pd(prev.as_ptr()),
+        )
+    };
+    let sign = _mm256_set1_pd(-0.0);
+    let inf = _mm256_set1_pd(f64::INFINITY);
+    let finite = |x: __m256d| _mm256_cmp_pd::<_CMP_LT_OQ>(_mm256_andnot_pd(sign, x), inf);
+    let both = _mm256_and_pd(finite(v), finite(p));
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
+    if _mm256_movemask_pd(both) != 0b1111 || !(max_speed >= 0.0) || !(step >= 0.0) {
+        return None;
+    }
+    let step = _mm256_set1_pd(step);
+    let (lo, hi) = (_mm256_sub_pd(p, step), _mm256_add_pd(p, step));
+    let a = _mm256_blendv_pd(v, lo, _mm256_cmp_pd::<_CMP_LT_OQ>(v, lo));
+    let a = _mm256_blendv_pd(a, hi, _mm256_cmp_pd::<_CMP_GT_OQ>(a, hi));
+    let ms = _mm256_set1_pd(max_speed);
+    let nms = _mm256_xor_pd(ms, sign);
+    let b = _mm256_blendv_pd(a, nms, _mm256_cmp_pd::<_CMP_LT_OQ>(a, nms));
+    let r = _mm256_blendv_pd(b, ms, _mm256_cmp_pd::<_CMP_GT_OQ>(b, ms));
+    let changed = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_NEQ_UQ>(r, v)) != 0;
+    let mut out = [0.0; WHEELS];
+    // SAFETY: four lanes into a four-wheel array.
+    unsafe { _mm256_storeu_pd(out.as_mut_ptr(), r) };
+    Some((out, changed))
 }

@@ -517,7 +517,7 @@ impl Controller {
                 raised |= comp.flags;
             }
         }
-        if self.apply_limits(&mut cmd, s.utime) {
+        if self.apply_limits(&mut cmd, s.utime, avx) {
             raised |= flags::LIMITED;
         }
         self.prev_utime = s.utime;
@@ -719,10 +719,9 @@ impl Controller {
     /// Stage 8: the speed and rate limits; records the command. Returns
     /// whether a limit acted.
     #[inline(always)]
-    fn apply_limits(&mut self, cmd: &mut [f64; WHEELS], utime: i64) -> bool {
-        let hit = self
-            .limits
-            .apply(cmd, utime, self.cfg.compensation.max_speed_mps);
+    fn apply_limits(&mut self, cmd: &mut [f64; WHEELS], utime: i64, avx: Option<Avx>) -> bool {
+        let max_speed = self.cfg.compensation.max_speed_mps;
+        let hit = self.limits.apply_with(cmd, utime, max_speed, avx);
         self.drives.record(*cmd);
         hit
     }
@@ -738,7 +737,7 @@ impl Controller {
         } else {
             [0.0; WHEELS]
         };
-        self.apply_limits(&mut cmd, utime);
+        self.apply_limits(&mut cmd, utime, None);
         cmd
     }
 
@@ -747,7 +746,7 @@ impl Controller {
     pub fn ramp_to_zero(&mut self, utime: i64) -> [f64; WHEELS] {
         self.reset();
         let mut cmd = [0.0; WHEELS];
-        self.apply_limits(&mut cmd, utime);
+        self.apply_limits(&mut cmd, utime, None);
         cmd
     }
 }

@@ -1,6 +1,7 @@
 //! The output limits: a speed limit, and a rate limit over the time since
 //! the last command (the per-value rule is [`crate::compensation::limit`]).
 
+use crate::avx::Avx;
 use crate::compensation::{limit, limit_finite};
 use crate::geometry::WHEELS;
 
@@ -45,6 +46,19 @@ impl RateLimit {
     /// standstill), and record it. Returns whether a limit acted.
     #[inline(always)]
     pub fn apply(&mut self, cmd: &mut [f64; WHEELS], utime: i64, max_speed: f64) -> bool {
+        self.apply_with(cmd, utime, max_speed, None)
+    }
+
+    /// [`Self::apply`], with the AVX form of the usual case where `avx`
+    /// says the CPU has it (the same bits).
+    #[inline(always)]
+    pub(crate) fn apply_with(
+        &mut self,
+        cmd: &mut [f64; WHEELS],
+        utime: i64,
+        max_speed: f64,
+        avx: Option<Avx>,
+    ) -> bool {
         let step = if self.max_rate.is_infinite() {
             f64::INFINITY
         } else {
@@ -53,6 +67,13 @@ impl RateLimit {
                 .map_or(0.0, |u| ((utime - u) as f64 * 1e-6).max(0.0));
             self.max_rate * dt
         };
+        if let Some((limited, hit)) =
+            avx.and_then(|a| a.limit_finite(cmd, &self.prev, max_speed, step))
+        {
+            *cmd = limited;
+            self.sync(*cmd, utime);
+            return hit;
+        }
         let mut hit = false;
         // The usual case, tested once for all four: every value finite and
         // the bounds not negative. Then the four wheels are limited in
@@ -85,7 +106,8 @@ mod tests {
     /// The four wheels limited in step give what `limit` gives one wheel
     /// at a time, to the bit, with the same flag: over finite commands,
     /// NaN and infinite ones, with and without a rate limit, and negative
-    /// and NaN speed limits (the path one at a time).
+    /// and NaN speed limits (the path one at a time); the AVX kernel too,
+    /// where this CPU has AVX.
     #[test]
     fn in_step_is_one_at_a_time() {
         let mut rng = crate::test_rng::XorShift(0x2545_f491_4f6c_dd1d);
@@ -125,10 +147,23 @@ mod tests {
             } else {
                 slow += 1;
             }
+            let mut kernel = (lim.clone(), cmd);
             let hit = lim.apply(&mut cmd, utime, max_speed);
             assert_eq!(cmd.map(f64::to_bits), want.map(f64::to_bits), "step {k}");
             assert_eq!(hit, want_hit, "step {k}");
             assert_eq!(lim.last().map(f64::to_bits), want.map(f64::to_bits));
+            // The AVX copy's kernel, where this CPU has AVX: the same.
+            if let Some(avx) = crate::avx::Avx::detect() {
+                let hit = kernel
+                    .0
+                    .apply_with(&mut kernel.1, utime, max_speed, Some(avx));
+                assert_eq!(
+                    kernel.1.map(f64::to_bits),
+                    want.map(f64::to_bits),
+                    "step {k}"
+                );
+                assert_eq!(hit, want_hit, "step {k}");
+            }
         }
         assert!(
             fast > 10_000 && slow > 1_000,

@@ -109,7 +109,11 @@ impl TerrainMemory {
     /// recorded: every value held is finite.
     #[inline(always)]
     pub fn write(&mut self, x_m: f64, value: f64) {
-        if !(x_m.is_finite() & value.is_finite()) {
+        // Both finite: `0·x` is ±0 for a finite x and NaN for ±∞ or NaN,
+        // so the sum is 0 exactly when both are (four instructions where
+        // two `is_finite` tests are eleven).
+        #[allow(clippy::float_cmp)]
+        if x_m * 0.0 + value * 0.0 != 0.0 {
             return;
         }
         let c = floor_i64(x_m * self.per_m - 0.5);
@@ -511,6 +515,33 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A point not finite (either coordinate NaN or infinite) is refused
+    /// and changes nothing: every value held stays finite.
+    #[test]
+    fn a_write_of_a_point_not_finite_changes_nothing() {
+        let mut m = TerrainMemory::new(0.005);
+        for k in 0..40 {
+            m.write(0.3 + 0.004 * k as f64, 0.01 * k as f64);
+        }
+        let odd = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY];
+        for &bad in &odd {
+            for (x, v) in [(bad, 0.1), (0.5, bad), (bad, bad)] {
+                let before = m.clone();
+                m.write(x, v);
+                assert_eq!(m.id, before.id, "({x}, {v})");
+                assert_eq!(m.value.map(f64::to_bits), before.value.map(f64::to_bits));
+                assert_eq!(
+                    (m.run, m.last.map(|l| l.2)),
+                    (before.run, before.last.map(|l| l.2))
+                );
+            }
+        }
+        // Finite points still go in, and every value held is finite.
+        m.write(0.5, 0.2);
+        assert!(m.value.iter().all(|v| v.is_finite()));
+        assert_eq!(m.last.map(|l| l.0), Some(0.5));
     }
 
     /// Where this CPU has AVX, the fit's kernel gives the portable sums'
