@@ -660,6 +660,9 @@ impl Controller {
         if preview.enabled {
             let (cfg, t_max, p) = (&self.cfg, self.tan_max, &mut self.preview);
             let (u, pv) = (&mut used, &mut previewed);
+            // `travel` again (two comparisons): held from the anchor's
+            // across the pivot speeds, it cost 69 instructions a step in
+            // the compiler's layout.
             let any = match travel(base) {
                 1 => p.apply::<Forward>(cfg, t_max, base, pivot, ax, &axr, track, dt, avx, u, pv),
                 -1 => p.apply::<Reverse>(cfg, t_max, base, pivot, ax, &axr, track, dt, avx, u, pv),

@@ -67,13 +67,22 @@ impl RateLimit {
                 .map_or(0.0, |u| ((utime - u) as f64 * 1e-6).max(0.0));
             self.max_rate * dt
         };
-        if let Some((limited, hit)) =
-            avx.and_then(|a| a.limit_finite(cmd, &self.prev, max_speed, step))
-        {
-            *cmd = limited;
-            self.sync(*cmd, utime);
-            return hit;
-        }
+        let kernel = avx.and_then(|a| a.limit_finite(cmd, &self.prev, max_speed, step));
+        let hit = match kernel {
+            Some((limited, hit)) => {
+                *cmd = limited;
+                hit
+            }
+            None => self.limit_portable(cmd, max_speed, step),
+        };
+        self.sync(*cmd, utime);
+        hit
+    }
+
+    /// `cmd` limited to `±max_speed` and to `step` (m/s) from the last
+    /// command, in portable code; whether a limit acted.
+    #[inline(always)]
+    fn limit_portable(&self, cmd: &mut [f64; WHEELS], max_speed: f64, step: f64) -> bool {
         let mut hit = false;
         // The usual case, tested once for all four: every value finite and
         // the bounds not negative. Then the four wheels are limited in
@@ -94,7 +103,6 @@ impl RateLimit {
                 hit |= h;
             }
         }
-        self.sync(*cmd, utime);
         hit
     }
 }

@@ -168,28 +168,31 @@ impl Progress {
                 None => 0.5 * (w[k] + w[k + 2]) - swing[k],
             };
         }
-        // The AVX copy's kernel, where the rounds take their usual case.
-        if let Some((p, g, now)) =
-            avx.and_then(|a| a.pivot_rounds(vz, axr, &w, &wheel_speed, p, swing, t))
-        {
-            *s = path_slopes(vz, &g, t);
-            self.last = [Some(p[0]), Some(p[1])];
-            return now;
-        }
-        let cos_max = self.cos_max;
-        let ground = |p: [f64; 2]| -> [f64; WHEELS] { std::array::from_fn(|i| p[i & 1] + axr[i]) };
-        let side_speed = |w: &[f64; WHEELS], c: &[f64; WHEELS]| -> [f64; 2] {
-            std::array::from_fn(|k| 0.5 * (w[k] * c[k] + w[k + 2] * c[k + 2]) - swing[k])
-        };
-        for _ in 0..2 {
-            let c = path_cos(vz, &ground(p), t, cos_max);
-            p = side_speed(&w, &c);
-        }
-        let g = ground(p);
+        // The rounds: the AVX copy's kernel where they take their usual
+        // case, else the portable ones; then the pivot's speed now, for the
+        // odometry, from the newest speeds.
+        let kernel = avx.and_then(|a| a.pivot_rounds(vz, axr, &w, &wheel_speed, p, swing, t));
+        let (p, g, now) = kernel.unwrap_or_else(|| {
+            let cos_max = self.cos_max;
+            let ground =
+                |p: [f64; 2]| -> [f64; WHEELS] { std::array::from_fn(|i| p[i & 1] + axr[i]) };
+            let side_speed = |w: &[f64; WHEELS], c: &[f64; WHEELS]| -> [f64; 2] {
+                std::array::from_fn(|k| 0.5 * (w[k] * c[k] + w[k + 2] * c[k + 2]) - swing[k])
+            };
+            for _ in 0..2 {
+                let c = path_cos(vz, &ground(p), t, cos_max);
+                p = side_speed(&w, &c);
+            }
+            let g = ground(p);
+            (
+                p,
+                g,
+                side_speed(&wheel_speed, &path_cos(vz, &g, t, cos_max)),
+            )
+        });
         *s = path_slopes(vz, &g, t);
         self.last = [Some(p[0]), Some(p[1])];
-        // The pivot's speed now, for the odometry: the newest speeds.
-        side_speed(&wheel_speed, &path_cos(vz, &g, t, cos_max))
+        now
     }
 }
 
