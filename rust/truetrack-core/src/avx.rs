@@ -33,6 +33,17 @@ impl Avx {
         Self(())
     }
 
+    /// `x.floor()`, in one rounding instruction (SSE4.1's, which every
+    /// AVX CPU has; the baseline x86-64 target has none).
+    #[inline(always)]
+    pub(crate) fn floor(self, x: f64) -> f64 {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: an `Avx` exists only where the CPU has AVX.
+        return unsafe { floor(x) };
+        #[cfg(not(target_arch = "x86_64"))]
+        x.floor()
+    }
+
     /// [`crate::terrain_memory::fit16`].
     #[inline(always)]
     pub(crate) fn fit16(self, v: &[f64; DIRECT_CELLS], w: &[f64; DIRECT_CELLS]) -> f64 {
@@ -196,11 +207,24 @@ unsafe fn eq5_each(
     (out, _mm256_movemask_pd(_mm256_and_pd(moving, over)) != 0)
 }
 
+/// [`Avx::floor`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+#[inline]
+unsafe fn floor(x: f64) -> f64 {
+    x.floor()
+}
+
 /// [`Avx::pivot_rounds`]: each side's speed held in both its wheels'
 /// lanes (lane i holds side i & 1's), so that a round's sum of a side's
 /// two wheels is one exchange of the register's halves; each lane's
 /// arithmetic is the portable form's (`0.5 (w c + w' c') - swing`, the sum
-/// in either order).
+/// in either order), with the half taken from the speeds first:
+/// `(w/2) c + (w'/2) c'` is `(w c + w' c') / 2` to the bit wherever no
+/// product is below 2⁻¹⁰²¹ (where halving loses a bit) or past 10³⁰⁰,
+/// which bounds on the speeds and the vertical velocities ensure, or else
+/// the portable rounds run. That takes a multiplication off each round's
+/// chain.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx")]
 #[inline]
@@ -228,6 +252,29 @@ unsafe fn pivot_rounds(
     let tiny = _mm256_set1_pd(1e-6);
     let tan = _mm256_set1_pd(tan_max);
     let half = _mm256_set1_pd(0.5);
+    // Every product `w c` (and `now · c`) is 0 or within 1e-286..1e300:
+    // speeds of 0 or 1e-270..1e300 m/s, and cosines `|g| / sqrt(g² +
+    // z²)` of at least 1e-16 (a moving wheel's |g| is over 1e-6 m/s; |z|
+    // at most 1e10 m/s).
+    let within = |v: __m256d, lo: f64, hi: f64| -> __m256d {
+        let a = _mm256_andnot_pd(sign, v);
+        _mm256_and_pd(
+            _mm256_cmp_pd::<_CMP_GE_OQ>(a, _mm256_set1_pd(lo)),
+            _mm256_cmp_pd::<_CMP_LE_OQ>(a, _mm256_set1_pd(hi)),
+        )
+    };
+    let speed = |v: __m256d| -> __m256d {
+        let zero = _mm256_cmp_pd::<_CMP_EQ_OQ>(v, _mm256_setzero_pd());
+        _mm256_or_pd(within(v, 1e-270, 1e300), zero)
+    };
+    let bounded = _mm256_and_pd(
+        _mm256_and_pd(speed(w), speed(now)),
+        _mm256_cmp_pd::<_CMP_LE_OQ>(_mm256_andnot_pd(sign, z), _mm256_set1_pd(1e10)),
+    );
+    if _mm256_movemask_pd(bounded) != 0b1111 {
+        return None;
+    }
+    let (w, now) = (_mm256_mul_pd(half, w), _mm256_mul_pd(half, now));
     let swing = _mm256_setr_pd(swing[0], swing[1], swing[0], swing[1]);
     let zz = _mm256_mul_pd(z, z);
     let za = _mm256_andnot_pd(sign, z);
@@ -245,10 +292,11 @@ unsafe fn pivot_rounds(
         ))
     };
     // `side_speed`: lane i's wheel and its partner two lanes away.
+    // (`w` here is half the speeds.)
     let side_speed = |w: __m256d, c: __m256d| -> __m256d {
         let a = _mm256_mul_pd(w, c);
         let pair = _mm256_add_pd(a, _mm256_permute2f128_pd::<1>(a, a));
-        _mm256_sub_pd(_mm256_mul_pd(half, pair), swing)
+        _mm256_sub_pd(pair, swing)
     };
     let mut p4 = _mm256_setr_pd(p[0], p[1], p[0], p[1]);
     for _ in 0..2 {

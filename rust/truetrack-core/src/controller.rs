@@ -24,6 +24,7 @@ use crate::preview::{travel, EachSide, Forward, Preview, Reverse};
 use crate::rate_limit::RateLimit;
 use crate::rocker_zero::RockerZero;
 use crate::slope::{paper_slopes, Progress};
+use crate::span_gate::SpanGate;
 
 /// Time constant of the attitude noise estimate, s.
 const NOISE_TAU_S: f64 = 3.0;
@@ -162,6 +163,8 @@ pub struct Controller {
     /// Stage 3, rates: tracked heights (0..4) and along-track offsets
     /// (4..8), with their rates; the wheel speeds (8..12), only averaged.
     derivative: Derivative<12, 8>,
+    /// Whether the derivative's span stays, from the attitude noise.
+    span_gate: SpanGate,
     /// A height's noise variance per rad² of attitude noise variance (0
     /// without the bias correction).
     height_gain: f64,
@@ -243,6 +246,7 @@ impl Controller {
             heading: HeadingHold::new(cfg.heading),
             estimator: Estimator::for_geometry(cfg.estimator, &cfg.geometry),
             derivative: Derivative::new(d.window, d.window_s),
+            span_gate: SpanGate::NONE,
             height_gain,
             drives: DriveModel::new(cfg.actuator),
             progress: Progress::new(tan_max),
@@ -553,9 +557,17 @@ impl Controller {
     #[inline(always)]
     fn attitude(&mut self, t: f64, s: &Sample, dt: f64) -> ([f64; 2], f64, f64, Option<[f64; 3]>) {
         let d = &self.cfg.derivative;
-        let noise = match d.angle_noise_deg {
-            Some(deg) => deg.to_radians(),
-            None => self.noise.update(t, [s.roll, s.pitch]),
+        // The noise (rad RMS), and its square for the span's gate (NaN
+        // where the gate must not answer).
+        let (noise, noise_var) = match d.angle_noise_deg {
+            Some(deg) => {
+                let n = deg.to_radians();
+                (n, if n >= 0.0 { n * n } else { f64::NAN })
+            }
+            None => {
+                let v = self.noise.update_variance(t, [s.roll, s.pitch]);
+                (v.sqrt(), v)
+            }
         };
         if dt > 0.0 {
             self.period_s = if self.period_s > 0.0 {
@@ -565,11 +577,13 @@ impl Controller {
             };
         }
         let rates = self.rates.take().filter(|_| self.cfg.gyro.enabled);
-        let (attitude, rate_noise, span) = match rates {
+        let now = self.derivative.span();
+        let (attitude, rate_noise) = match rates {
             Some(r) => {
                 let rn = self.rate_noise.update(t, r);
                 let a = self.fusion.update([s.roll, s.pitch], r, dt);
-                (a, rn, self.cfg.gyro.window_s)
+                self.follow_span(self.cfg.gyro.window_s, now);
+                (a, rn)
             }
             None => {
                 self.fusion.reset();
@@ -579,17 +593,41 @@ impl Controller {
                 } else {
                     REFERENCE_PERIOD_S
                 };
-                ([s.roll, s.pitch], 0.0, d.span_for(noise, period))
+                // Most steps, the gate tells that the span stays, from the
+                // variance: the span's own arithmetic only where it cannot.
+                if !self.span_gate.keeps(now, noise_var * period) {
+                    self.follow_noise_span(noise, period, now);
+                }
+                ([s.roll, s.pitch], 0.0)
             }
         };
-        // Hysteresis: the estimate wanders by a few per cent, and each
-        // change of span can change the window's sample count, a step in
-        // the rate's lag. So the span moves only for a real change.
-        let now = self.derivative.span();
+        (attitude, noise, rate_noise, rates)
+    }
+
+    /// Follow `span` (s) from the derivative's span `now`, past the
+    /// hysteresis: the estimate wanders by a few per cent, and each
+    /// change of span can change the window's sample count, a step in the
+    /// rate's lag. So the span moves only for a real change.
+    #[inline(always)]
+    fn follow_span(&mut self, span: f64, now: f64) {
         if (span - now).abs() > SPAN_HYSTERESIS * now {
             self.derivative.set_span(span);
         }
-        (attitude, noise, rate_noise, rates)
+    }
+
+    /// Follow the span the attitude noise calls for (`noise` rad RMS per
+    /// sample at `period` s), and set the gate for the span then in use.
+    /// Out of line: where the gate answers, no step comes here.
+    #[cold]
+    #[inline(never)]
+    fn follow_noise_span(&mut self, noise: f64, period: f64, now: f64) {
+        let span = self.cfg.derivative.span_for(noise, period);
+        self.follow_span(span, now);
+        self.span_gate = SpanGate::new(
+            &self.cfg.derivative,
+            SPAN_HYSTERESIS,
+            self.derivative.span(),
+        );
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -652,7 +690,7 @@ impl Controller {
             self.progress
                 .pivot_speeds(&vz, &axr, &slope.mean, w, avx, &mut s)
         };
-        self.preview.advance(pivot, dt);
+        let odo = self.preview.advance(pivot, dt);
         // Stage 5: prediction.
         let mut used = self.prediction.apply(&prediction, t, s);
         // Stage 6b: preview.
@@ -664,9 +702,15 @@ impl Controller {
             // across the pivot speeds, it cost 69 instructions a step in
             // the compiler's layout.
             let any = match travel(base) {
-                1 => p.apply::<Forward>(cfg, t_max, base, pivot, ax, &axr, track, dt, avx, u, pv),
-                -1 => p.apply::<Reverse>(cfg, t_max, base, pivot, ax, &axr, track, dt, avx, u, pv),
-                _ => p.apply::<EachSide>(cfg, t_max, base, pivot, ax, &axr, track, dt, avx, u, pv),
+                1 => p.apply::<Forward>(
+                    cfg, t_max, base, pivot, odo, ax, &axr, track, dt, avx, u, pv,
+                ),
+                -1 => p.apply::<Reverse>(
+                    cfg, t_max, base, pivot, odo, ax, &axr, track, dt, avx, u, pv,
+                ),
+                _ => p.apply::<EachSide>(
+                    cfg, t_max, base, pivot, odo, ax, &axr, track, dt, avx, u, pv,
+                ),
             };
             if any {
                 raised |= flags::PREVIEW;

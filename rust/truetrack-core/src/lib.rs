@@ -56,6 +56,7 @@ pub mod preview;
 pub mod rate_limit;
 pub mod rocker_zero;
 pub mod slope;
+mod span_gate;
 pub mod terrain_memory;
 #[cfg(test)]
 mod test_rng;

@@ -83,11 +83,18 @@ impl<const M: usize> NoiseEstimator<M> {
     /// Add a sample at time `t` (s, increasing) and return the estimate.
     #[inline(always)]
     pub fn update(&mut self, t: f64, x: [f64; M]) -> f64 {
+        self.update_variance(t, x).sqrt()
+    }
+
+    /// [`Self::update`], returning the variance (units²): the estimate
+    /// squared, before its square root.
+    #[inline(always)]
+    pub fn update_variance(&mut self, t: f64, x: [f64; M]) -> f64 {
         if self.held < 2 {
             self.t[self.held] = t;
             self.x[self.held] = x;
             self.held += 1;
-            return self.rms();
+            return self.var;
         }
         let (t0, t1) = (self.t[0], self.t[1]);
         let span = t - t0;
@@ -128,7 +135,7 @@ impl<const M: usize> NoiseEstimator<M> {
         }
         self.t = [t1, t];
         self.x = [self.x[1], x];
-        self.rms()
+        self.var
     }
 }
 

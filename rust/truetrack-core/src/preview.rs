@@ -115,16 +115,21 @@ impl Preview {
         self.odometry_m
     }
 
-    /// Advance each side's odometry by its pivot speed (m/s) over `dt`.
-    pub fn advance(&mut self, pivot: [f64; 2], dt: f64) {
+    /// Advance each side's odometry by its pivot speed (m/s) over `dt`;
+    /// returns it (m), for [`Self::apply`] (which then takes it from a
+    /// register, not from memory just written).
+    #[inline(always)]
+    pub fn advance(&mut self, pivot: [f64; 2], dt: f64) -> [f64; 2] {
         for side in 0..2 {
             self.odometry_m[side] += pivot[side] * dt;
         }
+        self.odometry_m
     }
 
     /// Record the leading wheels' heights and take the trailing wheels'
     /// slopes into `used` (marked in `previewed`): `base` the wheels' base
-    /// speeds, `pivot` the sides' speeds (m/s), `ax` and `axr` the wheels'
+    /// speeds, `pivot` the sides' speeds (m/s), `odo` the odometry
+    /// [`Self::advance`] returned (m), `ax` and `axr` the wheels'
     /// along-track offsets (m) and their rates (m/s), `track` the tracked
     /// heights (m), `dt` the step (s). Returns whether any wheel was
     /// previewed.
@@ -136,6 +141,7 @@ impl Preview {
         tan_max: f64,
         base: &[f64; WHEELS],
         pivot: [f64; 2],
+        odo: [f64; 2],
         ax: &[f64; WHEELS],
         axr: &[f64; WHEELS],
         track: &[f64; WHEELS],
@@ -153,17 +159,17 @@ impl Preview {
         // constants.
         let sides = [S::lead_trail(0, base), S::lead_trail(1, base)];
         let z = [
-            self.lead_height(cfg, 0, sides[0], ax, track),
-            self.lead_height(cfg, 1, sides[1], ax, track),
+            self.lead_height(cfg, 0, sides[0], odo[0], ax, track, avx),
+            self.lead_height(cfg, 1, sides[1], odo[1], ax, track, avx),
         ];
         for side in 0..2 {
             if let Some((lead, _)) = sides[side] {
-                self.memory[side].write(self.odometry_m[side] + ax[lead], z[side]);
+                self.memory[side].write_with(odo[side] + ax[lead], z[side], avx);
             }
         }
         let fits = [
-            self.trail_slope(&preview, 0, sides[0], pivot, ax, axr, dt, avx),
-            self.trail_slope(&preview, 1, sides[1], pivot, ax, axr, dt, avx),
+            self.trail_slope(&preview, 0, sides[0], pivot, odo[0], ax, axr, dt, avx),
+            self.trail_slope(&preview, 1, sides[1], pivot, odo[1], ax, axr, dt, avx),
         ];
         let mut any = false;
         for side in 0..2 {
@@ -181,13 +187,16 @@ impl Preview {
     /// the trailing wheel (plus the exact height difference of the two
     /// wheels) when known.
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     fn lead_height(
         &mut self,
         cfg: &ControllerConfig,
         side: usize,
         wheels: Option<(usize, usize)>,
+        odo: f64,
         ax: &[f64; WHEELS],
         track: &[f64; WHEELS],
+        avx: Option<Avx>,
     ) -> f64 {
         let Some((lead, trail)) = wheels else {
             return 0.0;
@@ -198,7 +207,7 @@ impl Preview {
         if self.memory[side].is_empty() {
             self.seed(cfg, side, lead, trail, ax, track);
         }
-        match self.memory[side].read(self.odometry_m[side] + ax[trail]) {
+        match self.memory[side].read_with(odo + ax[trail], avx) {
             Some(m) => m + track[lead] - track[trail],
             None => track[lead],
         }
@@ -215,6 +224,7 @@ impl Preview {
         side: usize,
         wheels: Option<(usize, usize)>,
         pivot: [f64; 2],
+        odo: f64,
         ax: &[f64; WHEELS],
         axr: &[f64; WHEELS],
         dt: f64,
@@ -222,7 +232,7 @@ impl Preview {
     ) -> Option<f64> {
         let (_, trail) = wheels?;
         let v = pivot[side] + axr[trail];
-        let x_mid = self.odometry_m[side] + ax[trail] + v * (preview.lead_s + 0.5 * dt);
+        let x_mid = odo + ax[trail] + v * (preview.lead_s + 0.5 * dt);
         let half = (0.5 * preview.baseline_m).max((0.5 * v * dt).abs());
         self.memory[side].slope_with(x_mid, half, avx)
     }

@@ -109,6 +109,13 @@ impl TerrainMemory {
     /// recorded: every value held is finite.
     #[inline(always)]
     pub fn write(&mut self, x_m: f64, value: f64) {
+        self.write_with(x_m, value, None);
+    }
+
+    /// [`Self::write`], with the rounding instruction where `avx` says the
+    /// CPU has it (the same cells).
+    #[inline(always)]
+    pub(crate) fn write_with(&mut self, x_m: f64, value: f64, avx: Option<Avx>) {
         // Both finite: `0·x` is ±0 for a finite x and NaN for ±∞ or NaN,
         // so the sum is 0 exactly when both are (four instructions where
         // two `is_finite` tests are eleven).
@@ -116,7 +123,7 @@ impl TerrainMemory {
         if x_m * 0.0 + value * 0.0 != 0.0 {
             return;
         }
-        let c = floor_i64(x_m * self.per_m - 0.5);
+        let c = floor_i64_with(x_m * self.per_m - 0.5, avx);
         if let Some((x0, v0, c0)) = self.last {
             let dx = x_m - x0;
             if dx.abs() < 1e-12 {
@@ -196,8 +203,8 @@ impl TerrainMemory {
     /// CPU has it (the same bits).
     #[inline(always)]
     pub(crate) fn slope_with(&self, x_m: f64, half_m: f64, avx: Option<Avx>) -> Option<f64> {
-        let lo = floor_i64((x_m - half_m) * self.per_m - 0.5) + 1;
-        let hi = floor_i64((x_m + half_m) * self.per_m - 0.5);
+        let lo = floor_i64_with((x_m - half_m) * self.per_m - 0.5, avx) + 1;
+        let hi = floor_i64_with((x_m + half_m) * self.per_m - 0.5, avx);
         if hi - lo < 1 || hi - lo >= (CELLS / 2) as i64 {
             return None;
         }
@@ -254,8 +261,15 @@ impl TerrainMemory {
     /// current pass (interpolated with its neighbour when both are known).
     #[inline(always)]
     pub fn read(&self, x_m: f64) -> Option<f64> {
+        self.read_with(x_m, None)
+    }
+
+    /// [`Self::read`], with the rounding instruction where `avx` says the
+    /// CPU has it (the same value).
+    #[inline(always)]
+    pub(crate) fn read_with(&self, x_m: f64, avx: Option<Avx>) -> Option<f64> {
         let u = x_m * self.per_m - 0.5;
-        let c0 = floor_i64(u);
+        let c0 = floor_i64_with(u, avx);
         let f = u - c0 as f64;
         let get = |c: i64| {
             let k = Self::slot(c);
@@ -388,12 +402,32 @@ fn known(ids: &[i64], c0: i64) -> bool {
 /// taken as ±2⁵⁰, and NaN gives some index (whose cells are then unknown).
 #[inline]
 fn floor_i64(x: f64) -> i64 {
-    const SHIFT: f64 = 6_755_399_441_055_744.0;
-    const LIMIT: f64 = (1u64 << 50) as f64;
-    let x = x.clamp(-LIMIT, LIMIT);
-    let t = x + SHIFT;
-    let r = (t.to_bits() as i64).wrapping_sub(SHIFT.to_bits() as i64);
-    r - i64::from(t - SHIFT > x)
+    let x = x.clamp(-FLOOR_LIMIT, FLOOR_LIMIT);
+    let t = x + FLOOR_SHIFT;
+    let r = (t.to_bits() as i64).wrapping_sub(FLOOR_SHIFT.to_bits() as i64);
+    r - i64::from(t - FLOOR_SHIFT > x)
+}
+
+/// [`floor_i64`]'s shift, 1.5 · 2⁵².
+const FLOOR_SHIFT: f64 = 6_755_399_441_055_744.0;
+
+/// [`floor_i64`]'s clamp, 2⁵⁰.
+const FLOOR_LIMIT: f64 = (1u64 << 50) as f64;
+
+/// [`floor_i64`], the same index, with the rounding instruction where
+/// `avx` says the CPU has it: `x` rounded down first, the shifted sum is
+/// exact and needs no correction (three operations fewer on the chain
+/// from a position to its cells). A NaN gives the same NaN's bits, so the
+/// same index, as [`floor_i64`].
+#[inline(always)]
+fn floor_i64_with(x: f64, avx: Option<Avx>) -> i64 {
+    match avx {
+        Some(avx) => {
+            let t = avx.floor(x.clamp(-FLOOR_LIMIT, FLOOR_LIMIT)) + FLOOR_SHIFT;
+            (t.to_bits() as i64).wrapping_sub(FLOOR_SHIFT.to_bits() as i64)
+        }
+        None => floor_i64(x),
+    }
 }
 
 #[cfg(test)]
@@ -592,12 +626,23 @@ mod tests {
             let e = ((u >> 3) % 48) as i32;
             xs.push((m - 0.5) * 2f64.powi(e));
         }
-        for x in xs {
+        for &x in &xs {
             assert_eq!(floor_i64(x), x.floor() as i64, "{x:e}");
         }
         let big = (1u64 << 50) as f64;
         assert_eq!(floor_i64(1e300), big as i64);
         assert_eq!(floor_i64(f64::NEG_INFINITY), -big as i64);
         let _ = floor_i64(f64::NAN);
+        // The rounding instruction's form gives the same index, beyond
+        // the clamp and for NaN (of any sign and payload) too.
+        if let Some(avx) = Avx::detect() {
+            let big = big.next_up();
+            xs.extend([1e300, -1e300, big, -big, f64::INFINITY, f64::NEG_INFINITY]);
+            xs.extend([f64::NAN, -f64::NAN, f64::from_bits(0x7ff0_0000_0000_0001)]);
+            xs.push(f64::from_bits(0xfff8_dead_beef_0001));
+            for x in xs {
+                assert_eq!(floor_i64_with(x, Some(avx)), floor_i64(x), "{x:e}");
+            }
+        }
     }
 }
