@@ -97,8 +97,25 @@ impl Anchor {
         // n is 1 or 2: a multiply, exactly the division.
         let common = (err[0] + err[1]) * if n == 2.0 { 0.5 } else { 1.0 };
         self.err += alpha * (common - self.err);
-        for lead in leads.into_iter().flatten() {
-            vz[lead] -= self.err;
+        // Taken off the leading wheels, and 0 off the others (`v - 0` is
+        // `v`, signed zeros and NaN included): the four rates are written
+        // as one, for the pivot speeds to read as one (a narrower write
+        // under a wider read would wait for memory).
+        let err = self.err;
+        let off: [f64; WHEELS] = std::array::from_fn(|i| {
+            if (leads[0] == Some(i)) | (leads[1] == Some(i)) {
+                err
+            } else {
+                0.0
+            }
+        });
+        match avx {
+            Some(avx) => avx.sub4(vz, &off),
+            None => {
+                for i in 0..WHEELS {
+                    vz[i] -= off[i];
+                }
+            }
         }
     }
 }
@@ -125,4 +142,66 @@ fn side_error<S: Sides>(
     let m = preview.memory[side].slope_with(x_trail, 0.5 * cfg.baseline_m, avx)?;
     let v_trail = progress.last(side).unwrap_or(base[trail]) + axr[trail];
     Some((vz[trail] - m * v_trail, lead))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::preview::{EachSide, Forward, Reverse};
+
+    /// The AVX copy writes the four corrected rates as one; they are the
+    /// portable loop's, bit for bit (signed zeros, infinities and NaN
+    /// included), however the sides drive, and only the leading wheels'
+    /// change.
+    #[test]
+    fn both_copies_correct_the_rates_alike() {
+        let Some(avx) = Avx::detect() else {
+            return;
+        };
+        let cfg = PreviewConfig::default();
+        let mut preview = Preview::new(cfg.cell_m);
+        for m in preview.memory.iter_mut() {
+            m.write_line((-0.5, 0.0), (0.5, 0.03));
+        }
+        let progress = Progress::new(1.0);
+        let ax = [0.2, 0.2, -0.2, -0.2];
+        let axr = [0.01, -0.02, 0.03, 0.0];
+        let edges = [0.0, -0.0, 1e-300, -0.7, f64::INFINITY, f64::NAN];
+        let mut rng = crate::test_rng::XorShift(0x0bad_5eed_1234_5678);
+        let mut changed = 0;
+        for case in 0..3000 {
+            let base: [f64; WHEELS] = match case % 3 {
+                0 => [0.1, 0.12, 0.1, 0.12],
+                1 => [-0.1, -0.12, -0.1, -0.12],
+                _ => [0.1, -0.1, 0.1, -0.1],
+            };
+            let vz: [f64; WHEELS] = std::array::from_fn(|i| {
+                if case % 7 == i {
+                    edges[case % edges.len()]
+                } else {
+                    0.2 * rng.unit() - 0.1
+                }
+            });
+            let (mut a, mut b) = (Anchor::default(), Anchor::default());
+            let (mut va, mut vb) = (vz, vz);
+            for (anchor, v, avx) in [(&mut a, &mut va, Some(avx)), (&mut b, &mut vb, None)] {
+                let (p, g) = (&mut preview, &progress);
+                match case % 3 {
+                    0 => anchor.apply::<Forward>(&cfg, p, g, 0.05, &ax, &axr, &base, avx, v),
+                    1 => anchor.apply::<Reverse>(&cfg, p, g, 0.05, &ax, &axr, &base, avx, v),
+                    _ => anchor.apply::<EachSide>(&cfg, p, g, 0.05, &ax, &axr, &base, avx, v),
+                }
+            }
+            assert_eq!(va.map(f64::to_bits), vb.map(f64::to_bits), "case {case}");
+            // Forward, the rear wheels trail; in reverse, the front ones;
+            // turning (the left side forward), the left rear and right
+            // front.
+            let trailing = [[2, 3], [0, 1], [2, 1]][case % 3];
+            for i in trailing {
+                assert_eq!(va[i].to_bits(), vz[i].to_bits(), "case {case}");
+            }
+            changed += usize::from(va.map(f64::to_bits) != vz.map(f64::to_bits));
+        }
+        assert!(changed > 1000, "{changed}");
+    }
 }

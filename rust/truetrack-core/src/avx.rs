@@ -104,6 +104,21 @@ impl Avx {
         }
     }
 
+    /// `v[i] -= d[i]` for the four wheels, as one write (so that a
+    /// read of all four, next, takes it from the write, not from memory).
+    #[inline(always)]
+    pub(crate) fn sub4(self, v: &mut [f64; WHEELS], d: &[f64; WHEELS]) {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: an `Avx` exists only where the CPU has AVX.
+        unsafe {
+            sub4(v, d)
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        for i in 0..WHEELS {
+            v[i] -= d[i];
+        }
+    }
+
     /// [`crate::estimator::agreeing`].
     #[inline(always)]
     pub(crate) fn agreeing(self, d: &[f64; WHEELS], c: f64, tol: f64) -> u8 {
@@ -205,6 +220,19 @@ unsafe fn eq5_each(
     // SAFETY: four lanes into a four-wheel array.
     unsafe { _mm256_storeu_pd(out.as_mut_ptr(), v) };
     (out, _mm256_movemask_pd(_mm256_and_pd(moving, over)) != 0)
+}
+
+/// [`Avx::sub4`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+#[inline]
+unsafe fn sub4(v: &mut [f64; WHEELS], d: &[f64; WHEELS]) {
+    use std::arch::x86_64::*;
+    // SAFETY: four lanes of four-wheel arrays.
+    unsafe {
+        let r = _mm256_sub_pd(_mm256_loadu_pd(v.as_ptr()), _mm256_loadu_pd(d.as_ptr()));
+        _mm256_storeu_pd(v.as_mut_ptr(), r);
+    }
 }
 
 /// [`Avx::floor`].
