@@ -54,10 +54,25 @@ impl SpanGate {
             ..Self::NONE
         };
         let (w, min, max) = (d.window_s, d.min_window_s, d.max_window_s);
+        if !d.adaptive_span || w <= 0.0 {
+            // The span is `window_s` whatever the noise: the step's own
+            // test, once for all.
+            #[allow(clippy::neg_cmp_op_on_partial_ord)]
+            let stays = !((w - now).abs() > hysteresis * now);
+            return if stays {
+                Self {
+                    span: now,
+                    lo: f64::NEG_INFINITY,
+                    hi: f64::INFINITY,
+                }
+            } else {
+                empty
+            };
+        }
         let finite = [w, min, max, now, hysteresis].iter().all(|v| v.is_finite());
         // Below a hysteresis of one half, a kept span is within a factor
         // of two of `now`, so their difference is exact.
-        if !d.adaptive_span || !finite || w <= 0.0 || now <= 0.0 {
+        if !finite || now <= 0.0 {
             return empty;
         }
         if !(hysteresis > 0.0 && hysteresis < 0.5) {
@@ -228,8 +243,37 @@ mod tests {
         assert!(kept > inside);
     }
 
-    /// A span the adaptation does not set (off, or no span), or a config
-    /// the step cannot follow, gets a gate that never answers.
+    /// A span the adaptation does not set (off, or no span) is the
+    /// config's whatever the noise: the gate gives the step's own answer
+    /// for it, for any noise but NaN.
+    #[test]
+    fn a_fixed_span_is_the_steps_own_answer() {
+        let d = config(0.25, 0.2, 0.5);
+        let off = DerivativeConfig {
+            adaptive_span: false,
+            ..d
+        };
+        let none = config(0.0, 0.2, 0.5);
+        for (cfg, now, stays) in [
+            (off, 0.25, true),
+            (off, 0.27, true),
+            (off, 0.3, false),
+            (off, 0.0, false),
+            (none, 0.0, true),
+            (none, 0.25, false),
+        ] {
+            assert_eq!(stays, self::stays(&cfg, 1e-6, 0.05, now), "{now}");
+            let gate = SpanGate::new(&cfg, H, now);
+            for q in [0.0, 1e-12, 1e-6, 1.0, f64::INFINITY] {
+                assert_eq!(gate.keeps(now, q), stays, "{now} {q}");
+            }
+            assert!(!gate.keeps(now, f64::NAN));
+            assert!(!gate.keeps(now + 0.01, 0.0));
+        }
+    }
+
+    /// An adaptive span the step cannot follow by the gate's reasoning
+    /// gets a gate that never answers.
     #[test]
     fn a_gate_answers_only_for_an_adaptive_span() {
         // 0.1° at 20 Hz: the span `window_s` itself.
@@ -237,13 +281,7 @@ mod tests {
         let q = REFERENCE_NOISE_DEG.to_radians().powi(2) * REFERENCE_PERIOD_S;
         assert!(SpanGate::new(&d, H, 0.25).keeps(0.25, q));
         assert!(!SpanGate::new(&d, H, 0.25).keeps(0.3, q));
-        let off = DerivativeConfig {
-            adaptive_span: false,
-            ..d
-        };
         for (cfg, h, now) in [
-            (off, H, 0.25),
-            (config(0.0, 0.2, 0.5), H, 0.25),
             (d, H, 0.0),
             (d, H, f64::NAN),
             (d, 0.0, 0.25),
