@@ -5,8 +5,9 @@
 //! two square roots and a division after the noise's own, and the step
 //! only follows it past a hysteresis: the answer is a branch, and
 //! everything after a branch waits to retire until it is decided. So the
-//! chain from the sample's time to that branch (some 230 cycles, of which
-//! the span's arithmetic is 90) held the whole step's back.
+//! chain from the sample's time to that branch (in a cycle model of the
+//! step, some 230 cycles, of which the span's arithmetic is 90) held the
+//! whole step's back.
 //!
 //! Unclamped, the span is `w (c σ² dt)^¼` (`c = (180/π)² / (dt_ref ·
 //! σ_ref²)`, the noise `σ` in degrees against the reference's), rising
