@@ -55,8 +55,9 @@ impl Avx {
     }
 
     /// [`crate::slope::Progress::pivot_speeds`]'s two rounds and its
-    /// speeds now, where every round takes the path cosines' usual case
-    /// (every wheel moving, none clamped), else None: the sides' speeds
+    /// speeds now, where every round takes the wheels' speeds along x in
+    /// their usual case (every wheel moving, none clamped, all within the
+    /// bounds of `slope::path_speeds`), else None: the sides' speeds
     /// (m/s) after the rounds, the wheels' ground speeds then (m/s), and
     /// the sides' speeds now.
     #[allow(clippy::too_many_arguments)]
@@ -206,10 +207,12 @@ unsafe fn eq5_each(
     let sign = _mm256_set1_pd(-0.0);
     let lim = _mm256_mul_pd(_mm256_andnot_pd(sign, b), _mm256_set1_pd(tan_max));
     // `clamp_sym`: above `lim` is `lim`, then below `-lim` is `-lim` (NaN
-    // stays).
-    let x = _mm256_blendv_pd(z, lim, _mm256_cmp_pd::<_CMP_GT_OQ>(z, lim));
+    // stays), one instruction each: `min(p, q)` is `p < q ? p : q` and
+    // `max(p, q)` is `p > q ? p : q`, the second operand where the
+    // comparison fails (equal, or NaN).
+    let x = _mm256_min_pd(lim, z);
     let nlim = _mm256_xor_pd(lim, sign);
-    let c = _mm256_blendv_pd(x, nlim, _mm256_cmp_pd::<_CMP_LT_OQ>(x, nlim));
+    let c = _mm256_max_pd(nlim, x);
     let r = _mm256_sqrt_pd(_mm256_add_pd(_mm256_mul_pd(c, c), _mm256_mul_pd(b, b)));
     let v = _mm256_or_pd(_mm256_andnot_pd(sign, r), _mm256_and_pd(sign, b));
     // `base != 0` (NaN counts as moving), and 0 where not.
@@ -246,13 +249,14 @@ unsafe fn floor(x: f64) -> f64 {
 /// [`Avx::pivot_rounds`]: each side's speed held in both its wheels'
 /// lanes (lane i holds side i & 1's), so that a round's sum of a side's
 /// two wheels is one exchange of the register's halves; each lane's
-/// arithmetic is the portable form's (`0.5 (w c + w' c') - swing`, the sum
-/// in either order), with the half taken from the speeds first:
-/// `(w/2) c + (w'/2) c'` is `(w c + w' c') / 2` to the bit wherever no
-/// product is below 2⁻¹⁰²¹ (where halving loses a bit) or past 10³⁰⁰,
-/// which bounds on the speeds and the vertical velocities ensure, or else
-/// the portable rounds run. That takes a multiplication off each round's
-/// chain.
+/// arithmetic is the portable form's (`path_speeds`' usual case, the
+/// ground speeds as `(h + (ȧx - swing)) + h'` of the wheel's half speed
+/// `h` and its partner's, the sums in either order), with the half taken
+/// from the speeds first: `(w/2) |g| / d · sqrt d` is half of `w |g| / d ·
+/// sqrt d` to the bit wherever no intermediate is below 2⁻¹⁰²¹ (where
+/// halving loses a bit) or overflows, which bounds on the speeds, ground
+/// speeds and vertical velocities ensure, or else the portable rounds run.
+/// That takes a multiplication off each round's chain.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx")]
 #[inline]
@@ -266,6 +270,7 @@ unsafe fn pivot_rounds(
     swing: [f64; 2],
     tan_max: f64,
 ) -> Option<([f64; 2], [f64; WHEELS], [f64; 2])> {
+    use crate::slope::{TAME_RATE, TAME_SPEED};
     use std::arch::x86_64::*;
     // SAFETY: four lanes of four-wheel arrays.
     let (z, axr, w, now) = unsafe {
@@ -280,10 +285,12 @@ unsafe fn pivot_rounds(
     let tiny = _mm256_set1_pd(1e-6);
     let tan = _mm256_set1_pd(tan_max);
     let half = _mm256_set1_pd(0.5);
-    // Every product `w c` (and `now · c`) is 0 or within 1e-286..1e300:
-    // speeds of 0 or 1e-270..1e300 m/s, and cosines `|g| / sqrt(g² +
-    // z²)` of at least 1e-16 (a moving wheel's |g| is over 1e-6 m/s; |z|
-    // at most 1e10 m/s).
+    let rate_bound = _mm256_set1_pd(TAME_RATE);
+    // Every intermediate of `(w/2) |g| / d · sqrt d` is 0 or a normal
+    // double: speeds of 0 or 1e-270..1e100 m/s, moving ground speeds of
+    // 1e-6..1e10 m/s and |z| of at most 1e10 m/s (so that `d` is
+    // 1e-12..2e20), which makes `w |g|` 1e-276..1e110, the quotient
+    // 5e-297..1e122 and the product 5e-303..2e132.
     let within = |v: __m256d, lo: f64, hi: f64| -> __m256d {
         let a = _mm256_andnot_pd(sign, v);
         _mm256_and_pd(
@@ -293,45 +300,51 @@ unsafe fn pivot_rounds(
     };
     let speed = |v: __m256d| -> __m256d {
         let zero = _mm256_cmp_pd::<_CMP_EQ_OQ>(v, _mm256_setzero_pd());
-        _mm256_or_pd(within(v, 1e-270, 1e300), zero)
+        _mm256_or_pd(within(v, 1e-270, TAME_SPEED), zero)
     };
     let bounded = _mm256_and_pd(
         _mm256_and_pd(speed(w), speed(now)),
-        _mm256_cmp_pd::<_CMP_LE_OQ>(_mm256_andnot_pd(sign, z), _mm256_set1_pd(1e10)),
+        _mm256_cmp_pd::<_CMP_LE_OQ>(_mm256_andnot_pd(sign, z), rate_bound),
     );
     if _mm256_movemask_pd(bounded) != 0b1111 {
+        std::hint::cold_path();
         return None;
     }
     let (w, now) = (_mm256_mul_pd(half, w), _mm256_mul_pd(half, now));
     let swing = _mm256_setr_pd(swing[0], swing[1], swing[0], swing[1]);
+    let shifted = _mm256_sub_pd(axr, swing);
     let zz = _mm256_mul_pd(z, z);
     let za = _mm256_andnot_pd(sign, z);
-    // `path_cos`'s usual case at ground speeds `g`, or None.
-    let cosines = |g: __m256d| -> Option<__m256d> {
+    // `path_speeds`' usual case at ground speeds `g` for the (half)
+    // speeds `w`; or None.
+    let speeds = |w: __m256d, g: __m256d| -> Option<__m256d> {
         let ga = _mm256_andnot_pd(sign, g);
         let moving = _mm256_cmp_pd::<_CMP_GT_OQ>(ga, tiny);
         let clamped = _mm256_cmp_pd::<_CMP_GT_OQ>(za, _mm256_mul_pd(tan, ga));
-        if _mm256_movemask_pd(_mm256_andnot_pd(clamped, moving)) != 0b1111 {
+        let tame = _mm256_cmp_pd::<_CMP_LE_OQ>(ga, rate_bound);
+        let plain = _mm256_and_pd(_mm256_andnot_pd(clamped, moving), tame);
+        if _mm256_movemask_pd(plain) != 0b1111 {
+            std::hint::cold_path();
             return None;
         }
-        Some(_mm256_div_pd(
-            ga,
-            _mm256_sqrt_pd(_mm256_add_pd(_mm256_mul_pd(g, g), zz)),
+        let d = _mm256_add_pd(_mm256_mul_pd(g, g), zz);
+        Some(_mm256_mul_pd(
+            _mm256_div_pd(_mm256_mul_pd(w, ga), d),
+            _mm256_sqrt_pd(d),
         ))
     };
-    // `side_speed`: lane i's wheel and its partner two lanes away.
-    // (`w` here is half the speeds.)
-    let side_speed = |w: __m256d, c: __m256d| -> __m256d {
-        let a = _mm256_mul_pd(w, c);
-        let pair = _mm256_add_pd(a, _mm256_permute2f128_pd::<1>(a, a));
-        _mm256_sub_pd(pair, swing)
-    };
-    let mut p4 = _mm256_setr_pd(p[0], p[1], p[0], p[1]);
+    // Lane i's partner two lanes away.
+    let partner = |a: __m256d| _mm256_permute2f128_pd::<1>(a, a);
+    let mut g = _mm256_add_pd(_mm256_setr_pd(p[0], p[1], p[0], p[1]), axr);
+    let mut a = _mm256_setzero_pd();
     for _ in 0..2 {
-        p4 = side_speed(w, cosines(_mm256_add_pd(p4, axr))?);
+        a = speeds(w, g)?;
+        // The shift added while the partner's lane is brought over.
+        g = _mm256_add_pd(_mm256_add_pd(a, shifted), partner(a));
     }
-    let g = _mm256_add_pd(p4, axr);
-    let speeds_now = side_speed(now, cosines(g)?);
+    let p4 = _mm256_sub_pd(_mm256_add_pd(a, partner(a)), swing);
+    let a_now = speeds(now, g)?;
+    let speeds_now = _mm256_sub_pd(_mm256_add_pd(a_now, partner(a_now)), swing);
     let mut out = ([0.0; 4], [0.0; WHEELS], [0.0; 4]);
     // SAFETY: four lanes into four-element arrays.
     unsafe {
@@ -469,12 +482,12 @@ unsafe fn limit_finite(
     }
     let step = _mm256_set1_pd(step);
     let (lo, hi) = (_mm256_sub_pd(p, step), _mm256_add_pd(p, step));
-    let a = _mm256_blendv_pd(v, lo, _mm256_cmp_pd::<_CMP_LT_OQ>(v, lo));
-    let a = _mm256_blendv_pd(a, hi, _mm256_cmp_pd::<_CMP_GT_OQ>(a, hi));
+    // Each bound as one instruction (as in `eq5_each`): the portable
+    // form's tests, in its order, signed zeros included.
+    let a = _mm256_min_pd(hi, _mm256_max_pd(lo, v));
     let ms = _mm256_set1_pd(max_speed);
     let nms = _mm256_xor_pd(ms, sign);
-    let b = _mm256_blendv_pd(a, nms, _mm256_cmp_pd::<_CMP_LT_OQ>(a, nms));
-    let r = _mm256_blendv_pd(b, ms, _mm256_cmp_pd::<_CMP_GT_OQ>(b, ms));
+    let r = _mm256_min_pd(ms, _mm256_max_pd(nms, a));
     let changed = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_NEQ_UQ>(r, v)) != 0;
     let mut out = [0.0; WHEELS];
     // SAFETY: four lanes into a four-wheel array.

@@ -466,7 +466,7 @@ impl Controller {
         };
         let epoch = *self.epoch.get_or_insert(s.utime);
         let t = (s.utime - epoch) as f64 * 1e-6;
-        let (attitude, noise, rate_noise, rates) = self.attitude(t, s, dt);
+        let (attitude, noise, noise_var, rate_noise, rates) = self.attitude(t, s, dt);
         let fused = rates.is_some();
         let [roll, pitch] = attitude;
         // Heading hold's yaw rate: the gyro's Euler yaw rate when there is
@@ -516,7 +516,15 @@ impl Controller {
         match self.derivative.slope() {
             None => raised |= flags::FIRST_STEP,
             Some(slope) => {
-                let var = self.height_gain * used_noise * used_noise;
+                // The attitude's variance as measured (not the square of
+                // its root: the root is off the way to the rates), or the
+                // fused attitude's.
+                let used_var = if fused {
+                    used_noise * used_noise
+                } else {
+                    noise_var
+                };
+                let var = self.height_gain * used_var;
                 comp = self.compensate(&slope, var, &est.track, &ax, &base, t, dt, avx, &mut cmd);
                 raised |= comp.flags;
             }
@@ -555,14 +563,18 @@ impl Controller {
     /// (rad RMS per sample, rad/s), and the gyro's rates if used; sets
     /// the derivative's span for them.
     #[inline(always)]
-    fn attitude(&mut self, t: f64, s: &Sample, dt: f64) -> ([f64; 2], f64, f64, Option<[f64; 3]>) {
+    fn attitude(
+        &mut self,
+        t: f64,
+        s: &Sample,
+        dt: f64,
+    ) -> ([f64; 2], f64, f64, f64, Option<[f64; 3]>) {
         let d = &self.cfg.derivative;
-        // The noise (rad RMS), and its square for the span's gate (NaN
-        // where the gate must not answer).
+        // The noise (rad RMS) and its square (rad²).
         let (noise, noise_var) = match d.angle_noise_deg {
             Some(deg) => {
                 let n = deg.to_radians();
-                (n, if n >= 0.0 { n * n } else { f64::NAN })
+                (n, n * n)
             }
             None => {
                 let v = self.noise.update_variance(t, [s.roll, s.pitch]);
@@ -595,13 +607,15 @@ impl Controller {
                 };
                 // Most steps, the gate tells that the span stays, from the
                 // variance: the span's own arithmetic only where it cannot.
-                if !self.span_gate.keeps(now, noise_var * period) {
+                // (NaN where the gate must not answer: a negative noise.)
+                let gate_var = if noise >= 0.0 { noise_var } else { f64::NAN };
+                if !self.span_gate.keeps(now, gate_var * period) {
                     self.follow_noise_span(noise, period, now);
                 }
                 ([s.roll, s.pitch], 0.0)
             }
         };
-        (attitude, noise, rate_noise, rates)
+        (attitude, noise, noise_var, rate_noise, rates)
     }
 
     /// Follow `span` (s) from the derivative's span `now`, past the
@@ -647,8 +661,10 @@ impl Controller {
         // The parts of the config this uses (not all of it: a step copies
         // no more than it needs).
         let (prediction, preview) = (self.cfg.prediction, self.cfg.preview);
+        // By the window's `1 / sxx` (the derivative's, the same bits):
+        // a division the variance need not wait for.
         let var = if height_var > 0.0 {
-            height_var / slope.sxx
+            height_var * (1.0 / slope.sxx)
         } else {
             0.0
         };

@@ -112,7 +112,9 @@ impl<const M: usize> NoiseEstimator<M> {
                 clipped += z.min(cap);
             }
             let z = ss / M as f64;
-            let zc = clipped / (M as f64 * CLIPPED_MEAN_SQUARE);
+            // By a reciprocal made at compile time: no division on the
+            // way to the variance.
+            let zc = clipped * const { 1.0 / (M as f64 * CLIPPED_MEAN_SQUARE) };
             self.count = self.count.saturating_add(1);
             if self.count <= WARMUP {
                 // A plain mean of the first measurements, with the prior

@@ -44,37 +44,77 @@ fn select(c: bool, a: f64, b: f64) -> f64 {
     f64::from_bits((a.to_bits() & m) | (b.to_bits() & !m))
 }
 
-/// `1 / sqrt(1 + s²)` per wheel for the path slope `s` that
-/// [`path_slopes`] gives, without its division: `|g| / sqrt(g² + vz²)`
-/// where the slope is within `±tan_max`, `cos_max` (`1 / sqrt(1 +
-/// tan_max²)`) where it is clamped, and 1 where the wheel barely moves.
-/// A wheel of surface speed `w` then moves along x at `w` times this.
-/// When every wheel moves within the clamp, the usual case, the same
-/// arithmetic as [`path_cos_each`] without its selects.
+/// Bounds within which a wheel's speed along x is taken as
+/// `(w |g| / d) sqrt d` with `d = g² + vz²` (see [`path_speeds`]): every
+/// intermediate then stays a normal double, far from overflow, m/s.
+pub(crate) const TAME_SPEED: f64 = 1e100;
+/// The same for ground speeds and vertical velocities, m/s.
+pub(crate) const TAME_RATE: f64 = 1e10;
+
+/// Each wheel's speed along x, `w / sqrt(1 + s²)` for the path slope `s`
+/// that [`path_slopes`] gives and a surface speed `w`, without the slope's
+/// division: `w |g| / sqrt(g² + vz²)` where the slope is within
+/// `±tan_max`, `w cos_max` (`cos_max = 1 / sqrt(1 + tan_max²)`) where it is
+/// clamped, and `w` where the wheel barely moves.
+///
+/// Within the clamp it is computed as `(w |g| / d) · sqrt d`, `d = g² +
+/// vz²`: the root and the division both start from `d` and run side by
+/// side, where `w (|g| / sqrt d)` waits for the root before it divides
+/// (about 13 cycles a round of the pivot speeds). The two differ by an
+/// ulp or two. Outside [`TAME_SPEED`] and [`TAME_RATE`] (where `w |g|` or
+/// `d` could leave the normal range) it is `w (|g| / sqrt d)`.
+/// When every wheel moves within the clamp and the bounds, the usual
+/// case, the same arithmetic as [`path_speeds_each`] without its selects.
 #[inline(always)]
-fn path_cos(vz: &[f64; WHEELS], g: &[f64; WHEELS], tan_max: f64, cos_max: f64) -> [f64; WHEELS] {
-    path_cos_plain(vz, g, tan_max).unwrap_or_else(|| path_cos_each(vz, g, tan_max, cos_max))
+fn path_speeds(
+    w: &[f64; WHEELS],
+    vz: &[f64; WHEELS],
+    g: &[f64; WHEELS],
+    tan_max: f64,
+    cos_max: f64,
+) -> [f64; WHEELS] {
+    path_speeds_plain(w, vz, g, tan_max)
+        .unwrap_or_else(|| path_speeds_each(w, vz, g, tan_max, cos_max))
 }
 
-/// [`path_cos`] where every wheel moves within the clamp, the usual case,
-/// else None.
+/// Whether wheel `i` moves within the clamp and the bounds of
+/// [`path_speeds`]' usual case (NaN counts as neither moving nor tame).
 #[inline(always)]
-fn path_cos_plain(vz: &[f64; WHEELS], g: &[f64; WHEELS], tan_max: f64) -> Option<[f64; WHEELS]> {
+fn plain_wheel(w: f64, vz: f64, g: f64, tan_max: f64) -> bool {
+    let ga = g.abs();
+    // NaN counts as not clamped, as in `path_speeds_each`.
+    let clamped = vz.abs() > tan_max * ga;
+    let tame = (ga <= TAME_RATE) & (vz.abs() <= TAME_RATE) & (w.abs() <= TAME_SPEED);
+    (ga > 1e-6) & !clamped & tame
+}
+
+/// [`path_speeds`] where every wheel moves within the clamp and the
+/// bounds, the usual case, else None.
+#[inline(always)]
+fn path_speeds_plain(
+    w: &[f64; WHEELS],
+    vz: &[f64; WHEELS],
+    g: &[f64; WHEELS],
+    tan_max: f64,
+) -> Option<[f64; WHEELS]> {
     let mut plain = true;
     for i in 0..WHEELS {
-        let ga = g[i].abs();
-        // As in `path_cos_each`: NaN counts as not clamped.
-        let clamped = vz[i].abs() > tan_max * ga;
         // `&`, not `&&`: one test of all four, no branch per wheel.
-        plain &= (ga > 1e-6) & !clamped;
+        plain &= plain_wheel(w[i], vz[i], g[i], tan_max);
     }
-    plain.then(|| std::array::from_fn(|i| g[i].abs() / (g[i] * g[i] + vz[i] * vz[i]).sqrt()))
+    plain.then(|| {
+        std::array::from_fn(|i| {
+            let d = g[i] * g[i] + vz[i] * vz[i];
+            (w[i] * g[i].abs() / d) * d.sqrt()
+        })
+    })
 }
 
-/// [`path_cos`] for any wheels, moving or not, clamped or not.
-/// Branch-free: the four wheels' roots and divisions side by side.
+/// [`path_speeds`] for any wheels, moving or not, clamped or not, tame or
+/// not. Branch-free: the four wheels' roots and divisions side by side.
 #[inline(always)]
-fn path_cos_each(
+fn path_speeds_each(
+    w: &[f64; WHEELS],
     vz: &[f64; WHEELS],
     g: &[f64; WHEELS],
     tan_max: f64,
@@ -85,11 +125,70 @@ fn path_cos_each(
         let ga = g[i].abs();
         let moving = ga > 1e-6;
         let clamped = vz[i].abs() > tan_max * ga;
-        let num = select(moving, select(clamped, cos_max, ga), 1.0);
-        let d2 = select(moving & !clamped, g[i] * g[i] + vz[i] * vz[i], 1.0);
-        c[i] = num / d2.sqrt();
+        let d = g[i] * g[i] + vz[i] * vz[i];
+        let root = d.sqrt();
+        let plain = (w[i] * ga / d) * root;
+        let wide = w[i] * (ga / root);
+        let other = w[i] * select(moving, cos_max, 1.0);
+        let within = select(plain_wheel(w[i], vz[i], g[i], tan_max), plain, wide);
+        c[i] = select(moving & !clamped, within, other);
     }
     c
+}
+
+/// The pivot speeds' rounds for any inputs ([`Progress::pivot_speeds`]):
+/// the sides' speeds after two rounds from the warm start `p` (m/s), the
+/// wheels' ground speeds then (m/s), and the sides' speeds now, from the
+/// newest wheel speeds `now`. Each side's round is `0.5 (w c + w' c')` of
+/// its wheels' [`path_speeds`], less the swing, and the ground speeds
+/// after a round are each wheel's half speed plus `ȧx - swing`, plus its
+/// partner's half speed: the side's speed plus `ȧx` to an ulp, with the
+/// swing off the rounds' chain.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn portable_rounds(
+    vz: &[f64; WHEELS],
+    axr: &[f64; WHEELS],
+    w: &[f64; WHEELS],
+    now: &[f64; WHEELS],
+    mut p: [f64; 2],
+    swing: [f64; 2],
+    tan_max: f64,
+    cos_max: f64,
+) -> ([f64; 2], [f64; WHEELS], [f64; 2]) {
+    let shifted: [f64; WHEELS] = std::array::from_fn(|i| axr[i] - swing[i & 1]);
+    // Each side's speed `0.5 (w c + w' c') - swing`, from the wheels'.
+    let side = |a: &[f64; WHEELS]| -> [f64; 2] {
+        std::array::from_fn(|k| 0.5 * (a[k] + a[k + 2]) - swing[k])
+    };
+    let mut g: [f64; WHEELS] = std::array::from_fn(|i| p[i & 1] + axr[i]);
+    for _ in 0..2 {
+        let a = path_speeds(w, vz, &g, tan_max, cos_max);
+        // Each wheel's ground speed `p + ȧx`, as `(h + (ȧx - swing)) + h'`
+        // of its half speed and its partner's: the shift is added while
+        // the partner's speed is still on its way.
+        g = std::array::from_fn(|i| (0.5 * a[i] + shifted[i]) + 0.5 * a[i ^ 2]);
+        p = side(&a);
+    }
+    let a_now = path_speeds(now, vz, &g, tan_max, cos_max);
+    (p, g, side(&a_now))
+}
+
+/// [`portable_rounds`], out of line.
+#[allow(clippy::too_many_arguments)]
+#[cold]
+#[inline(never)]
+fn portable_rounds_out_of_line(
+    vz: &[f64; WHEELS],
+    axr: &[f64; WHEELS],
+    w: &[f64; WHEELS],
+    now: &[f64; WHEELS],
+    p: [f64; 2],
+    swing: [f64; 2],
+    tan_max: f64,
+    cos_max: f64,
+) -> ([f64; 2], [f64; WHEELS], [f64; 2]) {
+    portable_rounds(vz, axr, w, now, p, swing, tan_max, cos_max)
 }
 
 /// Each side's progress: the pivots' speeds along x, warm-started from
@@ -172,24 +271,17 @@ impl Progress {
         // case, else the portable ones; then the pivot's speed now, for the
         // odometry, from the newest speeds.
         let kernel = avx.and_then(|a| a.pivot_rounds(vz, axr, &w, &wheel_speed, p, swing, t));
-        let (p, g, now) = kernel.unwrap_or_else(|| {
-            let cos_max = self.cos_max;
-            let ground =
-                |p: [f64; 2]| -> [f64; WHEELS] { std::array::from_fn(|i| p[i & 1] + axr[i]) };
-            let side_speed = |w: &[f64; WHEELS], c: &[f64; WHEELS]| -> [f64; 2] {
-                std::array::from_fn(|k| 0.5 * (w[k] * c[k] + w[k + 2] * c[k + 2]) - swing[k])
-            };
-            for _ in 0..2 {
-                let c = path_cos(vz, &ground(p), t, cos_max);
-                p = side_speed(&w, &c);
+        let (p, g, now) = match kernel {
+            Some(k) => k,
+            // Out of line beside the kernel, which takes nearly every
+            // step: the copy with AVX stays small (a larger one left two of
+            // its helpers out of line, 117 instructions a step).
+            None if avx.is_some() => {
+                std::hint::cold_path();
+                portable_rounds_out_of_line(vz, axr, &w, &wheel_speed, p, swing, t, self.cos_max)
             }
-            let g = ground(p);
-            (
-                p,
-                g,
-                side_speed(&wheel_speed, &path_cos(vz, &g, t, cos_max)),
-            )
-        });
+            None => portable_rounds(vz, axr, &w, &wheel_speed, p, swing, t, self.cos_max),
+        };
         *s = path_slopes(vz, &g, t);
         self.last = [Some(p[0]), Some(p[1])];
         now
@@ -215,7 +307,7 @@ mod tests {
 
     /// The usual case's shortcuts give what the general paths give, to the
     /// bit, over wheels that move, stand, climb within the clamp and past
-    /// it, in both directions.
+    /// it, in both directions, at tame speeds and past the bounds.
     #[test]
     fn the_shortcuts_are_the_general_paths() {
         let tan_max: f64 = 1.0;
@@ -231,11 +323,15 @@ mod tests {
         for k in 0..20_000 {
             let g: [f64; WHEELS] = std::array::from_fn(|_| match k % 5 {
                 0 => 1e-7 * next(),
+                1 if k % 3 == 0 => 1e12 * next(),
                 _ => 0.4 * next(),
             });
             let vz: [f64; WHEELS] = std::array::from_fn(|_| 0.3 * next());
-            let all_within =
-                (0..WHEELS).all(|i| g[i].abs() > 1e-6 && vz[i].abs() <= tan_max * g[i].abs());
+            let w: [f64; WHEELS] = std::array::from_fn(|_| match k % 7 {
+                0 => 1e120 * next(),
+                _ => 0.4 * next(),
+            });
+            let all_within = (0..WHEELS).all(|i| plain_wheel(w[i], vz[i], g[i], tan_max));
             if all_within {
                 plain += 1;
             } else {
@@ -248,20 +344,80 @@ mod tests {
                 "slopes at {vz:?} / {g:?}"
             );
             assert_eq!(
-                bits(path_cos(&vz, &g, tan_max, cos_max)),
-                bits(path_cos_each(&vz, &g, tan_max, cos_max)),
-                "cosines at {vz:?} / {g:?}"
+                bits(path_speeds(&w, &vz, &g, tan_max, cos_max)),
+                bits(path_speeds_each(&w, &vz, &g, tan_max, cos_max)),
+                "speeds at {w:?}, {vz:?} / {g:?}"
             );
         }
         // Both paths were taken, many times.
         assert!(plain > 1000 && mixed > 1000, "{plain} plain, {mixed} mixed");
     }
 
+    /// Each wheel's speed along x is `w |g| / sqrt(g² + vz²)` within the
+    /// clamp to a few ulps (the root and the division side by side), and
+    /// exactly that product past the bounds, where infinite and huge
+    /// values give what the plain formula gives, not NaN; `w cos_max` where
+    /// clamped and `w` where the wheel barely moves, to the bit.
+    #[test]
+    fn path_speeds_are_the_speeds_along_x() {
+        let tan_max: f64 = 0.8;
+        let cos_max = 1.0 / (1.0 + tan_max * tan_max).sqrt();
+        let mut rng = crate::test_rng::XorShift(0x2545_f491_4f6c_dd1d);
+        let mut next = move || rng.unit() - 0.5;
+        let formula = |w: f64, vz: f64, g: f64| w * (g.abs() / (g * g + vz * vz).sqrt());
+        let mut worst: f64 = 0.0;
+        for k in 0..100_000 {
+            let scale = [1.0, 1e-3, 1e3, 1e9][k % 4];
+            let g: [f64; WHEELS] = std::array::from_fn(|_| scale * next());
+            let vz: [f64; WHEELS] = std::array::from_fn(|_| scale * next());
+            let w: [f64; WHEELS] = std::array::from_fn(|_| next());
+            let got = path_speeds(&w, &vz, &g, tan_max, cos_max);
+            for i in 0..WHEELS {
+                let ga = g[i].abs();
+                if ga <= 1e-6 {
+                    assert_eq!(got[i].to_bits(), w[i].to_bits(), "standing, case {k}");
+                } else if vz[i].abs() > tan_max * ga {
+                    assert_eq!(
+                        got[i].to_bits(),
+                        (w[i] * cos_max).to_bits(),
+                        "clamped, case {k}"
+                    );
+                } else {
+                    let want = formula(w[i], vz[i], g[i]);
+                    let ulps = (got[i] - want).abs() / (want.abs() * f64::EPSILON);
+                    worst = worst.max(ulps);
+                }
+            }
+        }
+        assert!(worst <= 4.0, "{worst} ulps");
+        // Past the bounds: the plain formula's values, to the bit.
+        let inf = f64::INFINITY;
+        for (w, vz, g) in [
+            (1e200, 0.1, 0.3),
+            (inf, 0.1, 0.3),
+            (0.3, 1e200, 1e300),
+            (0.3, 0.0, 1e200),
+            (0.3, 0.1, inf),
+            (0.3, 1e11, 1e12),
+        ] {
+            let tan = f64::INFINITY;
+            let got = path_speeds(&[w; WHEELS], &[vz; WHEELS], &[g; WHEELS], tan, 0.0);
+            let want = formula(w, vz, g);
+            assert!(
+                got[0].to_bits() == want.to_bits() || (got[0].is_nan() && want.is_nan()),
+                "{w:e} {vz:e} {g:e}: {:e}, the formula {want:e}",
+                got[0]
+            );
+            assert!(!got[0].is_nan() || want.is_nan());
+        }
+    }
+
     /// Where this CPU has AVX, the pivot speeds' kernel gives the portable
     /// rounds' bits (the speeds now, the slopes and the warm start), from
     /// a cold start and a warm one, on slopes within the clamp and past
-    /// it and wheels that barely move (where the kernel leaves the step to
-    /// the portable rounds).
+    /// it, wheels that barely move and speeds and vertical velocities past
+    /// the usual case's bounds (where the kernel leaves the step to the
+    /// portable rounds).
     #[test]
     fn the_pivots_avx_kernel_is_the_portable_rounds() {
         let Some(avx) = crate::avx::Avx::detect() else {
@@ -277,9 +433,28 @@ mod tests {
                 a.last = [Some(0.3 * next()), Some(0.3 * next())];
             }
             let mut b = a.clone();
-            let speed = if k % 11 == 0 { 1e-7 } else { 0.4 };
-            let vz: [f64; WHEELS] = std::array::from_fn(|_| 0.2 * next());
-            let axr: [f64; WHEELS] = std::array::from_fn(|_| 0.05 * next());
+            // Wheels that barely move, and speeds past the bounds of
+            // `path_speeds`' usual case (where the portable rounds take
+            // the plain product, and so must the kernel's caller).
+            let speed = match (k % 11, k % 7) {
+                (0, _) => 1e-7,
+                (5, _) => 1e120,
+                // As fast as the ground speeds below, so that their
+                // products show in the sums.
+                (_, 3) => 3e10,
+                _ => 0.4,
+            };
+            let rate = match (k % 13, k % 7) {
+                (0, _) => 1e11,
+                // Within the bound, beside ground speeds past it.
+                (_, 3) => 1.5e10,
+                _ => 0.2,
+            };
+            let vz: [f64; WHEELS] = std::array::from_fn(|_| rate * next());
+            // Now and then swings fast enough to put the ground speeds past
+            // the usual case's bounds.
+            let swing_scale = if k % 7 == 3 { 6e10 } else { 0.05 };
+            let axr: [f64; WHEELS] = std::array::from_fn(|_| swing_scale * next());
             let mut mean = [0.0; 12];
             for m in mean.iter_mut() {
                 *m = speed * next();

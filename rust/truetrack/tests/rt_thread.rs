@@ -160,6 +160,10 @@ impl Feeder {
 /// The daemon's default anticipation, ns.
 const ANTICIPATE_NS: i64 = 1_000_000;
 
+/// How late a probe of the RT thread's wakefulness may be read and still
+/// count, ns.
+const PROBE_LATE_NS: i64 = 50_000;
+
 /// The daemon's default linger after a sample met awake, ns.
 fn linger_ns() -> i64 {
     i64::from(Rt::default().linger_us) * 1000
@@ -405,6 +409,7 @@ fn paced(
     let n = (hz * seconds) as i64;
     let mut late = Vec::with_capacity(n as usize);
     let mut awake_after = 0;
+    let mut probed = 0;
     for k in 0..n {
         let due = start + k * period_ns;
         truetrack::daemon::os::sleep_until(due);
@@ -422,7 +427,14 @@ fn paced(
         while monotonic_ns() < probe {
             std::hint::spin_loop();
         }
-        awake_after += u64::from(counters.rt_awake.load(Ordering::Relaxed));
+        let awake = counters.rt_awake.load(Ordering::Relaxed);
+        // A probe read more than 50 µs late (the feeder was preempted: a
+        // busy host) looked at another moment than the one asked for, as
+        // near the next sample as the probe's time allows: not counted.
+        if monotonic_ns() - probe <= PROBE_LATE_NS {
+            probed += 1;
+            awake_after += u64::from(awake);
+        }
         f.collect();
     }
     late.sort_unstable();
@@ -438,6 +450,7 @@ fn paced(
         steps: f.seen.published,
         caught: counters.anticipated.load(Ordering::Relaxed),
         awake_after,
+        probed,
         feeder_late_ns: late[late.len() / 2],
     }
 }
@@ -447,14 +460,28 @@ struct Paced {
     steps: u64,
     /// IMU samples the RT thread was awake for.
     caught: u64,
-    /// Steps after which the RT thread was still awake when probed.
+    /// Steps after which the RT thread was still awake when probed (of
+    /// the `probed` probes read on time).
     awake_after: u64,
+    /// Probes read within [`PROBE_LATE_NS`] of their time.
+    probed: u64,
     /// How late the feeder's own timed wake-ups came, ns (median): this
     /// host's timer, measured beside the RT thread's.
     feeder_late_ns: i64,
 }
 
 impl Paced {
+    /// Most probes were read on time: what the bounds on `awake_after`
+    /// are taken over.
+    fn assert_probed(&self) {
+        assert!(
+            self.probed * 2 >= self.steps,
+            "only {} of {} probes read on time",
+            self.probed,
+            self.steps
+        );
+    }
+
     /// At least a third of 2 s of 200 Hz samples met awake, where this
     /// host's timers allow it.
     fn assert_mostly_caught(&self, what: &str) {
@@ -544,27 +571,34 @@ fn after_a_sample_met_awake_the_rt_thread_stays_awake_a_little() {
     let on = paced(200.0, 2.0, ANTICIPATE_NS, 50_000, (linger_ns(), 100_000));
     on.assert_mostly_caught("linger on");
     println!(
-        "linger on: awake 100 µs after {} of {} steps ({} samples met awake)",
-        on.awake_after, on.steps, on.caught
+        "linger on: awake 100 µs after {} of {} steps probed on time, of {} ({} samples met awake)",
+        on.awake_after, on.probed, on.steps, on.caught
     );
     // Without it, asleep at once: awake then only if a host's stall put
     // the probe into the next sample's window.
     let off = paced(200.0, 2.0, ANTICIPATE_NS, 50_000, (0, 100_000));
     println!(
-        "linger off: awake 100 µs after {} of {} steps ({} samples met awake)",
-        off.awake_after, off.steps, off.caught
+        "linger off: awake 100 µs after {} of {} steps probed on time, of {} ({} samples met awake)",
+        off.awake_after, off.probed, off.steps, off.caught
     );
+    off.assert_probed();
     assert!(
-        off.awake_after * 20 <= off.steps,
-        "linger off, yet awake after {} steps",
-        off.awake_after
+        off.awake_after * 20 <= off.probed,
+        "linger off, yet awake after {} of {} steps probed",
+        off.awake_after,
+        off.probed
     );
     if on.feeder_late_ns <= 1_000_000 {
+        // Of the steps probed on time, the same share met awake as of
+        // all: a third of those still awake after them.
+        on.assert_probed();
         assert!(
-            on.awake_after * 3 >= on.caught,
-            "awake after {} steps of {} samples met awake",
+            on.awake_after * 3 * on.steps >= on.caught * on.probed,
+            "awake after {} of {} steps probed, {} of {} samples met awake",
             on.awake_after,
-            on.caught
+            on.probed,
+            on.caught,
+            on.steps
         );
     }
     // At most a quarter period: at 400 Hz a 2 ms linger ends 625 µs after
@@ -573,14 +607,15 @@ fn after_a_sample_met_awake_the_rt_thread_stays_awake_a_little() {
     // timer's lateness, ahead of the sample 2.5 ms on).
     let capped = paced(400.0, 1.0, ANTICIPATE_NS, 50_000, (2_000_000, 900_000));
     println!(
-        "2 ms linger at 400 Hz: awake 900 µs after {} of {} steps ({} samples met awake)",
-        capped.awake_after, capped.steps, capped.caught
+        "2 ms linger at 400 Hz: awake 900 µs after {} of {} steps probed on time, of {} ({} samples met awake)",
+        capped.awake_after, capped.probed, capped.steps, capped.caught
     );
     assert!(capped.caught * 3 >= capped.steps || capped.feeder_late_ns > 1_000_000);
+    capped.assert_probed();
     assert!(
-        capped.awake_after * 20 <= capped.steps,
-        "a 2 ms linger at 400 Hz, yet awake 900 µs after {} of {} steps",
+        capped.awake_after * 20 <= capped.probed,
+        "a 2 ms linger at 400 Hz, yet awake 900 µs after {} of {} steps probed",
         capped.awake_after,
-        capped.steps
+        capped.probed
     );
 }
