@@ -60,8 +60,8 @@ pub(crate) const TAME_RATE: f64 = 1e10;
 /// Within the clamp it is computed as `(w |g| / d) · sqrt d`, `d = g² +
 /// vz²`: the root and the division both start from `d` and run side by
 /// side, where `w (|g| / sqrt d)` waits for the root before it divides
-/// (about 13 cycles a round of the pivot speeds). The two differ by an
-/// ulp or two. Outside [`TAME_SPEED`] and [`TAME_RATE`] (where `w |g|` or
+/// (about 13 cycles a round of the pivot speeds). The two differ by a
+/// few ulps (at most 4, a unit test holds). Outside [`TAME_SPEED`] and [`TAME_RATE`] (where `w |g|` or
 /// `d` could leave the normal range) it is `w (|g| / sqrt d)`.
 /// When every wheel moves within the clamp and the bounds, the usual
 /// case, the same arithmetic as [`path_speeds_each`] without its selects.
