@@ -307,7 +307,7 @@ unsafe fn pivot_rounds(
         _mm256_cmp_pd::<_CMP_LE_OQ>(_mm256_andnot_pd(sign, z), rate_bound),
     );
     if _mm256_movemask_pd(bounded) != 0b1111 {
-        std::hint::cold_path();
+        crate::cold::path();
         return None;
     }
     let (w, now) = (_mm256_mul_pd(half, w), _mm256_mul_pd(half, now));
@@ -324,7 +324,7 @@ unsafe fn pivot_rounds(
         let tame = _mm256_cmp_pd::<_CMP_LE_OQ>(ga, rate_bound);
         let plain = _mm256_and_pd(_mm256_andnot_pd(clamped, moving), tame);
         if _mm256_movemask_pd(plain) != 0b1111 {
-            std::hint::cold_path();
+            crate::cold::path();
             return None;
         }
         let d = _mm256_add_pd(_mm256_mul_pd(g, g), zz);

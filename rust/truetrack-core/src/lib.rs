@@ -38,6 +38,7 @@
 pub mod anchor;
 pub mod attitude;
 mod avx;
+mod cold;
 pub mod compensation;
 pub mod config;
 pub mod controller;

@@ -277,7 +277,7 @@ impl Progress {
             // step: the copy with AVX stays small (a larger one left two of
             // its helpers out of line, 117 instructions a step).
             None if avx.is_some() => {
-                std::hint::cold_path();
+                crate::cold::path();
                 portable_rounds_out_of_line(vz, axr, &w, &wheel_speed, p, swing, t, self.cos_max)
             }
             None => portable_rounds(vz, axr, &w, &wheel_speed, p, swing, t, self.cos_max),

@@ -205,21 +205,21 @@ impl TerrainMemory {
     pub(crate) fn slope_with(&self, x_m: f64, half_m: f64, avx: Option<Avx>) -> Option<f64> {
         let lo = floor_i64_with((x_m - half_m) * self.per_m - 0.5, avx) + 1;
         let hi = floor_i64_with((x_m + half_m) * self.per_m - 0.5, avx);
-        // The unusual cases marked so (`cold_path`): the compiler then
+        // The unusual cases marked so (`cold::path`): the compiler then
         // keeps the fit's kernel in the step, not out of line.
         if hi - lo < 1 || hi - lo >= (CELLS / 2) as i64 {
-            std::hint::cold_path();
+            crate::cold::path();
             return None;
         }
         let within = (self.run.0 <= lo) & (hi <= self.run.1);
         if !within && !self.known_cells(lo, hi) {
-            std::hint::cold_path();
+            crate::cold::path();
             return None;
         }
         let n = (hi - lo + 1) as usize;
         let s = Self::slot(lo);
         if n > DIRECT_CELLS {
-            std::hint::cold_path();
+            crate::cold::path();
             return Some(self.fit_each(s, n));
         }
         // Slots `s..s + DIRECT_CELLS` are in the array (`s < CELLS`), and
