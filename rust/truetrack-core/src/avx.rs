@@ -6,6 +6,7 @@
 //! two give the same bits (the tests compare them).
 
 use crate::geometry::WHEELS;
+use crate::slope::{Rounds, RoundsIn};
 use crate::terrain_memory::DIRECT_CELLS;
 
 const _: () = assert!(DIRECT_CELLS == 16, "`fit16` takes four lanes of four");
@@ -60,24 +61,14 @@ impl Avx {
     /// bounds of `slope::path_speeds`), else None: the sides' speeds
     /// (m/s) after the rounds, the wheels' ground speeds then (m/s), and
     /// the sides' speeds now.
-    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    pub(crate) fn pivot_rounds(
-        self,
-        vz: &[f64; WHEELS],
-        axr: &[f64; WHEELS],
-        w: &[f64; WHEELS],
-        now: &[f64; WHEELS],
-        p: [f64; 2],
-        swing: [f64; 2],
-        tan_max: f64,
-    ) -> Option<([f64; 2], [f64; WHEELS], [f64; 2])> {
+    pub(crate) fn pivot_rounds(self, input: &RoundsIn) -> Option<Rounds> {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: an `Avx` exists only where the CPU has AVX.
-        return unsafe { pivot_rounds(vz, axr, w, now, p, swing, tan_max) };
+        return unsafe { pivot_rounds(input) };
         #[cfg(not(target_arch = "x86_64"))]
         {
-            let _ = (vz, axr, w, now, p, swing, tan_max);
+            let _ = input;
             None
         }
     }
@@ -260,18 +251,18 @@ unsafe fn floor(x: f64) -> f64 {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx")]
 #[inline]
-#[allow(clippy::too_many_arguments)]
-unsafe fn pivot_rounds(
-    vz: &[f64; WHEELS],
-    axr: &[f64; WHEELS],
-    w: &[f64; WHEELS],
-    now: &[f64; WHEELS],
-    p: [f64; 2],
-    swing: [f64; 2],
-    tan_max: f64,
-) -> Option<([f64; 2], [f64; WHEELS], [f64; 2])> {
+unsafe fn pivot_rounds(input: &RoundsIn) -> Option<Rounds> {
     use crate::slope::{TAME_RATE, TAME_SPEED};
     use std::arch::x86_64::*;
+    let RoundsIn {
+        vz,
+        axr,
+        w,
+        now,
+        p,
+        swing,
+        tan_max,
+    } = *input;
     // SAFETY: four lanes of four-wheel arrays.
     let (z, axr, w, now) = unsafe {
         (

@@ -136,26 +136,47 @@ fn path_speeds_each(
     c
 }
 
-/// The pivot speeds' rounds for any inputs ([`Progress::pivot_speeds`]):
-/// the sides' speeds after two rounds from the warm start `p` (m/s), the
-/// wheels' ground speeds then (m/s), and the sides' speeds now, from the
-/// newest wheel speeds `now`. Each side's round is `0.5 (w c + w' c')` of
-/// its wheels' [`path_speeds`], less the swing, and the ground speeds
-/// after a round are each wheel's half speed plus `ȧx - swing`, plus its
-/// partner's half speed: the side's speed plus `ȧx` to an ulp, with the
-/// swing off the rounds' chain.
-#[allow(clippy::too_many_arguments)]
+/// The pivot speeds' rounds' inputs ([`Progress::pivot_speeds`]).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct RoundsIn<'a> {
+    /// The wheels' vertical velocities, m/s.
+    pub vz: &'a [f64; WHEELS],
+    /// The rates of the wheels' along-track offsets `ȧx`, m/s.
+    pub axr: &'a [f64; WHEELS],
+    /// The wheels' surface speeds over the derivative's window, m/s.
+    pub w: &'a [f64; WHEELS],
+    /// The wheels' newest surface speeds, m/s.
+    pub now: &'a [f64; WHEELS],
+    /// The sides' speeds the rounds start from, m/s.
+    pub p: [f64; 2],
+    /// Each side's mean `ȧx`, m/s.
+    pub swing: [f64; 2],
+    /// The slope clamp.
+    pub tan_max: f64,
+}
+
+/// What the rounds give: the sides' speeds after two rounds (m/s), the
+/// wheels' ground speeds then (m/s), and the sides' speeds now.
+pub(crate) type Rounds = ([f64; 2], [f64; WHEELS], [f64; 2]);
+
+/// The pivot speeds' rounds for any inputs, `cos_max` the path's cosine
+/// at the clamp: two rounds from the warm start `p`, then the sides'
+/// speeds from the newest wheel speeds `now`. Each side's round is `0.5 (w
+/// c + w' c')` of its wheels' [`path_speeds`], less the swing, and the
+/// ground speeds after a round are each wheel's half speed plus `ȧx -
+/// swing`, plus its partner's half speed: the side's speed plus `ȧx` to
+/// an ulp, with the swing off the rounds' chain.
 #[inline(always)]
-fn portable_rounds(
-    vz: &[f64; WHEELS],
-    axr: &[f64; WHEELS],
-    w: &[f64; WHEELS],
-    now: &[f64; WHEELS],
-    mut p: [f64; 2],
-    swing: [f64; 2],
-    tan_max: f64,
-    cos_max: f64,
-) -> ([f64; 2], [f64; WHEELS], [f64; 2]) {
+fn portable_rounds(input: &RoundsIn, cos_max: f64) -> Rounds {
+    let RoundsIn {
+        vz,
+        axr,
+        w,
+        now,
+        mut p,
+        swing,
+        tan_max,
+    } = *input;
     let shifted: [f64; WHEELS] = std::array::from_fn(|i| axr[i] - swing[i & 1]);
     // Each side's speed `0.5 (w c + w' c') - swing`, from the wheels'.
     let side = |a: &[f64; WHEELS]| -> [f64; 2] {
@@ -174,21 +195,12 @@ fn portable_rounds(
     (p, g, side(&a_now))
 }
 
-/// [`portable_rounds`], out of line.
-#[allow(clippy::too_many_arguments)]
+/// [`portable_rounds`], out of line (and cold: the branch to it is
+/// weighted rare).
 #[cold]
 #[inline(never)]
-fn portable_rounds_out_of_line(
-    vz: &[f64; WHEELS],
-    axr: &[f64; WHEELS],
-    w: &[f64; WHEELS],
-    now: &[f64; WHEELS],
-    p: [f64; 2],
-    swing: [f64; 2],
-    tan_max: f64,
-    cos_max: f64,
-) -> ([f64; 2], [f64; WHEELS], [f64; 2]) {
-    portable_rounds(vz, axr, w, now, p, swing, tan_max, cos_max)
+fn portable_rounds_out_of_line(input: &RoundsIn, cos_max: f64) -> Rounds {
+    portable_rounds(input, cos_max)
 }
 
 /// Each side's progress: the pivots' speeds along x, warm-started from
@@ -270,17 +282,23 @@ impl Progress {
         // The rounds: the AVX copy's kernel where they take their usual
         // case, else the portable ones; then the pivot's speed now, for the
         // odometry, from the newest speeds.
-        let kernel = avx.and_then(|a| a.pivot_rounds(vz, axr, &w, &wheel_speed, p, swing, t));
+        let input = RoundsIn {
+            vz,
+            axr,
+            w: &w,
+            now: &wheel_speed,
+            p,
+            swing,
+            tan_max: t,
+        };
+        let kernel = avx.and_then(|a| a.pivot_rounds(&input));
         let (p, g, now) = match kernel {
             Some(k) => k,
             // Out of line beside the kernel, which takes nearly every
             // step: the copy with AVX stays small (a larger one left two of
             // its helpers out of line, 117 instructions a step).
-            None if avx.is_some() => {
-                crate::cold::path();
-                portable_rounds_out_of_line(vz, axr, &w, &wheel_speed, p, swing, t, self.cos_max)
-            }
-            None => portable_rounds(vz, axr, &w, &wheel_speed, p, swing, t, self.cos_max),
+            None if avx.is_some() => portable_rounds_out_of_line(&input, self.cos_max),
+            None => portable_rounds(&input, self.cos_max),
         };
         *s = path_slopes(vz, &g, t);
         self.last = [Some(p[0]), Some(p[1])];
@@ -464,10 +482,16 @@ mod tests {
             let w: [f64; WHEELS] = std::array::from_fn(|i| mean[2 * WHEELS + i]);
             let swing = [0.5 * (axr[0] + axr[2]), 0.5 * (axr[1] + axr[3])];
             let p0 = [0, 1].map(|s| a.last[s].unwrap_or(0.5 * (w[s] + w[s + 2]) - swing[s]));
-            if avx
-                .pivot_rounds(&vz, &axr, &w, &now, p0, swing, tan_max)
-                .is_some()
-            {
+            let input = RoundsIn {
+                vz: &vz,
+                axr: &axr,
+                w: &w,
+                now: &now,
+                p: p0,
+                swing,
+                tan_max,
+            };
+            if avx.pivot_rounds(&input).is_some() {
                 plain += 1;
             } else {
                 other += 1;

@@ -218,8 +218,8 @@ impl TerrainMemory {
         }
         let n = (hi - lo + 1) as usize;
         let s = Self::slot(lo);
+        // (`fit_each` is cold itself.)
         if n > DIRECT_CELLS {
-            crate::cold::path();
             return Some(self.fit_each(s, n));
         }
         // Slots `s..s + DIRECT_CELLS` are in the array (`s < CELLS`), and
